@@ -1,0 +1,52 @@
+"""The ``shimmy`` command: one subcommand per module in this package.
+
+Subcommand modules define ``add_parser(subparsers)`` which registers the subcommand and sets
+``func`` (taking the parsed namespace, returning an exit status).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from shimmy_ros import __version__
+from shimmy_ros.cli import models_cmd, run_cmd, simulate_cmd, stability_cmd
+from shimmy_ros.models import ParameterError
+
+SUBCOMMANDS = (models_cmd, simulate_cmd, stability_cmd, run_cmd)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of the ``shimmy`` command with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="shimmy",
+        description="Wheel shimmy simulation, stability analysis and the ROS 2 graph runner.",
+    )
+    parser.add_argument("--version", action="version", version=f"shimmy_ros {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in SUBCOMMANDS:
+        module.add_parser(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the subcommand; bad input gives a one-line error and status 2."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # ROS arguments (--ros-args ... ) go to rclpy untouched, as for any ROS executable.
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv[:split])
+    args.ros_args = argv[split:]
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except (ParameterError, ValueError, FileNotFoundError) as exc:
+        print(f"shimmy {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

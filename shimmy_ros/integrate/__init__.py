@@ -1,0 +1,1 @@
+"""Fixed-step integrators and run loops shared by all models."""

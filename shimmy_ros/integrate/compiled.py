@@ -1,0 +1,58 @@
+"""Compiled fixed-step RK4 for one system, from the same elementwise kernel the numpy path uses.
+
+A model's kernel is a plain function ``kernel(x, p, u) -> tuple`` of elementwise arithmetic on
+``x[i]`` (states) and ``p[j]`` (kernel parameters). Called with numpy rows it advances whole
+ensembles; compiled here by numba it steps a single system in ~0.1 us per RK4 step instead of
+~100 us of numpy call overhead, which is what makes real-time stepping at kHz rates cheap.
+Without numba installed everything still works through the numpy path, only slower.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import cache
+
+import numpy as np
+
+try:  # numba is optional: a ROS system without it still runs every model, through numpy.
+    import numba
+except ImportError:  # pragma: no cover - exercised only where numba is absent
+    numba = None
+
+HAVE_NUMBA = numba is not None
+
+
+@cache
+def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
+    """Return ``steps(x, p, u, dt, n) -> x_new``: n RK4 steps of ``kernel``, compiled; None without numba.
+
+    Compiled once per kernel and cached for the process (about a second of numba work).
+    """
+    if numba is None:
+        return None
+    f = numba.njit(kernel)
+
+    @numba.njit
+    def steps(x, p, u, dt, n):  # pragma: no cover - runs as machine code
+        y = x.copy()
+        k = np.empty((3, n_states))
+        tmp = np.empty(n_states)
+        for _ in range(n):
+            r = f(y, p, u)
+            for i in range(n_states):
+                k[0, i] = r[i]
+                tmp[i] = y[i] + 0.5 * dt * r[i]
+            r = f(tmp, p, u)
+            for i in range(n_states):
+                k[1, i] = r[i]
+                tmp[i] = y[i] + 0.5 * dt * r[i]
+            r = f(tmp, p, u)
+            for i in range(n_states):
+                k[2, i] = r[i]
+                tmp[i] = y[i] + dt * r[i]
+            r = f(tmp, p, u)
+            for i in range(n_states):
+                y[i] += (dt / 6.0) * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + r[i])
+        return y
+
+    return steps

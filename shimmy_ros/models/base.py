@@ -1,0 +1,305 @@
+"""Common interface of every shimmy model: parameters, states, outputs, stepping, linearisation.
+
+A model instance holds one validated parameter point or an ensemble of them. Every
+parameter is stored as a float array of the ensemble shape (``()`` for a single
+system), so the right-hand side is written once with numpy broadcasting and the same
+code advances one caster in real time or ten thousand parameter points for a map.
+
+The full state vector of shape ``ensemble_shape + (state_size,)`` starts with the
+public states listed in ``states`` (published, plotted, set by ``--initial``); a model
+may append internal states after them (tyre deflection nodes, mode flags) by setting
+``internal_state_size``.
+
+Units are SI throughout: m, s, kg, rad, N, N m.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from shimmy_ros.integrate.compiled import compiled_rk4
+from shimmy_ros.integrate.fixed_step import rk4_step
+
+
+class ParameterError(ValueError):
+    """A model parameter is unknown, missing, non-finite or outside its physical range."""
+
+
+class ModelValidityError(RuntimeError):
+    """The state left the domain where the model's equations hold (e.g. a 90 degree singularity)."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One named model parameter with its SI unit, default and allowed range.
+
+    ``low``/``high`` bound the allowed values; ``low_open``/``high_open`` make a bound
+    exclusive (a mass must be > 0, a damping may be 0).
+    """
+
+    name: str
+    unit: str
+    default: float
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    high_open: bool = False
+    description: str = ""
+
+    def range_text(self) -> str:
+        """Return the allowed range in interval notation, e.g. ``(0, inf)``."""
+        left = "(" if self.low_open or math.isinf(self.low) else "["
+        right = ")" if self.high_open or math.isinf(self.high) else "]"
+        return f"{left}{self.low:g}, {self.high:g}{right}"
+
+    def check(self, value: np.ndarray) -> None:
+        """Raise ParameterError unless every element of ``value`` is finite and in range."""
+        if not np.all(np.isfinite(value)):
+            raise ParameterError(
+                f"parameter '{self.name}' must be finite, got {value!r}; "
+                f"allowed range {self.range_text()} {self.unit}"
+            )
+        too_low = value <= self.low if self.low_open else value < self.low
+        too_high = value >= self.high if self.high_open else value > self.high
+        if np.any(too_low) or np.any(too_high):
+            bad = value[too_low | too_high] if value.ndim else value
+            raise ParameterError(
+                f"parameter '{self.name}' = {np.ravel(bad)[0]:g} {self.unit} is outside "
+                f"the allowed range {self.range_text()} {self.unit}"
+            )
+
+    def as_dict(self) -> dict:
+        """Return a JSON-friendly description."""
+        return {
+            "name": self.name,
+            "unit": self.unit,
+            "default": self.default,
+            "range": self.range_text(),
+            "low": None if math.isinf(self.low) else self.low,
+            "high": None if math.isinf(self.high) else self.high,
+            "description": self.description,
+        }
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A named state or output quantity with its SI unit."""
+
+    name: str
+    unit: str
+    description: str = ""
+
+    def as_dict(self) -> dict:
+        """Return a JSON-friendly description."""
+        return {"name": self.name, "unit": self.unit, "description": self.description}
+
+
+class Model:
+    """Base class of all models; subclasses declare specs and implement ``rhs``.
+
+    Subclasses set the class attributes ``name``, ``summary``, ``source``,
+    ``parameters``, ``states`` and ``outputs`` and implement :meth:`rhs` (smooth
+    models) or override :meth:`step` (non-smooth models with events or
+    set-valued laws). :meth:`characteristic_roots` defaults to the eigenvalues of
+    the numerical Jacobian at straight rolling (the zero state).
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    source: ClassVar[str] = ""
+    parameters: ClassVar[tuple[Parameter, ...]] = ()
+    states: ClassVar[tuple[Signal, ...]] = ()
+    outputs: ClassVar[tuple[Signal, ...]] = ()
+    internal_state_size: ClassVar[int] = 0
+    integrator_order: ClassVar[int] = 4
+    # Optional elementwise kernel f(x, p, u) -> tuple of dx_i/dt (shimmy_ros/integrate/compiled.py),
+    # wrapped as staticmethod; with it, rhs comes for free and single systems step compiled.
+    kernel: ClassVar[Any] = None
+    # Public state whose steady amplitude and frequency summarise a run (CLI, monitor).
+    oscillation_state: ClassVar[str] = "caster_angle"
+    default_time_step: ClassVar[float] = 1e-3  # s
+
+    def __init__(self, params: Mapping[str, object] | None = None):
+        """Validate ``params`` (missing names take defaults) and broadcast them to one shape."""
+        given = dict(params or {})
+        known = {p.name for p in self.parameters}
+        unknown = sorted(set(given) - known)
+        if unknown:
+            raise ParameterError(
+                f"unknown parameter(s) {', '.join(unknown)} for model '{self.name}'; "
+                f"known: {', '.join(sorted(known))}"
+            )
+        arrays = {}
+        for spec in self.parameters:
+            raw = given.get(spec.name, spec.default)
+            try:
+                value = np.asarray(raw, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(
+                    f"parameter '{spec.name}' must be a number in {spec.range_text()} "
+                    f"{spec.unit}, got {raw!r}"
+                ) from exc
+            spec.check(value)
+            arrays[spec.name] = value
+        try:
+            shape = np.broadcast_shapes(*(v.shape for v in arrays.values()))
+        except ValueError as exc:
+            raise ParameterError(f"parameter arrays do not broadcast to one ensemble: {exc}") from exc
+        self.ensemble_shape: tuple[int, ...] = shape
+        self.p: dict[str, np.ndarray] = {k: np.broadcast_to(v, shape).copy() for k, v in arrays.items()}
+        self._check_consistency()
+
+    # ----------------------------------------------------------------- specs
+    @classmethod
+    def parameter(cls, name: str) -> Parameter:
+        """Return the spec of parameter ``name``."""
+        for spec in cls.parameters:
+            if spec.name == name:
+                return spec
+        raise ParameterError(
+            f"unknown parameter '{name}' for model '{cls.name}'; "
+            f"known: {', '.join(sorted(p.name for p in cls.parameters))}"
+        )
+
+    @classmethod
+    def defaults(cls) -> dict[str, float]:
+        """Return the default value of every parameter."""
+        return {p.name: p.default for p in cls.parameters}
+
+    @classmethod
+    def state_names(cls) -> list[str]:
+        """Return the public state names in state-vector order."""
+        return [s.name for s in cls.states]
+
+    @classmethod
+    def state_index(cls, name: str) -> int:
+        """Return the index of public state ``name`` in the state vector."""
+        names = cls.state_names()
+        if name not in names:
+            raise ParameterError(f"unknown state '{name}' for model '{cls.name}'; known: {', '.join(names)}")
+        return names.index(name)
+
+    @property
+    def state_size(self) -> int:
+        """Length of the full state vector (public + internal)."""
+        return len(self.states) + self.internal_state_size
+
+    @property
+    def params(self) -> dict[str, float | np.ndarray]:
+        """Parameters as Python floats for a single system, arrays for an ensemble."""
+        if self.ensemble_shape == ():
+            return {k: float(v) for k, v in self.p.items()}
+        return {k: v.copy() for k, v in self.p.items()}
+
+    def with_params(self, **changes: object) -> Model:
+        """Return a new validated model with some parameters changed."""
+        merged: dict[str, object] = dict(self.p)
+        merged.update(changes)
+        return type(self)(merged)
+
+    def _check_consistency(self) -> None:
+        """Check relations between parameters; subclasses raise ParameterError."""
+
+    # ----------------------------------------------------------------- state
+    def initial_state(self, **public: float) -> np.ndarray:
+        """Return straight rolling (zero state) with some public states set, e.g. caster_angle=0.1."""
+        x = np.zeros(self.ensemble_shape + (self.state_size,))
+        for name, value in public.items():
+            x[..., self.state_index(name)] = value
+        return x
+
+    def public_state(self, x: np.ndarray) -> np.ndarray:
+        """Return the public part of a full state array."""
+        return x[..., : len(self.states)]
+
+    # ----------------------------------------------------------------- dynamics
+    def kernel_parameters(self) -> np.ndarray:
+        """Return the kernel's parameter rows, shape (n_kernel_parameters,) + ensemble_shape."""
+        raise NotImplementedError(f"model '{self.name}' has no kernel")
+
+    def _kernel_rows(self) -> np.ndarray:
+        # Parameters never change after construction (with_params builds a new model): compute once.
+        if getattr(self, "_kernel_p", None) is None:
+            self._kernel_p = np.ascontiguousarray(self.kernel_parameters(), dtype=float)
+        return self._kernel_p
+
+    def rhs(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
+        """Return dx/dt for state ``x`` and external king-pin torque ``yaw_torque`` [N m]."""
+        if self.kernel is None:
+            raise NotImplementedError(f"model '{self.name}' does not define a smooth right-hand side")
+        x = np.asarray(x, dtype=float)
+        return np.stack(self.kernel(np.moveaxis(x, -1, 0), self._kernel_rows(), yaw_torque), axis=-1)
+
+    def step(self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
+        """Advance the state by one fixed step ``dt`` [s] (classical RK4 by default)."""
+        return rk4_step(lambda y: self.rhs(y, yaw_torque), x, dt)
+
+    def advance(
+        self, x: np.ndarray, dt: float, n_steps: int, yaw_torque: np.ndarray | float = 0.0
+    ) -> np.ndarray:
+        """Advance ``n_steps`` fixed steps of ``dt`` [s] with a constant ``yaw_torque``.
+
+        A single system of a model with a kernel steps as compiled code (same RK4, same numbers
+        to round-off); everything else loops over :meth:`step`.
+        """
+        if self.kernel is not None and self.ensemble_shape == () and np.ndim(yaw_torque) == 0:
+            steps = compiled_rk4(type(self).kernel, self.state_size)
+            if steps is not None:
+                return steps(np.asarray(x, dtype=float), self._kernel_rows(), float(yaw_torque), dt, n_steps)
+        for _ in range(n_steps):
+            x = self.step(x, dt, yaw_torque)
+        return x
+
+    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Return the named outputs (forces, moments, margins) for state ``x``."""
+        return {}
+
+    def run_summary(self, t: np.ndarray, x: np.ndarray) -> dict:
+        """Return model-specific summary entries of a sampled run (times ``t``, states ``x``)."""
+        return {}
+
+    def validity(self, x: np.ndarray) -> tuple[bool, str]:
+        """Return (valid, reason); invalid means the equations no longer describe the state."""
+        if not np.all(np.isfinite(x)):
+            return False, "state is not finite"
+        return True, ""
+
+    def apply_yaw_rate_kick(self, x: np.ndarray, delta_rate: float) -> np.ndarray:
+        """Return the state after an impulsive change of caster_rate [rad/s] (a hammer blow)."""
+        y = np.array(x, dtype=float, copy=True)
+        y[..., self.state_index("caster_rate")] += delta_rate
+        return y
+
+    # ----------------------------------------------------------------- linear
+    def jacobian(self, x0: np.ndarray | None = None, eps: float = 1e-7) -> np.ndarray:
+        """Return the Jacobian of ``rhs`` at ``x0`` (default straight rolling) by central differences.
+
+        Only for a single parameter point.
+        """
+        if self.ensemble_shape != ():
+            raise ParameterError("jacobian() needs a single parameter point, not an ensemble")
+        x0 = np.zeros(self.state_size) if x0 is None else np.asarray(x0, dtype=float)
+        n = x0.size
+        jac = np.empty((n, n))
+        for j in range(n):
+            h = np.zeros(n)
+            h[j] = eps
+            jac[:, j] = (self.rhs(x0 + h) - self.rhs(x0 - h)) / (2 * eps)
+        return jac
+
+    def characteristic_roots(self) -> np.ndarray:
+        """Return the characteristic roots of straight rolling [1/s], rightmost first."""
+        roots = np.linalg.eigvals(self.jacobian())
+        return sort_rightmost(roots)
+
+
+def sort_rightmost(roots: np.ndarray) -> np.ndarray:
+    """Sort complex roots by decreasing real part, then by decreasing imaginary part."""
+    roots = np.asarray(roots, dtype=complex)
+    order = np.lexsort((-roots.imag, -np.round(roots.real, 12)))
+    return roots[order]

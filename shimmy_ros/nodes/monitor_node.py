@@ -1,0 +1,51 @@
+"""monitor_node: subscribes to the caster state and reports on /diagnostics.
+
+Topics: subscribes ``caster/state`` (sensor_msgs/JointState); publishes ``/diagnostics``
+(diagnostic_msgs/DiagnosticArray) once a second with the number of states received.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.context import Context
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from shimmy_ros.nodes.runner import main_for
+
+NODE_NAME = "shimmy_monitor"
+
+
+class MonitorNode(Node):
+    """Count caster states and publish a diagnostic status about them."""
+
+    def __init__(self, context: Context | None = None, **kwargs):
+        super().__init__(NODE_NAME, context=context, **kwargs)
+        self.received = 0
+        self.create_subscription(JointState, "caster/state", self._on_state, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _on_state(self, msg: JointState) -> None:
+        self.received += 1
+
+    def _publish_diagnostics(self) -> None:
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK if self.received else DiagnosticStatus.WARN,
+            name=f"{self.get_fully_qualified_name()}: caster state",
+            message="receiving caster state" if self.received else "no caster state received",
+            hardware_id="shimmy_ros",
+            values=[KeyValue(key="states_received", value=str(self.received))],
+        )
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+
+def main() -> None:
+    """Run monitor_node until SIGINT."""
+    main_for(MonitorNode)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,105 @@
+"""Launch-free ROS 2 test harness: isolated discovery, a fresh Context per test, bounded waits.
+
+The environment is fixed at import, before any rclpy context exists, so every node in the test
+process and every subprocess a test starts inherits it: discovery stays on loopback, the domain
+is private to this test run and logs go to a temporary directory.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# Domain IDs 0-101 are valid on Linux with default ports; derive one from the PID so parallel
+# runs on one machine do not see each other, and never use 0 (the default of other ROS users).
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="shimmy_ros_log_"))
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+
+DEFAULT_TIMEOUT_S = 10.0
+
+
+def spin_until(executor, predicate: Callable[[], bool], timeout: float = DEFAULT_TIMEOUT_S) -> bool:
+    """Spin ``executor`` until ``predicate()`` is true or ``timeout`` [s] passes; return the predicate."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return predicate()
+        executor.spin_once(timeout_sec=min(0.05, remaining))
+    return True
+
+
+def spin_until_future(executor, future, timeout: float = DEFAULT_TIMEOUT_S):
+    """Spin until ``future`` is done (or ``timeout`` [s]); return its result, failing the test on timeout."""
+    executor.spin_until_future_complete(future, timeout_sec=timeout)
+    assert future.done(), f"future not done within {timeout} s"
+    return future.result()
+
+
+@pytest.fixture
+def ros_context():
+    """Yield a fresh, initialised rclpy Context; shut it down after the test and check no threads leak."""
+    import rclpy
+    from rclpy.context import Context
+
+    threads_before = {t.ident for t in threading.enumerate()}
+    context = Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)
+    assert not context.ok()
+    leaked = [t for t in threading.enumerate() if t.ident not in threads_before and t.is_alive()]
+    assert not leaked, f"threads leaked by the test: {leaked}"
+
+
+@pytest.fixture
+def executor(ros_context):
+    """Yield a SingleThreadedExecutor on the test's context; destroy the nodes added to it afterwards."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ros_context)
+    yield ex
+    for node in list(ex.get_nodes()):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown(timeout_sec=2.0)
+
+
+@pytest.fixture
+def make_node(executor, ros_context):
+    """Create a node on the test's context, add it to the executor and return it."""
+
+    def _make(cls_or_name, **kwargs):
+        from rclpy.node import Node
+
+        if isinstance(cls_or_name, str):
+            node = Node(cls_or_name, context=ros_context, **kwargs)
+        else:
+            node = cls_or_name(context=ros_context, **kwargs)
+        executor.add_node(node)
+        return node
+
+    return _make
+
+
+def node_subprocess_env() -> dict[str, str]:
+    """Environment for a node started in a subprocess: this test run's isolation settings."""
+    env = dict(os.environ)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def python_module_command(module: str, *args: str) -> list[str]:
+    """Command line that runs ``python -m module args`` with this test's interpreter."""
+    return [sys.executable, "-m", module, *args]

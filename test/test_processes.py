@@ -1,0 +1,89 @@
+"""Nodes in subprocesses: cross-process messages, and SIGINT ends them cleanly and quickly."""
+
+import signal
+import subprocess
+import time
+
+import pytest
+from conftest import node_subprocess_env, python_module_command, spin_until
+from sensor_msgs.msg import JointState
+
+SHUTDOWN_LIMIT_S = 2.0
+
+
+def _stop_with_sigint(proc: subprocess.Popen) -> tuple[int, str, float]:
+    """Send SIGINT; return (exit status, stderr, seconds until the process ended)."""
+    start = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=10.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+        pytest.fail(f"process did not end within 10 s of SIGINT; stderr:\n{err}")
+    return proc.returncode, err, time.monotonic() - start
+
+
+def test_sim_node_in_a_subprocess_reaches_a_subscriber_here(make_node, executor):
+    ns = "/two_process"
+    proc = subprocess.Popen(
+        python_module_command("shimmy_ros.nodes.sim_node", "--ros-args", "-r", f"__ns:={ns}"),
+        env=node_subprocess_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        probe = make_node("probe")
+        received = []
+        probe.create_subscription(JointState, f"{ns}/caster/state", received.append, 10)
+        assert spin_until(executor, lambda: len(received) >= 50, timeout=15.0), "no messages across processes"
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received]
+        assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False)), "stamps not increasing"
+    finally:
+        status, err, took = _stop_with_sigint(proc)
+    assert status == 0, err
+    assert "Traceback" not in err, err
+    assert took < SHUTDOWN_LIMIT_S
+
+
+def test_graph_sigint_ends_all_nodes_within_two_seconds(make_node, executor):
+    proc = subprocess.Popen(
+        python_module_command("shimmy_ros.nodes.graph", "--ros-args", "-r", "__ns:=/graph_sigint"),
+        env=node_subprocess_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        probe = make_node("probe")
+        expected = {"shimmy_sim", "shimmy_monitor", "shimmy_damper", "shimmy_recorder"}
+
+        def all_up():
+            found = {n for n, ns in probe.get_node_names_and_namespaces() if ns == "/graph_sigint"}
+            return expected <= found
+
+        assert spin_until(executor, all_up, timeout=15.0), "graph nodes not discovered"
+    finally:
+        status, err, took = _stop_with_sigint(proc)
+    assert status == 0, err
+    assert "Traceback" not in err, err
+    assert took < SHUTDOWN_LIMIT_S, f"graph took {took:.2f} s to stop"
+
+    def all_gone():
+        return not {n for n, ns in probe.get_node_names_and_namespaces() if ns == "/graph_sigint"}
+
+    assert spin_until(executor, all_gone, timeout=10.0), "graph nodes still visible after exit"
+
+
+def test_unknown_model_exits_nonzero_naming_the_known_models():
+    proc = subprocess.run(
+        python_module_command("shimmy_ros.nodes.sim_node", "--ros-args", "-p", "model:=no_such_model"),
+        env=node_subprocess_env(),
+        capture_output=True,
+        text=True,
+        timeout=30.0,
+    )
+    assert proc.returncode != 0
+    assert "no_such_model" in proc.stderr and "rigid_caster" in proc.stderr
+    assert "Traceback" not in proc.stderr
