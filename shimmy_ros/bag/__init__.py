@@ -1,1 +1,1 @@
-"""bag."""
+"""rosbag2 bags with MCAP storage from raw CDR bytes: writer, reader, crash recovery (no ROS imports)."""

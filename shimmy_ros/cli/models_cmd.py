@@ -21,6 +21,7 @@ def describe_models() -> list[dict]:
                 "parameters": [p.as_dict() for p in cls.parameters],
                 "states": [s.as_dict() for s in cls.states],
                 "outputs": [s.as_dict() for s in cls.outputs],
+                "options": {k: list(v) for k, v in cls.options.items()},
                 "parameter_sets": sorted(parameter_sets(name)),
                 "default_time_step": cls.default_time_step,
             }

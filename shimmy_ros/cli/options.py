@@ -18,6 +18,14 @@ def name_value(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"value of '{name}' must be a number, got '{value}'") from exc
 
 
+def name_word(text: str) -> tuple[str, str]:
+    """Parse ``NAME=WORD`` (argparse type)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got '{text}'")
+    return name.strip(), value.strip()
+
+
 def add_model_arguments(parser: argparse.ArgumentParser, speed_required: bool) -> None:
     """Add MODEL, --params, --set and --speed to ``parser``."""
     parser.add_argument("model", help="model name (see `shimmy models`)")
@@ -31,6 +39,14 @@ def add_model_arguments(parser: argparse.ArgumentParser, speed_required: bool) -
         help="override one parameter (SI units); repeatable",
     )
     parser.add_argument(
+        "--option",
+        metavar="NAME=VALUE",
+        type=name_word,
+        action="append",
+        default=[],
+        help="select a model variant, e.g. contact_law=linear_creep (see `shimmy models`); repeatable",
+    )
+    parser.add_argument(
         "--speed", type=float, required=speed_required, help="towing speed [m/s] (sets towing_speed)"
     )
 
@@ -40,4 +56,4 @@ def model_from_args(args: argparse.Namespace) -> Model:
     overrides = dict(args.set)
     if args.speed is not None:
         overrides["towing_speed"] = args.speed
-    return create_model(args.model, args.params, overrides)
+    return create_model(args.model, args.params, overrides, dict(args.option))

@@ -10,11 +10,11 @@ import numpy as np
 
 from shimmy_ros.analysis.oscillation import dominant_frequency, steady_amplitude
 from shimmy_ros.cli.options import add_model_arguments, model_from_args, name_value
-from shimmy_ros.integrate.fixed_step import Trajectory, simulate
+from shimmy_ros.integrate.fixed_step import Trajectory
 from shimmy_ros.models import Model
 
 
-def simulation_summary(model: Model, traj: Trajectory) -> dict:
+def simulation_summary(model: Model, traj: Trajectory, extras: dict | None = None) -> dict:
     """Return the run summary: final public state, steady amplitude [state unit], frequency [Hz]."""
     public = model.public_state(traj.x)
     signal = public[:, model.state_index(model.oscillation_state)]
@@ -28,7 +28,7 @@ def simulation_summary(model: Model, traj: Trajectory) -> dict:
         "frequency_hz": dominant_frequency(traj.t, signal),
         "stopped_reason": traj.stopped_reason,
     }
-    summary.update(model.run_summary(traj.t, traj.x))
+    summary.update(extras or {})
     return summary
 
 
@@ -52,8 +52,8 @@ def _run(args: argparse.Namespace) -> int:
     x0 = model.initial_state(**dict(args.initial))
     dt = args.dt if args.dt is not None else model.default_time_step
     record_every = max(1, int(round(args.record_interval / dt))) if args.record_interval else 1
-    traj = simulate(model, x0, args.duration, dt=dt, record_every=record_every)
-    summary = simulation_summary(model, traj)
+    traj, extras = model.simulate_run(x0, args.duration, dt=dt, record_every=record_every)
+    summary = simulation_summary(model, traj, extras)
     if args.out:
         write_trajectory(model, traj, Path(args.out))
         summary["out"] = str(args.out)

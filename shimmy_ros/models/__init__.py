@@ -39,15 +39,31 @@ def create_model(
     name: str,
     parameter_set: str | None = None,
     overrides: Mapping[str, object] | None = None,
+    options: Mapping[str, str] | None = None,
 ) -> Model:
-    """Build model ``name`` from its defaults, then ``parameter_set``, then ``overrides``."""
+    """Build model ``name`` from its defaults, then ``parameter_set``, then ``overrides``.
+
+    ``options`` select a model variant (see the model's ``options``, e.g. the towed wheel's
+    ``contact_law``); a parameter set may carry options too, which ``options`` override.
+    """
     cls = model_class(name)
     params: dict[str, object] = {}
     if parameter_set:
         pset = get_parameter_set(parameter_set, model=name)
         params.update(parameters_for(pset, {p.name for p in cls.parameters}))
+        chosen = {**pset.options, **(options or {})}
+    else:
+        chosen = dict(options or {})
     params.update(overrides or {})
-    return cls(params)
+    for key, value in chosen.items():
+        if key not in cls.options:
+            known = ", ".join(cls.options) or "none"
+            raise ParameterError(f"unknown option '{key}' for model '{name}'; known options: {known}")
+        if value not in cls.options[key]:
+            raise ParameterError(
+                f"option '{key}' = '{value}' is not allowed; choose one of {', '.join(cls.options[key])}"
+            )
+    return cls(params, **chosen)
 
 
 __all__ = [

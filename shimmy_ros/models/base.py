@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from shimmy_ros.integrate.compiled import compiled_rk4
-from shimmy_ros.integrate.fixed_step import rk4_step
+from shimmy_ros.integrate.fixed_step import Trajectory, rk4_step, simulate
 
 
 class ParameterError(ValueError):
@@ -117,6 +117,8 @@ class Model:
     outputs: ClassVar[tuple[Signal, ...]] = ()
     internal_state_size: ClassVar[int] = 0
     integrator_order: ClassVar[int] = 4
+    # Constructor keywords selecting a variant (e.g. a contact law): name -> allowed values, default first.
+    options: ClassVar[dict[str, tuple[str, ...]]] = {}
     # Optional elementwise kernel f(x, p, u) -> tuple of dx_i/dt (shimmy_ros/integrate/compiled.py),
     # wrapped as staticmethod; with it, rhs comes for free and single systems step compiled.
     kernel: ClassVar[Any] = None
@@ -259,9 +261,20 @@ class Model:
         """Return the named outputs (forces, moments, margins) for state ``x``."""
         return {}
 
-    def run_summary(self, t: np.ndarray, x: np.ndarray) -> dict:
-        """Return model-specific summary entries of a sampled run (times ``t``, states ``x``)."""
-        return {}
+    def simulate_run(
+        self,
+        x0: np.ndarray,
+        duration: float,
+        dt: float | None = None,
+        record_every: int = 1,
+        yaw_torque: np.ndarray | float = 0.0,
+    ) -> tuple[Trajectory, dict]:
+        """Run headless (see :func:`~shimmy_ros.integrate.fixed_step.simulate`); return the run and extras.
+
+        The extras dict holds model-specific summary entries (the towed wheel's rolling/slipping
+        times and transitions); empty by default.
+        """
+        return simulate(self, x0, duration, dt=dt, record_every=record_every, yaw_torque=yaw_torque), {}
 
     def validity(self, x: np.ndarray) -> tuple[bool, str]:
         """Return (valid, reason); invalid means the equations no longer describe the state."""

@@ -5,6 +5,7 @@ File format::
     name: takacs2005_trolley          # must equal the file stem
     model: rigid_caster               # or a list: [delayed_tyre, brush_sliding]
     source: {paper: <seed file>, where: "eq (113)"}
+    options: {contact_law: coulomb}    # optional: model variant keywords (see Model.options)
     notes: free text on derivations or garbled extraction
     parameters: {caster_length: 0.05, ...}   # SI units, names as the model declares
 """
@@ -29,6 +30,7 @@ class ParameterSet:
     models: tuple[str, ...]
     parameters: dict
     source: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
     notes: str = ""
     path: str = ""
 
@@ -39,6 +41,7 @@ class ParameterSet:
             "models": list(self.models),
             "parameters": dict(self.parameters),
             "source": dict(self.source),
+            "options": dict(self.options),
             "notes": self.notes,
         }
 
@@ -57,6 +60,7 @@ def _load(path: Path) -> ParameterSet:
         models=tuple(models),
         parameters=params,
         source=dict(data["source"]),
+        options={k: str(v) for k, v in (data.get("options") or {}).items()},
         notes=str(data.get("notes", "")).strip(),
         path=str(path),
     )
