@@ -312,7 +312,8 @@ class Model:
 
 
 def sort_rightmost(roots: np.ndarray) -> np.ndarray:
-    """Sort complex roots by decreasing real part, then by decreasing imaginary part."""
+    """Sort roots along the last axis by decreasing real part, then decreasing imaginary part."""
     roots = np.asarray(roots, dtype=complex)
-    order = np.lexsort((-roots.imag, -np.round(roots.real, 12)))
-    return roots[order]
+    by_imag = np.take_along_axis(roots, np.argsort(-roots.imag, axis=-1, kind="stable"), axis=-1)
+    key = -np.round(by_imag.real, 12)
+    return np.take_along_axis(by_imag, np.argsort(key, axis=-1, kind="stable"), axis=-1)
