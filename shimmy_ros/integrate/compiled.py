@@ -22,6 +22,13 @@ except ImportError:  # pragma: no cover - exercised only where numba is absent
 HAVE_NUMBA = numba is not None
 
 
+def jitable(fn: Callable) -> Callable:
+    """Mark a plain function as callable from compiled kernels (it still runs as Python on arrays)."""
+    if numba is None:
+        return fn
+    return numba.extending.register_jitable(fn)
+
+
 @cache
 def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
     """Return ``steps(x, p, u, dt, n) -> x_new``: n RK4 steps of ``kernel``, compiled; None without numba.

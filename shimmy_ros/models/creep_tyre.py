@@ -56,9 +56,50 @@ from typing import ClassVar
 
 import numpy as np
 
+from shimmy_ros.integrate.compiled import jitable
 from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal, sort_rightmost
 
 _INF = math.inf
+
+
+# Kernel parameter rows: yaw inertia, Magic-Formula peak and stiffness factors, then raw parameters.
+_KERNEL_ROWS = (
+    "J",
+    "D",
+    "B",
+    "mf_shape_factor",
+    "mf_curvature_factor",
+    "relaxation_length",
+    "pneumatic_trail",
+    "trail_shape_factor",
+    "trail_decay_factor",
+    "caster_length",
+    "towing_speed",
+    "contact_half_length",
+    "yaw_damping",
+)
+
+
+@jitable
+def magic_formula(alpha, D, B, C, E, t0, Ct, Bt):
+    """Return (F_y, M_z) of slip ``alpha`` = q0/sigma: Magic Formula force, decaying trail (docstring)."""
+    bx = B * alpha
+    fy = D * np.sin(C * np.arctan(bx - E * (bx - np.arctan(bx))))
+    trail = t0 * np.cos(Ct * np.arctan(Bt * alpha))
+    return fy, trail * fy
+
+
+@jitable
+def creep_tyre_kernel(x, p, u):
+    """Return d(psi, psi', q0)/dt of the review's section 3 equations plus the king-pin torque, elementwise.
+
+    ``x[0..2]`` = psi, psi', q0; ``p`` rows as ``_KERNEL_ROWS``; ``u`` the external yaw torque [N m].
+    """
+    psi, w, q0 = x[0], x[1], x[2]
+    fy, mz = magic_formula(q0 / p[5], p[1], p[2], p[3], p[4], p[6], p[7], p[8])
+    acc = (u - p[9] * fy - mz - p[12] * w) / p[0]
+    q0dot = p[10] * np.sin(psi) + (p[9] - p[11]) * w - (p[10] / p[5]) * q0 * np.cos(psi)
+    return (w, acc, q0dot)
 
 
 class CreepTyre(Model):
@@ -135,31 +176,17 @@ class CreepTyre(Model):
     # ----------------------------------------------------------------- tyre
     def tyre_forces(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return (F_y [N], M_z [N m]) for leading-edge deflection ``q0`` [m]."""
-        p = self.p
-        alpha = q0 / p["relaxation_length"]
-        bx = self._B * alpha
-        e = p["mf_curvature_factor"]
-        fy = self._D * np.sin(p["mf_shape_factor"] * np.arctan(bx - e * (bx - np.arctan(bx))))
-        trail = p["pneumatic_trail"] * np.cos(
-            p["trail_shape_factor"] * np.arctan(p["trail_decay_factor"] * alpha)
-        )
-        return fy, trail * fy
+        k = self._kernel_rows()
+        return magic_formula(q0 / k[5], k[1], k[2], k[3], k[4], k[6], k[7], k[8])
 
     # ----------------------------------------------------------------- dynamics
-    def rhs(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
-        """Return d(psi, psi', q0)/dt of the review's section 3 equations plus the king-pin torque."""
-        x = np.asarray(x, dtype=float)
+    kernel = staticmethod(creep_tyre_kernel)
+
+    def kernel_parameters(self) -> np.ndarray:
+        """Return the rows of :func:`creep_tyre_kernel`'s parameter vector (order of ``_KERNEL_ROWS``)."""
         p = self.p
-        psi, w, q0 = x[..., 0], x[..., 1], x[..., 2]
-        l, v = p["caster_length"], p["towing_speed"]
-        fy, mz = self.tyre_forces(q0)
-        acc = (yaw_torque - l * fy - mz - p["yaw_damping"] * w) / self._J
-        q0dot = (
-            v * np.sin(psi)
-            + (l - p["contact_half_length"]) * w
-            - (v / p["relaxation_length"]) * q0 * np.cos(psi)
-        )
-        return np.stack([w, acc, q0dot], axis=-1)
+        values = {**p, "J": self._J, "D": self._D, "B": self._B}
+        return np.stack([np.broadcast_to(values[name], self.ensemble_shape) for name in _KERNEL_ROWS])
 
     def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Return the tyre force, aligning moment, deformation slip and force utilisation for ``x``."""

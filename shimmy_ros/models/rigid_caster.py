@@ -71,9 +71,54 @@ from typing import ClassVar
 
 import numpy as np
 
+from shimmy_ros.integrate.compiled import jitable
 from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal, sort_rightmost
 
 _INF = math.inf
+
+
+# Kernel parameter rows: the constant groups of eq. (127) precomputed in _check_consistency, then
+# the raw parameters the kernel needs.
+_KERNEL_ROWS = (
+    "JP",
+    "vM0l",
+    "vM1",
+    "v_spin_l",
+    "kl2",
+    "mroll_l2",
+    "sl",
+    "klv",
+    "yaw_damping",
+    "kingpin_friction_torque",
+    "friction_smoothing_rate",
+    "towing_speed",
+    "caster_length",
+)
+
+
+@jitable
+def rigid_caster_kernel(x, p, u):
+    """Return d(psi, psi', q)/dt of eq. (127) times cos^2 psi (module docstring), elementwise.
+
+    ``x[0..2]`` = psi, psi', q; ``p`` rows as ``_KERNEL_ROWS``; ``u`` the external yaw torque [N m].
+    Works on numpy rows (ensembles) and, compiled by numba, on one system's floats.
+    """
+    psi, w, q = x[0], x[1], x[2]
+    c, sn = np.cos(psi), np.sin(psi)
+    c2 = c * c
+    sn2 = 1.0 - c2
+    torque = u - p[8] * w - p[9] * np.tanh(w / p[10])
+    num = (
+        c2 * torque
+        - (p[1] - p[2] * c2 + p[3] * sn2) * w / c
+        - p[4] * w
+        - p[5] * w * w * (sn / c)
+        - p[6] * q * c
+        - p[7] * sn
+    )
+    acc = num / (p[0] * c2 + p[5] * sn2)
+    qdot = (p[11] * sn + p[12] * w) / c
+    return (w, acc, qdot)
 
 
 class RigidCaster(Model):
@@ -238,30 +283,16 @@ class RigidCaster(Model):
             torque = torque - p["kingpin_friction_torque"] * np.tanh(w / p["friction_smoothing_rate"])
         return torque
 
-    def _acceleration(
-        self, x: np.ndarray, yaw_torque: np.ndarray | float, trig: tuple | None = None
-    ) -> np.ndarray:
-        g = self._g
-        w, q = x[..., 1], x[..., 2]
-        c, sn = trig if trig is not None else (np.cos(x[..., 0]), np.sin(x[..., 0]))
-        c2 = c * c
-        sn2 = 1.0 - c2
-        num = (
-            c2 * self._torque(w, yaw_torque)
-            - (g["vM0l"] - g["vM1"] * c2 + g["v_spin_l"] * sn2) * w / c
-            - g["kl2"] * w
-            - g["mroll_l2"] * w * w * (sn / c)
-            - g["sl"] * q * c
-            - g["klv"] * sn
-        )
-        return num / (g["JP"] * c2 + g["mroll_l2"] * sn2)
+    kernel = staticmethod(rigid_caster_kernel)
 
-    def rhs(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
-        """Return d(psi, psi', q)/dt of eq. (127) with the king-pin torque terms of the module docstring."""
-        x = np.asarray(x, dtype=float)
-        psi, w = x[..., 0], x[..., 1]
-        qdot = (self.p["towing_speed"] * np.sin(psi) + self.p["caster_length"] * w) / np.cos(psi)
-        return np.stack([w, self._acceleration(x, yaw_torque), qdot], axis=-1)
+    def kernel_parameters(self) -> np.ndarray:
+        """Return the rows of :func:`rigid_caster_kernel`'s parameter vector (order of ``_KERNEL_ROWS``)."""
+        values = {**self._g, **self.p}
+        return np.stack([np.broadcast_to(values[name], self.ensemble_shape) for name in _KERNEL_ROWS])
+
+    def _acceleration(self, x: np.ndarray, yaw_torque: np.ndarray | float) -> np.ndarray:
+        x = np.moveaxis(np.asarray(x, dtype=float), -1, 0)
+        return rigid_caster_kernel(x, self._kernel_rows(), yaw_torque)[1]
 
     # ----------------------------------------------------------------- outputs
     def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
@@ -321,7 +352,7 @@ class RigidCaster(Model):
             lin = g["vM0l"] - g["vM1"] * c2 + g["v_spin_l"] * (1.0 - c2)
             tn = sn / c
             a = (-c2 * dtorque - lin / c - g["kl2"] - 2.0 * g["mroll_l2"] * w * tn) / den
-            acc = self._acceleration(x, yaw_torque, (c, sn))
+            acc = self._acceleration(x, yaw_torque)
             b = (
                 -2.0 * c * sn * self._torque(w, yaw_torque)
                 - w * (2.0 * sn * (g["vM1"] + g["v_spin_l"]) + lin * tn / c)

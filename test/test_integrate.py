@@ -1,0 +1,77 @@
+"""Fixed-step integration: RK4 order, compiled stepping equals numpy stepping, real-time pacing."""
+
+import numpy as np
+import pytest
+
+from shimmy_ros.integrate.compiled import HAVE_NUMBA
+from shimmy_ros.integrate.fixed_step import rk4_step, simulate
+from shimmy_ros.integrate.realtime import RealTimeStepper
+from shimmy_ros.models import create_model, model_class, model_names, parameter_sets
+
+KERNEL_MODELS = [n for n in model_names() if model_class(n).kernel is not None]
+
+
+def test_rk4_is_fourth_order_on_a_harmonic_oscillator():
+    def f(x):
+        return np.array([x[1], -x[0]])
+
+    errors = []
+    for n in (50, 100, 200):
+        x = np.array([1.0, 0.0])
+        for _ in range(n):
+            x = rk4_step(f, x, 2 * np.pi / n)
+        errors.append(np.abs(x - [1.0, 0.0]).max())
+    orders = np.log2(np.array(errors[:-1]) / errors[1:])
+    assert np.all(np.abs(orders - 4.0) < 0.2), orders
+
+
+def test_numba_is_available_in_the_project_environment():
+    assert HAVE_NUMBA, "numba missing: single systems step through the slow numpy path"
+
+
+@pytest.mark.parametrize("name", KERNEL_MODELS)
+def test_compiled_single_system_stepping_equals_the_numpy_path(name):
+    model = create_model(name, sorted(parameter_sets(name))[0])
+    x0 = model.initial_state(caster_angle=0.1)
+    dt = model.default_time_step
+    compiled = model.advance(x0, dt, 500, yaw_torque=0.01)
+    looped = x0
+    for _ in range(500):
+        looped = model.step(looped, dt, 0.01)
+    assert np.allclose(compiled, looped, rtol=1e-12, atol=1e-14)
+    assert not np.allclose(compiled, x0), "the run did not move"
+
+
+def test_simulate_records_every_nth_step_and_stops_on_invalid_state():
+    model = create_model("rigid_caster", "takacs2005_trolley", {"caster_length": 0.05})
+    traj = simulate(model, model.initial_state(caster_angle=0.05), 1.0, dt=1e-3, record_every=10)
+    assert traj.t.shape == (101,) and traj.x.shape == (101, model.state_size)
+    assert np.isclose(traj.t[-1], 1.0) and traj.stopped_reason == ""
+    near_singular = model.initial_state(caster_angle=np.radians(89.5))
+    bad = simulate(model, near_singular, 30.0, dt=model.default_time_step)
+    assert "90" in bad.stopped_reason and bad.t[-1] < 30.0 and np.all(np.isfinite(bad.x))
+
+
+def test_realtime_stepper_has_no_drift_and_counts_caught_up_steps():
+    model = create_model("rigid_caster", "takacs2005_trolley")
+    dt = model.default_time_step
+    stepper = RealTimeStepper(model, dt, steps_per_period=4, initial={"caster_angle": 0.01})
+    for k in range(1, 101):  # punctual calls every 2 ms
+        assert stepper.advance_to(k * 4 * dt) == 4
+    assert stepper.health.late_calls == 0 and np.isclose(stepper.sim_time, 400 * dt)
+    # A 50 ms stall: the next call integrates the missed steps at once and reports them.
+    taken = stepper.advance_to(400 * dt + 0.050)
+    assert taken == 100 and stepper.health.caught_up_steps == 96 and stepper.health.late_calls == 1
+    assert np.isclose(stepper.sim_time, 500 * dt)
+
+
+def test_realtime_stepper_stops_when_the_state_becomes_invalid_and_resets():
+    model = create_model("rigid_caster", "takacs2005_trolley", {"caster_length": 0.05})
+    start = np.radians(89.5)
+    stepper = RealTimeStepper(model, model.default_time_step, 4, initial={"caster_angle": start})
+    stepper.advance_to(0.01)
+    assert not stepper.running and ("90" in stepper.stopped_reason or "finite" in stepper.stopped_reason)
+    assert stepper.advance_to(1.0) == 0
+    stepper.reset()
+    assert stepper.running and stepper.sim_time == 0.0
+    assert np.isclose(stepper.public_state()[0], start)
