@@ -54,3 +54,70 @@ def test_malformed_set_is_rejected(bad):
     proc = run_cli("stability", "rigid_caster", "--speed", "1.0", "--set", bad)
     assert proc.returncode == 2
     assert "NAME=VALUE" in proc.stderr or "must be a number" in proc.stderr
+
+
+def _json(*args: str) -> dict:
+    proc = run_cli(*args, "--json")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_stability_of_the_trolley_changes_at_the_thesis_critical_length():
+    common = ("stability", "rigid_caster", "--params", "takacs2005_trolley", "--speed", "2.0")
+    below = _json(*common, "--set", "caster_length=0.0458", "--set", "lateral_damping=0")
+    above = _json(*common, "--set", "caster_length=0.0462", "--set", "lateral_damping=0")
+    assert below["stable"] is False and above["stable"] is True
+    re = [r[0] for r in above["eigenvalues"]]
+    assert re == sorted(re, reverse=True)
+    # The rightmost pair sits at the Hopf frequency 45 rad/s near l_cr.
+    assert abs(abs(above["eigenvalues"][0][1]) - 45.0) < 0.5
+
+
+def test_simulate_towed_wheel_reports_slip_roll_times_and_transitions():
+    out = _json(
+        "simulate", "towed_wheel", "--params", "towed_wheel_figs9_11", "--speed", "10",
+        "--duration", "0.5", "--initial", "caster_angle=0.048",
+    )  # fmt: skip
+    assert out["contact_law"] == "coulomb"
+    assert abs(out["time_rolling"] + out["time_slipping"] - 0.5) < 1e-9
+    kinds = [(t["from"], t["to"]) for t in out["transitions"]]
+    assert kinds[:2] == [("rolling", "slipping"), ("slipping", "rolling")]
+    assert out["transitions"][0]["t"] == 0.0 and 0.005 < out["transitions"][1]["t"] < 0.03
+    assert set(out["final_state"]) >= {"caster_angle", "caster_rate"}
+
+
+def test_simulate_option_selects_the_contact_law_and_bad_option_is_rejected():
+    out = _json(
+        "simulate", "towed_wheel", "--params", "towed_wheel_figs9_11", "--speed", "10",
+        "--duration", "0.2", "--option", "contact_law=linear_creep",
+    )  # fmt: skip
+    assert out["contact_law"] == "linear_creep" and out["transitions"] == []
+    bad = run_cli("simulate", "towed_wheel", "--speed", "1", "--duration", "1", "--option", "contact_law=x")
+    assert bad.returncode == 2 and "contact_law" in bad.stderr and "coulomb" in bad.stderr
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_simulate_writes_the_trajectory_and_summarises_a_limit_cycle(tmp_path, suffix):
+    path = tmp_path / f"run{suffix}"
+    out = _json(
+        "simulate", "rigid_caster", "--params", "takacs2005_trolley", "--speed", "5",
+        "--set", "caster_length=0.04", "--set", "lateral_damping=0", "--duration", "10",
+        "--initial", "caster_angle=0.05", "--out", str(path),
+    )  # fmt: skip
+    assert path.is_file()
+    # Below l_cr the trolley shimmies: a large steady cycle near the Hopf frequency (45 rad/s ~ 7 Hz).
+    assert out["amplitude"] > 0.5 and 3.0 < out["frequency_hz"] < 10.0
+    if suffix == ".csv":
+        header = path.read_text().splitlines()[0]
+        assert header.startswith("t_s,caster_angle_rad,caster_rate_rad/s")
+    else:
+        import numpy as np
+
+        data = np.load(path)
+        assert data["t"][-1] == pytest.approx(10.0) and "caster_angle" in data
+
+
+def test_models_json_lists_options():
+    proc = run_cli("models", "--json")
+    towed = next(m for m in json.loads(proc.stdout)["models"] if m["name"] == "towed_wheel")
+    assert towed["options"]["contact_law"][0] == "coulomb"
