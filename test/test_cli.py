@@ -121,3 +121,17 @@ def test_models_json_lists_options():
     proc = run_cli("models", "--json")
     towed = next(m for m in json.loads(proc.stdout)["models"] if m["name"] == "towed_wheel")
     assert towed["options"]["contact_law"][0] == "coulomb"
+
+
+def test_wheelset_rumbling_works_through_the_cli():
+    stab = _json("stability", "wheelset_rumbling", "--params", "ice_stiff_track", "--speed", "72.22")
+    assert stab["stable"] is True
+    freqs_hz = sorted(abs(im) / (2 * 3.141592653589793) for re, im in stab["eigenvalues"] if im > 0)
+    assert any(abs(f - 100.3) < 0.2 for f in freqs_hz) and any(abs(f - 114.4) < 0.2 for f in freqs_hz)
+    sim = _json(
+        "simulate", "wheelset_rumbling", "--params", "ice_stiff_track", "--speed", "72.22",
+        "--duration", "0.5", "--record-interval", "0.0005",
+    )  # fmt: skip
+    # Driven by the fifth-harmonic out-of-roundness: the wheel vibrates at 5 x 24.99 Hz.
+    assert sim["oscillation_state"] == "wheel_displacement_left"
+    assert sim["amplitude"] > 0 and abs(sim["frequency_hz"] - 5 * 24.99) < 1.0

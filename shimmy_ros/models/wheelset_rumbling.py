@@ -254,6 +254,7 @@ class WheelsetRumbling(Model):
         Signal("rim_height_right", "m", "rim-height input e_R at the contact"),
     )
     default_time_step: ClassVar[float] = 5e-5  # s; |lambda| dt <= 0.45 for the fastest roots (~8000 1/s)
+    oscillation_state: ClassVar[str] = "wheel_displacement_left"
 
     IDX: ClassVar[dict[str, int]] = {s.name: i for i, s in enumerate(states)}
 
