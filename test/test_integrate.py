@@ -52,26 +52,31 @@ def test_simulate_records_every_nth_step_and_stops_on_invalid_state():
     assert "90" in bad.stopped_reason and bad.t[-1] < 30.0 and np.all(np.isfinite(bad.x))
 
 
-def test_realtime_stepper_has_no_drift_and_counts_caught_up_steps():
+def test_realtime_stepper_has_no_drift_and_catches_up_every_missed_period():
     model = create_model("rigid_caster", "takacs2005_trolley")
     dt = model.default_time_step
     stepper = RealTimeStepper(model, dt, steps_per_period=4, initial={"caster_angle": 0.01})
-    for k in range(1, 101):  # punctual calls every 2 ms
-        assert stepper.advance_to(k * 4 * dt) == 4
-    assert stepper.health.late_calls == 0 and np.isclose(stepper.sim_time, 400 * dt)
-    # A 50 ms stall: the next call integrates the missed steps at once and reports them.
-    taken = stepper.advance_to(400 * dt + 0.050)
-    assert taken == 100 and stepper.health.caught_up_steps == 96 and stepper.health.late_calls == 1
-    assert np.isclose(stepper.sim_time, 500 * dt)
+    samples = []
+    for k in range(1, 101):  # punctual calls every period (2 ms)
+        assert stepper.catch_up(k * stepper.period, on_period=lambda: samples.append(stepper.sim_time)) == 1
+    assert stepper.health.late_calls == 0 and np.isclose(stepper.sim_time, 100 * stepper.period)
+    # A 50 ms stall: the next call integrates all 25 missed periods, one sample each, and reports them.
+    taken = stepper.catch_up(100 * stepper.period + 0.050, on_period=lambda: samples.append(stepper.sim_time))
+    assert taken == 25 and stepper.health.caught_up_periods == 24 and stepper.health.late_calls == 1
+    assert len(samples) == 125 and np.allclose(np.diff(samples), stepper.period)
+    # Same trajectory as an uninterrupted run: catching up loses nothing.
+    assert np.allclose(stepper.state, model.advance(model.initial_state(caster_angle=0.01), dt, 500))
 
 
-def test_realtime_stepper_stops_when_the_state_becomes_invalid_and_resets():
+def test_realtime_stepper_freezes_an_invalid_state_keeps_time_and_recovers_on_reset():
     model = create_model("rigid_caster", "takacs2005_trolley", {"caster_length": 0.05})
     start = np.radians(89.5)
     stepper = RealTimeStepper(model, model.default_time_step, 4, initial={"caster_angle": start})
-    stepper.advance_to(0.01)
+    stepper.catch_up(0.01)
     assert not stepper.running and ("90" in stepper.stopped_reason or "finite" in stepper.stopped_reason)
-    assert stepper.advance_to(1.0) == 0
-    stepper.reset()
-    assert stepper.running and stepper.sim_time == 0.0
+    frozen = stepper.state.copy()
+    stepper.catch_up(0.02)
+    assert np.array_equal(stepper.state, frozen, equal_nan=True) and np.isclose(stepper.sim_time, 0.02)
+    stepper.reset_state()
+    assert stepper.running and np.isclose(stepper.sim_time, 0.02)
     assert np.isclose(stepper.public_state()[0], start)

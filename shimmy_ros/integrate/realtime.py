@@ -1,14 +1,16 @@
 """Wall-clock pacing of a fixed-step simulation: no drift, late callbacks caught up and counted.
 
-The simulated time is always an integer number of fixed steps. Each call to
-:meth:`RealTimeStepper.advance_to` integrates exactly the steps needed to reach the requested
-simulated time, so a late timer callback does not lose time: the missed steps are integrated at
-once and counted as caught up. The node layer only converts the wall clock to a target time.
+Simulated time advances in publish periods of ``steps_per_period`` fixed steps. A caller converts
+its clock to a target simulated time and calls :meth:`RealTimeStepper.catch_up`, which integrates
+every period that is due and calls ``on_period`` after each one, so a late timer callback loses
+neither time nor samples: the missed periods are integrated and published at once, and counted.
+Simulated time never goes backwards: a reset re-initialises the state, not the clock.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,25 +19,25 @@ from shimmy_ros.models.base import Model
 
 
 @dataclass
-class StepperHealth:
-    """Counters of a stepper for diagnostics."""
+class PacingHealth:
+    """Counters for diagnostics; reset only with the stepper's clock."""
 
-    steps: int = 0  # fixed steps integrated since the last reset
-    caught_up_steps: int = 0  # steps integrated beyond one publish period's worth in one call
-    late_calls: int = 0  # calls that had to catch up
-    max_catch_up_steps: int = 0
+    periods: int = 0  # publish periods integrated
+    late_calls: int = 0  # catch_up calls that found more than one period due
+    caught_up_periods: int = 0  # periods integrated beyond the first in late calls
+    max_burst: int = 0  # most periods due in one call
 
 
 class RealTimeStepper:
-    """Own a model's state and advance it in fixed steps to a requested simulated time.
+    """Own a model's state and advance it period by period to a requested simulated time.
 
-    ``time_step`` [s] is the fixed integration step; ``steps_per_period`` the number of steps a
-    punctual call integrates (publish period / time_step). When the state becomes invalid
-    (non-finite, past a model singularity) integration stops until :meth:`reset`.
+    ``time_step`` [s] is the fixed integration step and ``steps_per_period`` the number of steps
+    between two published samples. When the state becomes invalid (non-finite, past a model
+    singularity) the state is frozen until :meth:`reset_state`, while the clock keeps running.
     """
 
     def __init__(self, model: Model, time_step: float, steps_per_period: int, initial: dict | None = None):
-        """Start at straight rolling with ``initial`` public states (e.g. caster_angle) set."""
+        """Start at simulated time 0 in straight rolling with ``initial`` public states set."""
         if not time_step > 0 or not math.isfinite(time_step):
             raise ValueError(f"time_step must be a finite number > 0 s, got {time_step}")
         if steps_per_period < 1:
@@ -44,55 +46,81 @@ class RealTimeStepper:
         self.time_step = float(time_step)
         self.steps_per_period = int(steps_per_period)
         self.initial = dict(initial or {})
-        self.yaw_torque = 0.0  # N m, held between commands
-        self.reset()
+        self.yaw_torque = 0.0  # N m, held until changed
+        self.period_count = 0
+        self.health = PacingHealth()
+        self.reset_state()
 
-    def reset(self) -> None:
-        """Return to the initial state at simulated time 0 and clear the stop and the counters."""
-        self.state = self.model.initial_state(**self.initial)
-        self.step_count = 0
-        self.health = StepperHealth()
-        self.stopped_reason = ""
+    @property
+    def period(self) -> float:
+        """Publish period [s] = steps_per_period * time_step."""
+        return self.steps_per_period * self.time_step
 
     @property
     def sim_time(self) -> float:
-        """Simulated time [s] (an exact multiple of the step)."""
-        return self.step_count * self.time_step
+        """Simulated time [s], an exact multiple of the period."""
+        return self.period_count * self.period
 
     @property
     def running(self) -> bool:
-        """False once the state became invalid (until reset)."""
+        """False while the state is frozen after becoming invalid."""
         return not self.stopped_reason
 
+    def reset_state(self) -> None:
+        """Re-initialise the state and clear a stop; simulated time continues."""
+        self.state = self.model.initial_state(**self.initial)
+        self.stopped_reason = ""
+
     def set_model(self, model: Model) -> None:
-        """Swap in a model with new parameters, keeping the state (same model type and state size)."""
+        """Swap in the same model with new parameters, keeping the state."""
         if model.state_size != self.model.state_size:
             raise ValueError("a new model must keep the state size")
         self.model = model
 
     def kick(self, delta_rate: float) -> None:
         """Apply an impulsive yaw-rate change [rad/s] to the current state."""
-        self.state = self.model.apply_yaw_rate_kick(self.state, delta_rate)
+        if self.running:
+            self.state = self.model.apply_yaw_rate_kick(self.state, delta_rate)
 
-    def advance_to(self, target_time: float) -> int:
-        """Integrate up to ``target_time`` [s]; return the number of steps taken (0 when stopped)."""
-        if not self.running:
-            return 0
-        n = int(math.floor(target_time / self.time_step + 1e-9)) - self.step_count
-        if n <= 0:
-            return 0
-        self.state = self.model.advance(self.state, self.time_step, n, self.yaw_torque)
-        self.step_count += n
-        self.health.steps += n
-        extra = n - self.steps_per_period
-        if extra > 0:
+    def periods_due(self, target_time: float) -> int:
+        """Return how many whole periods lie between the simulated time and ``target_time`` [s]."""
+        return max(0, int(math.floor(target_time / self.period + 1e-9)) - self.period_count)
+
+    def advance_period(self, yaw_torque: float | None = None) -> None:
+        """Integrate one period (the state stays frozen while stopped; the clock advances)."""
+        if self.running:
+            torque = self.yaw_torque if yaw_torque is None else yaw_torque
+            self.state = self.model.advance(self.state, self.time_step, self.steps_per_period, torque)
+            ok, reason = self.model.validity(self.state)
+            if not ok:
+                self.stopped_reason = reason
+        self.period_count += 1
+        self.health.periods += 1
+
+    def catch_up(
+        self,
+        target_time: float,
+        on_period: Callable[[], None] | None = None,
+        max_periods: int | None = None,
+        torque_for_period: Callable[[], float] | None = None,
+    ) -> int:
+        """Integrate every period due up to ``target_time`` [s]; return how many were integrated.
+
+        ``on_period`` runs after each period (publish there); ``torque_for_period`` may supply a
+        per-period torque (command plus noise); ``max_periods`` bounds one call.
+        """
+        due = self.periods_due(target_time)
+        if max_periods is not None:
+            due = min(due, max_periods)
+        if due > 1:
             self.health.late_calls += 1
-            self.health.caught_up_steps += extra
-            self.health.max_catch_up_steps = max(self.health.max_catch_up_steps, extra)
-        ok, reason = self.model.validity(self.state)
-        if not ok:
-            self.stopped_reason = reason
-        return n
+            self.health.caught_up_periods += due - 1
+        self.health.max_burst = max(self.health.max_burst, due)
+        for _ in range(due):
+            self.advance_period(None if torque_for_period is None else torque_for_period())
+            if on_period is not None:
+                on_period()
+        return due
 
     def public_state(self) -> np.ndarray:
         """Return the public states of the current state."""

@@ -122,6 +122,12 @@ class Model:
     # Optional elementwise kernel f(x, p, u) -> tuple of dx_i/dt (shimmy_ros/integrate/compiled.py),
     # wrapped as staticmethod; with it, rhs comes for free and single systems step compiled.
     kernel: ClassVar[Any] = None
+    # JointState layout: (joint name, position state, velocity state or None) per degree of freedom.
+    joints: ClassVar[tuple[tuple[str, str, str | None], ...]] = (("caster", "caster_angle", "caster_rate"),)
+    # Outputs published as the tyre wrench: WrenchStamped field ("force.y", "torque.z", ...) -> output name.
+    wrench_outputs: ClassVar[dict[str, str]] = {}
+    # Outputs reported on diagnostics as they are (margins, utilisations).
+    diagnostic_outputs: ClassVar[tuple[str, ...]] = ()
     # Public state whose steady amplitude and frequency summarise a run (CLI, monitor).
     oscillation_state: ClassVar[str] = "caster_angle"
     default_time_step: ClassVar[float] = 1e-3  # s
@@ -257,8 +263,8 @@ class Model:
             x = self.step(x, dt, yaw_torque)
         return x
 
-    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """Return the named outputs (forces, moments, margins) for state ``x``."""
+    def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
+        """Return the named outputs (forces, moments, margins) for state ``x`` under ``yaw_torque`` [N m]."""
         return {}
 
     def simulate_run(
@@ -275,6 +281,10 @@ class Model:
         times and transitions); empty by default.
         """
         return simulate(self, x0, duration, dt=dt, record_every=record_every, yaw_torque=yaw_torque), {}
+
+    def assumption_warnings(self, outputs: dict[str, np.ndarray]) -> list[str]:
+        """Return warnings for a state where a modelling assumption fails (e.g. the wheel would slide)."""
+        return []
 
     def validity(self, x: np.ndarray) -> tuple[bool, str]:
         """Return (valid, reason); invalid means the equations no longer describe the state."""

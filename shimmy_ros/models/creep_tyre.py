@@ -156,6 +156,9 @@ class CreepTyre(Model):
     singularity_margin: ClassVar[float] = math.radians(1.0)
     _stiff_step_limit: ClassVar[float] = 2.0
 
+    wrench_outputs = {"force.y": "lateral_force", "torque.z": "aligning_moment"}
+    diagnostic_outputs = ("force_utilisation",)
+
     def _check_consistency(self) -> None:
         p = self.p
         self._J = p["yaw_inertia"] + p["mass"] * p["caster_length"] ** 2
@@ -188,7 +191,7 @@ class CreepTyre(Model):
         values = {**p, "J": self._J, "D": self._D, "B": self._B}
         return np.stack([np.broadcast_to(values[name], self.ensemble_shape) for name in _KERNEL_ROWS])
 
-    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
         """Return the tyre force, aligning moment, deformation slip and force utilisation for ``x``."""
         x = np.asarray(x, dtype=float)
         q0 = x[..., 2]

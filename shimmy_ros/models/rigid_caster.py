@@ -198,6 +198,12 @@ class RigidCaster(Model):
         Signal("towing_force", "N", "forward force the towing frame applies at the king pin"),
         Signal("mechanical_energy", "J", "kinetic (ground frame) + spring energy"),
     )
+    joints = (
+        ("caster", "caster_angle", "caster_rate"),
+        ("kingpin_lateral", "kingpin_displacement", None),
+    )
+    wrench_outputs = {"force.y": "lateral_contact_force", "force.x": "longitudinal_contact_force"}
+    diagnostic_outputs = ("rolling_margin",)
     # 2 kHz: 2 or 4 steps per 1 kHz / 500 Hz publish. The fastest linear mode is the real root
     # ~ -v/l (-100 1/s at the defaults: h|lambda| = 0.05, shimmy mode 45 rad/s: 0.02), so small
     # motion is resolved to ~1e-8 rad over 10 s (tests: order 4.0). Violent shimmy reaches
@@ -364,6 +370,12 @@ class RigidCaster(Model):
             # Spectral radius of [[0, 1], [b, a]]: real pair |a|/2 + sqrt(disc), complex pair sqrt(-b).
             disc = 0.25 * a * a + b
             return np.where(disc >= 0.0, 0.5 * np.abs(a) + np.sqrt(np.abs(disc)), np.sqrt(np.abs(b)))
+
+    def assumption_warnings(self, outputs: dict[str, np.ndarray]) -> list[str]:
+        """Warn when the contact force rolling needs exceeds friction (the real wheel would slide)."""
+        if np.any(outputs["rolling_margin"] < 0.0):
+            return ["rolling margin < 0: the contact force exceeds mu F_z, the no-slip model no longer holds"]
+        return []
 
     def validity(self, x: np.ndarray) -> tuple[bool, str]:
         """Return (False, reason) near the 90 deg singularity, for too fast motion or non-finite states.

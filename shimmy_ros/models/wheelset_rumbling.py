@@ -255,6 +255,13 @@ class WheelsetRumbling(Model):
     )
     default_time_step: ClassVar[float] = 5e-5  # s; |lambda| dt <= 0.45 for the fastest roots (~8000 1/s)
     oscillation_state: ClassVar[str] = "wheel_displacement_left"
+    joints = (
+        ("wheel_left", "wheel_displacement_left", "wheel_velocity_left"),
+        ("wheel_right", "wheel_displacement_right", "wheel_velocity_right"),
+        ("rail_left", "rail_displacement_left", "rail_velocity_left"),
+        ("rail_right", "rail_displacement_right", "rail_velocity_right"),
+    )
+    wrench_outputs = {"force.z": "bogie_force_total"}
 
     IDX: ClassVar[dict[str, int]] = {s.name: i for i, s in enumerate(states)}
 
@@ -351,7 +358,7 @@ class WheelsetRumbling(Model):
         )
         return (self._g @ u[..., None])[..., 0]
 
-    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
         """Return wheel displacements, bogie forces F_b (dynamic) and total contact forces."""
         f = self._forces(x)
         load = self.p["static_wheel_load"]
