@@ -29,8 +29,8 @@ def test_sim_node_publishes_state_to_a_subscriber(make_node, executor):
     received = []
     probe.create_subscription(JointState, "caster/state", received.append, 10)
     assert spin_until(executor, lambda: len(received) >= 20, timeout=10.0)
-    assert received[0].name == ["caster"]
-    assert len(received[-1].position) == 1 and len(received[-1].velocity) == 1
+    assert received[0].name == ["caster", "kingpin_lateral"]
+    assert len(received[-1].position) == 2 and len(received[-1].effort) == 2
 
 
 def test_graph_runs_in_one_process_and_returns_its_nodes():

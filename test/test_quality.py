@@ -49,7 +49,8 @@ def test_every_imported_ros_message_package_is_declared():
     exec_deps = {d.name for d in parse_package(str(REPO_ROOT / "package.xml")).exec_depends}
     used = set()
     for path in (REPO_ROOT / "shimmy_ros").rglob("*.py"):
-        used |= set(re.findall(r"^\s*from (\w+_msgs|std_srvs|rclpy)\b", path.read_text(), re.M))
+        text = path.read_text()
+        used |= set(re.findall(r"^\s*from (\w+_msgs|\w+_interfaces|std_srvs|rclpy)\b", text, re.M))
     assert used <= exec_deps, used - exec_deps
 
 

@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from shimmy_ros import __version__
-from shimmy_ros.cli import models_cmd, run_cmd, simulate_cmd, stability_cmd
+from shimmy_ros.cli import models_cmd, run_cmd, schedule_cmd, simulate_cmd, stability_cmd
 from shimmy_ros.models import ParameterError
 
-SUBCOMMANDS = (models_cmd, simulate_cmd, stability_cmd, run_cmd)
+SUBCOMMANDS = (models_cmd, simulate_cmd, stability_cmd, schedule_cmd, run_cmd)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -99,6 +99,18 @@ class DamperController:
         self.stale = True  # no state yet
         self.saturated = False
 
+    def with_settings(self, settings: DamperSettings, schedule: DampingSchedule | None) -> DamperController:
+        """Return a controller with new settings that continues from this one's command and watchdog."""
+        new = DamperController(settings, schedule)
+        new.torque, new.stale = self.torque, self.stale
+        new._last_command_time, new._last_state_time = self._last_command_time, self._last_state_time
+        return new
+
+    @property
+    def has_state(self) -> bool:
+        """True once any state was received."""
+        return self._last_state_time is not None
+
     def desired_torque(self, angle: float, rate: float, speed: float) -> float:
         """Return the unlimited torque [N m] of the current mode for one measured state."""
         s = self.settings

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -66,7 +67,7 @@ def run_nodes(
             deadline = time.monotonic() + duration
             while context.ok() and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
-    except NodeConfigError as exc:
+    except (NodeConfigError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):

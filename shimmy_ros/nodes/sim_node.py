@@ -1,59 +1,328 @@
-"""sim_node: steps a shimmy model at a fixed step and publishes the caster state.
+"""sim_node: a shimmy model stepped at a fixed step, paced by the wall clock, published over ROS 2.
 
-Topics (relative names, so namespaces and remaps apply):
-- publishes ``caster/state`` (sensor_msgs/JointState): joint ``caster`` with position =
-  caster_angle [rad] and velocity = caster_rate [rad/s].
+Topics (relative names, so namespaces and remaps apply; units SI):
+- pub ``caster/state`` (sensor_msgs/JointState): the model's joints (``caster``: position = caster
+  angle [rad], velocity = caster rate [rad/s], effort = king-pin yaw torque applied [N m]); other
+  joints per model (``Model.joints``), velocity NaN where the model has none.
+- pub ``caster/tyre_wrench`` (geometry_msgs/WrenchStamped): tyre/contact force [N] and moment [N m]
+  (fields per ``Model.wrench_outputs``, others 0).
+- pub ``/clock`` (rosgraph_msgs/Clock) when ``publish_clock``; pub ``/diagnostics``.
+- sub ``damper/torque_command`` (geometry_msgs/WrenchStamped, torque.z = yaw torque [N m]).
+- sub ``towing/velocity`` (geometry_msgs/TwistStamped, twist.linear.x = towing speed [m/s]).
+- sub ``caster/kick`` (std_msgs/Float64): impulsive caster-rate change [rad/s] (a hammer blow).
+Services: ``~/reset`` (std_srvs/Trigger): state back to the initial one, clears a stop.
+Message stamps are simulated time on a clock that starts at the wall time of start-up, so at
+real_time_factor 1 they read like wall time and ``use_sim_time`` nodes follow ``/clock``.
 """
 
 from __future__ import annotations
 
+import math
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped, WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
+from shimmy_ros.integrate.realtime import RealTimeStepper
 from shimmy_ros.models import ParameterError, create_model
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
 NODE_NAME = "shimmy_sim"
+# In as-fast-as-possible mode one timer callback integrates at most this many periods, so the
+# executor keeps serving the other callbacks.
+FAST_PERIODS_PER_CALL = 50
+STARTUP_ONLY = ("model", "parameter_set", "model_options", "publish_rate", "time_step", "qos_depth")
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _options(entries: list[str]) -> dict[str, str]:
+    out = {}
+    for entry in entries:
+        name, sep, value = entry.partition("=")
+        if not sep:
+            raise NodeConfigError(f"model_options entries must be NAME=VALUE, got '{entry}'")
+        out[name.strip()] = value.strip()
+    return out
 
 
 class SimNode(Node):
-    """Publish the state of one model advanced in fixed steps on a wall-clock timer."""
+    """Step one model in real time (or faster) and publish its state, wrench, clock and health."""
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        model_name = self.declare_parameter("model", "rigid_caster").value
-        parameter_set = self.declare_parameter("parameter_set", "takacs2005_trolley").value
-        self.publish_rate_hz = float(self.declare_parameter("publish_rate", 500.0).value)
-        initial_angle = float(self.declare_parameter("initial_caster_angle", 0.05).value)
-        if not self.publish_rate_hz > 0:
-            raise NodeConfigError(f"publish_rate must be > 0 Hz, got {self.publish_rate_hz}")
+        model_name = self._declare("model", "rigid_caster", "model name (shimmy models)")
+        pset = self._declare("parameter_set", "takacs2005_trolley", "parameter set in config/models")
+        options = self._declare("model_options", [""], "model variants NAME=VALUE, e.g. contact_law=coulomb")
+        self.publish_rate = self._declare("publish_rate", 500.0, "state publication rate [Hz]")
+        time_step = self._declare("time_step", 0.0, "integration step [s]; 0 = the model's default")
+        self.real_time_factor = self._declare("real_time_factor", 1.0, "sim/wall speed; 0 = fast as possible")
+        self.publish_clock = self._declare("publish_clock", True, "publish /clock (simulated time)")
+        qos_depth = self._declare("qos_depth", 100, "history depth of the published topics")
+        initial_angle = self._declare("initial_caster_angle", 0.0, "caster angle at start and reset [rad]")
+        self.noise_std = self._declare("torque_noise_std", 0.0, "white yaw-torque noise per period [N m]")
+        noise_seed = self._declare("noise_seed", 0, "seed of the torque noise")
+        self.command_timeout = self._declare(
+            "command_timeout", 0.5, "damper torque falls back to 0 when no command came for this long [s]"
+        )
+        self._check_startup(self.publish_rate, time_step, self.real_time_factor, qos_depth)
         try:
-            self.model = create_model(model_name, parameter_set or None)
+            self.model = create_model(model_name, pset or None, None, _options([o for o in options if o]))
         except ParameterError as exc:
             raise NodeConfigError(str(exc)) from exc
-        self.state = self.model.initial_state(caster_angle=initial_angle)
-        period = 1.0 / self.publish_rate_hz
-        self.steps_per_period = max(1, round(period / self.model.default_time_step))
-        self.time_step = period / self.steps_per_period
-        self.sim_time = 0.0
+        self.model_name, self.parameter_set = model_name, pset
+        self._declare_model_parameters()
+
+        period = 1.0 / self.publish_rate
+        dt = time_step if time_step > 0 else self.model.default_time_step
+        steps = max(1, round(period / dt))
+        initial = {"caster_angle": initial_angle} if "caster_angle" in self.model.state_names() else {}
+        self.stepper = RealTimeStepper(self.model, period / steps, steps, initial)
+        self._rng = np.random.default_rng(noise_seed)
+        self._joint_idx = [
+            (name, self.model.state_index(pos), None if vel is None else self.model.state_index(vel))
+            for name, pos, vel in self.model.joints
+        ]
+        self.rejected_commands = 0
+        self.rejected_speeds = 0
+        self.rejected_kicks = 0
         self.published = 0
-        self.state_pub = self.create_publisher(JointState, "caster/state", 10)
-        self.timer = self.create_timer(period, self._on_timer)
+        self._command_torque = 0.0
+        self._last_command_wall: float | None = None
+        self._rejected_reported = (0, 0, 0)
+
+        qos = QoSProfile(depth=qos_depth)
+        self.state_pub = self.create_publisher(JointState, "caster/state", qos)
+        self.wrench_pub = self.create_publisher(WrenchStamped, "caster/tyre_wrench", qos)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos) if self.publish_clock else None
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(WrenchStamped, "damper/torque_command", self._on_command, qos)
+        self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
+        self.create_subscription(Float64, "caster/kick", self._on_kick, 10)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.clock_origin_ns = time.time_ns()
+        self._rebase()
+        self.timer = self.create_timer(period, self._on_timer, clock=self._steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+
+    # ----------------------------------------------------------------- parameters
+    def _declare(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+    @staticmethod
+    def _check_startup(rate, time_step, rtf, depth) -> None:
+        if not (rate > 0 and math.isfinite(rate)):
+            raise NodeConfigError(f"publish_rate must be a finite number > 0 Hz, got {rate}")
+        if not (time_step >= 0 and math.isfinite(time_step)):
+            raise NodeConfigError(f"time_step must be >= 0 s (0 = model default), got {time_step}")
+        if not (rtf >= 0 and math.isfinite(rtf)):
+            raise NodeConfigError(f"real_time_factor must be >= 0 (0 = as fast as possible), got {rtf}")
+        if depth < 1:
+            raise NodeConfigError(f"qos_depth must be >= 1, got {depth}")
+
+    def _declare_model_parameters(self) -> None:
+        """Expose every model parameter as ``params.<name>`` (SI units, range in the descriptor)."""
+        for spec in self.model.parameters:
+            descriptor = ParameterDescriptor(
+                description=f"{spec.description} [{spec.unit}], allowed {spec.range_text()}"
+            )
+            if math.isfinite(spec.low) and math.isfinite(spec.high):
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)
+                ]
+            self.declare_parameter(f"params.{spec.name}", float(self.model.p[spec.name]), descriptor)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes, rtf = {}, None
+        for p in params:
+            if p.name in STARTUP_ONLY:
+                return SetParametersResult(successful=False, reason=f"'{p.name}' is set at start-up only")
+            if p.name.startswith("params."):
+                changes[p.name[len("params.") :]] = p.value
+            elif p.name == "real_time_factor":
+                rtf = p.value
+                if not (isinstance(rtf, float) and rtf >= 0 and math.isfinite(rtf)):
+                    return SetParametersResult(successful=False, reason="real_time_factor must be >= 0")
+            elif p.name == "torque_noise_std" and not (p.value >= 0 and math.isfinite(p.value)):
+                return SetParametersResult(successful=False, reason="torque_noise_std must be >= 0 N m")
+        if changes:
+            try:
+                self.model = self.model.with_params(**changes)
+            except (ParameterError, TypeError, ValueError) as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.stepper.set_model(self.model)
+        for p in params:
+            if p.name == "torque_noise_std":
+                self.noise_std = p.value
+            elif p.name == "command_timeout":
+                self.command_timeout = p.value
+        if rtf is not None:
+            self._rebase()
+            self.real_time_factor = rtf
+        return SetParametersResult(successful=True)
+
+    # ----------------------------------------------------------------- inputs
+    def _on_command(self, msg: WrenchStamped) -> None:
+        torque = msg.wrench.torque.z
+        if not math.isfinite(torque):
+            self.rejected_commands += 1
+            return
+        self._command_torque = torque
+        self._last_command_wall = time.monotonic()
+
+    def _on_speed(self, msg: TwistStamped) -> None:
+        speed = msg.twist.linear.x
+        if not math.isfinite(speed):
+            self.rejected_speeds += 1
+            return
+        try:
+            self.model = self.model.with_params(towing_speed=speed)
+        except ParameterError as exc:
+            self.rejected_speeds += 1
+            self.get_logger().warning(f"towing speed rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self.stepper.set_model(self.model)
+
+    def _on_kick(self, msg: Float64) -> None:
+        if not math.isfinite(msg.data):
+            self.rejected_kicks += 1
+            return
+        self.stepper.kick(msg.data)
+
+    def _on_reset(self, request, response):
+        self.stepper.reset_state()
+        response.success = True
+        response.message = f"state reset to the initial state at sim time {self.stepper.sim_time:.3f} s"
+        return response
+
+    # ----------------------------------------------------------------- stepping
+    def _rebase(self) -> None:
+        """Tie the current simulated time to now, so a new real_time_factor applies from here on."""
+        self._wall_origin = time.monotonic()
+        self._sim_origin = self.stepper.sim_time
+
+    def wall_target(self) -> float:
+        """Return the simulated time [s] the wall clock asks for now."""
+        return self._sim_origin + (time.monotonic() - self._wall_origin) * self.real_time_factor
+
+    def _torque_for_period(self) -> float:
+        last = self._last_command_wall
+        stale = last is None or time.monotonic() - last > self.command_timeout
+        torque = 0.0 if stale else self._command_torque
+        if self.noise_std > 0:
+            torque += float(self._rng.normal(0.0, self.noise_std))
+        self.stepper.yaw_torque = torque
+        return torque
 
     def _on_timer(self) -> None:
-        for _ in range(self.steps_per_period):
-            self.state = self.model.step(self.state, self.time_step)
-        self.sim_time += self.steps_per_period * self.time_step
+        if self.real_time_factor > 0:
+            target = self.wall_target()
+        else:
+            target = self.stepper.sim_time + FAST_PERIODS_PER_CALL * self.stepper.period
+        self.stepper.catch_up(target, self._publish, torque_for_period=self._torque_for_period)
+
+    def sim_stamp_ns(self) -> int:
+        """Return the ROS time [ns] of the current simulated instant."""
+        return self.clock_origin_ns + round(self.stepper.sim_time * 1e9)
+
+    def _publish(self) -> None:
+        stamp = _stamp(self.sim_stamp_ns())
+        if self.clock_pub is not None:
+            self.clock_pub.publish(ClockMsg(clock=stamp))
+        if not self.stepper.running:
+            return
+        x = self.stepper.state
+        torque = self.stepper.yaw_torque
         msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.name = ["caster"]
-        angle_idx = self.model.state_index("caster_angle")
-        rate_idx = self.model.state_index("caster_rate")
-        msg.position = [float(self.state[angle_idx])]
-        msg.velocity = [float(self.state[rate_idx])]
+        msg.header.stamp = stamp
+        msg.name = [j[0] for j in self._joint_idx]
+        msg.position = [float(x[pos]) for _, pos, _ in self._joint_idx]
+        msg.velocity = [math.nan if vel is None else float(x[vel]) for _, _, vel in self._joint_idx]
+        msg.effort = [torque if name == "caster" else 0.0 for name, _, _ in self._joint_idx]
         self.state_pub.publish(msg)
         self.published += 1
+        if self.model.wrench_outputs:
+            out = self.model.output_values(x, torque)
+            wrench = WrenchStamped()
+            wrench.header.stamp = stamp
+            wrench.header.frame_id = "contact"
+            for field, name in self.model.wrench_outputs.items():
+                part, axis = field.split(".")
+                setattr(getattr(wrench.wrench, part), axis, float(out[name]))
+            self.wrench_pub.publish(wrench)
+
+    # ----------------------------------------------------------------- health
+    def lag(self) -> float:
+        """Return wall-requested minus simulated time [s] (positive: behind)."""
+        return self.wall_target() - self.stepper.sim_time if self.real_time_factor > 0 else 0.0
+
+    def health_status(self) -> DiagnosticStatus:
+        """Return the node's DiagnosticStatus (ERROR when stopped, WARN on lateness or bad input)."""
+        h, st = self.stepper.health, self.stepper
+        warnings = []
+        values = {
+            "model": self.model_name,
+            "parameter_set": self.parameter_set,
+            "sim_time_s": f"{st.sim_time:.6f}",
+            "lag_s": f"{self.lag():.6f}",
+            "real_time_factor": f"{self.real_time_factor:g}",
+            "periods": str(h.periods),
+            "late_callbacks": str(h.late_calls),
+            "caught_up_periods": str(h.caught_up_periods),
+            "max_burst_periods": str(h.max_burst),
+            "rejected_commands": str(self.rejected_commands),
+            "rejected_speeds": str(self.rejected_speeds),
+            "rejected_kicks": str(self.rejected_kicks),
+            "towing_speed_mps": f"{float(self.model.p['towing_speed']):g}",
+            "yaw_torque_Nm": f"{st.yaw_torque:g}",
+            "stopped_reason": st.stopped_reason,
+        }
+        if st.running and self.model.diagnostic_outputs:
+            out = self.model.output_values(st.state, st.yaw_torque)
+            for name in self.model.diagnostic_outputs:
+                values[name] = f"{float(out[name]):g}"
+            warnings += self.model.assumption_warnings(out)
+        if self.lag() > 5 * st.period:
+            warnings.append(f"behind real time by {self.lag():.3f} s")
+        rejected = (self.rejected_commands, self.rejected_speeds, self.rejected_kicks)
+        if rejected != self._rejected_reported:
+            warnings.append("non-finite or out-of-range inputs were ignored since the last report")
+            self._rejected_reported = rejected
+        if not st.running:
+            level, message = DiagnosticStatus.ERROR, f"integration stopped: {st.stopped_reason}; call ~/reset"
+        elif warnings:
+            level, message = DiagnosticStatus.WARN, "; ".join(warnings)
+        else:
+            level, message = DiagnosticStatus.OK, "running"
+        return DiagnosticStatus(
+            level=level,
+            name=f"{self.get_fully_qualified_name()}: simulation",
+            message=message,
+            hardware_id=self.model_name,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+
+    def _publish_diagnostics(self) -> None:
+        msg = DiagnosticArray(status=[self.health_status()])
+        msg.header.stamp = _stamp(self.sim_stamp_ns())
+        self.diag_pub.publish(msg)
 
 
 def main() -> None:
