@@ -10,7 +10,7 @@ from scipy.optimize import brentq
 
 from shimmy_ros.integrate.fixed_step import simulate
 from shimmy_ros.models import ParameterError, create_model
-from shimmy_ros.models.towed_wheel import TowedWheel, run_with_modes
+from shimmy_ros.models.towed_wheel import _MAX_SUBSTEPS, TowedWheel, run_with_modes
 
 # Sect. 6.2, parameters of Figs 9-11.
 PAPER = dict(L=0.4, N=18.75, mx=0.5, my=1.458, mu=0.8, cx=100.0, cy=100.0, v=10.0)
@@ -496,3 +496,130 @@ def test_elastic_kingpin_rolling_roots_match_thesis_polynomial_and_self_excite()
     assert a1 < 0.03 and math.log(a2 / a1) / 0.6 == pytest.approx(growth, rel=0.1)
     assert trans and trans[0]["from"] == "rolling" and trans[0]["t"] > 1.5
     assert psi.max() < 0.2
+
+
+# ----------------------------------------------------------------------------- compiled single-system path
+ELASTIC = {"kingpin_lateral_stiffness": 2000.0, "caster_first_moment": 0.4}
+ELASTIC_DAMPED = {"kingpin_lateral_stiffness": 2000.0, "kingpin_lateral_damping": 5.0}
+COMPILED_CASES = {
+    # name: (parameters, contact law, initial public states, duration [s], yaw torque [N m])
+    "rolling": ({}, "coulomb", {"caster_angle": 0.024}, 0.3, 0.0),
+    "scenario_3": ({}, "coulomb", {"caster_angle": 0.096}, 0.15, 0.0),
+    "area_d": ({}, "coulomb", {"caster_angle": 0.06, "slip_velocity_y": -1e-3}, 0.02, 0.0),
+    "torque_event": ({}, "coulomb", {"caster_angle": -0.03}, 0.1, -6.4),
+    "elastic_slip_stick": (ELASTIC, "coulomb", {"caster_angle": 0.05}, 0.02, 0.0),
+    "elastic_damped": (
+        ELASTIC_DAMPED,
+        "coulomb",
+        {"caster_angle": 0.6, "kingpin_displacement": 0.01},
+        0.1,
+        0.0,
+    ),
+    "linear_creep": ({}, "linear_creep", {"caster_angle": 0.096}, 0.3, 0.3),
+    "nonlinear_creep": ({}, "nonlinear_creep", {"caster_angle": 0.096}, 0.3, 0.3),
+    "nonlinear_creep_elastic": (
+        ELASTIC_DAMPED,
+        "nonlinear_creep",
+        {"caster_angle": 0.6, "kingpin_displacement": 0.01},
+        0.1,
+        0.3,
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(COMPILED_CASES))
+def test_compiled_single_system_equals_the_numpy_path(case):
+    """One system steps compiled (numba); the numpy path (the ensemble code) gives the same run."""
+    params, law, initial, duration, torque = COMPILED_CASES[case]
+    m = TowedWheel(params, contact_law=law)
+    x0 = m.initial_state(**initial)
+    fast = run_with_modes(m, x0, duration, 1e-3, yaw_torque=torque, compiled_path=True)
+    slow = run_with_modes(m, x0, duration, 1e-3, yaw_torque=torque, compiled_path=False)
+    assert np.max(np.abs(fast[0].x - slow[0].x)) < 1e-10
+    assert fast[1] == pytest.approx(slow[1], abs=1e-12) and fast[2] == pytest.approx(slow[2], abs=1e-12)
+    assert [(e["from"], e["to"], e["member"]) for e in fast[3]] == [
+        (e["from"], e["to"], e["member"]) for e in slow[3]
+    ]
+    assert np.allclose([e["t"] for e in fast[3]], [e["t"] for e in slow[3]], rtol=0, atol=1e-12)
+    if law == "coulomb" and case != "rolling":
+        assert slow[3], "the case has no transition"
+    # advance() (the real-time node, simulate) is the compiled stepper; step() loops numpy.
+    n = int(round(duration / 1e-3))
+    looped = x0
+    for _ in range(n):
+        looped = m.step(looped, 1e-3, torque)
+    assert np.max(np.abs(m.advance(x0, 1e-3, n, torque) - looped)) < 1e-10
+    assert np.array_equal(m.advance(x0, 1e-3, n, torque), fast[0].x[-1])
+
+
+def test_one_creep_kernel_serves_both_laws_through_its_nonlinear_row():
+    lin = TowedWheel(ELASTIC_DAMPED, contact_law="linear_creep")
+    nl = lin.with_contact_law("nonlinear_creep")
+    rows_lin, rows_nl = lin.kernel_parameters(), nl.kernel_parameters()
+    differ = np.nonzero(rows_lin != rows_nl)[0]
+    assert differ.tolist() == [13] and rows_lin[13] == 0 and rows_nl[13] == 1
+    x = nl.initial_state(caster_angle=0.3, slip_velocity_x=0.05, slip_velocity_y=-0.1, kingpin_velocity=0.2)
+    assert np.allclose(np.array(TowedWheel.kernel(x, rows_nl, 0.4)), nl.rhs(x, 0.4), rtol=1e-14, atol=0)
+    assert np.allclose(np.array(TowedWheel.kernel(x, rows_lin, 0.4)), lin.rhs(x, 0.4), rtol=1e-14, atol=0)
+    # Linear law (18): T = -c u exactly, so u_x' = a_x + B_11 T_x + B_12 T_y differs between the laws
+    # by the tanh saturation of (21) only.
+    assert not np.allclose(nl.rhs(x), lin.rhs(x))
+
+
+def test_compiled_stepper_resumes_when_its_event_buffer_is_full():
+    """A long elastic stick-slip run (9 transitions) with room for only 3 events per compiled call."""
+    m = TowedWheel(ELASTIC)
+    x0 = m.initial_state(caster_angle=0.05)
+    full = run_with_modes(m, x0, 1.3, 1e-3, record_every=10)
+    small = TowedWheel(ELASTIC)
+    small._event_buffer = np.zeros((3, 3 * _MAX_SUBSTEPS + 2))  # the compiled run stops after 3 events
+    chunked = run_with_modes(small, x0, 1.3, 1e-3, record_every=1300)  # one call of 1300 steps
+    assert len(full[3]) == 9 and chunked[3] == full[3]
+    assert np.array_equal(chunked[0].x[-1], full[0].x[-1]) and chunked[1] == full[1]
+    assert np.array_equal(small.advance(x0, 1e-3, 1300), full[0].x[-1])
+
+
+def test_without_numba_single_systems_fall_back_to_numpy(monkeypatch):
+    from shimmy_ros.integrate import compiled
+
+    m = TowedWheel()
+    x0 = m.initial_state(caster_angle=0.096)
+    reference = m.advance(x0, 1e-3, 30)
+    monkeypatch.setattr(compiled, "HAVE_NUMBA", False)
+    assert np.max(np.abs(m.advance(x0, 1e-3, 30) - reference)) < 1e-10
+    with pytest.raises(ValueError, match="compiled"):
+        run_with_modes(m, x0, 0.01, 1e-3, compiled_path=True)
+
+
+def test_rolling_constraint_force_includes_the_yaw_torque(model):
+    """Docstring / (7): while rolling, a king-pin torque M changes the required T*_y by +M/L."""
+    x = model.initial_state(caster_angle=0.02)
+    plain, pushed = model.output_values(x), model.output_values(x, 0.3)
+    assert pushed["friction_force_y"] - plain["friction_force_y"] == pytest.approx(0.3 / 0.4, rel=1e-12)
+    assert pushed["friction_force_x"] == pytest.approx(plain["friction_force_x"], rel=1e-12)
+
+
+def test_compiled_runs_stop_at_an_invalid_record_like_the_numpy_path():
+    m = TowedWheel()
+    x0 = m.initial_state(caster_angle=0.02)
+    x0[Q] = np.nan  # rigid king pin: q is not used, the state is not finite from the first record on
+    runs = [run_with_modes(m, x0, 0.05, 1e-3, record_every=2, compiled_path=c) for c in (True, False)]
+    for traj, t_roll, _, _ in runs:
+        assert traj.stopped_reason == "state is not finite" and len(traj.t) == 2
+        assert t_roll == pytest.approx(2e-3, abs=1e-15)
+    assert np.array_equal(runs[0][0].x, runs[1][0].x, equal_nan=True)
+
+    class Guarded(TowedWheel):
+        """A model with its own validity(): called at every record of the compiled run as well."""
+
+        def validity(self, x):
+            return bool(np.all(np.abs(x[..., PSI]) > 0.01)), "caster angle below 0.01 rad"
+
+    g = Guarded()
+    x1 = g.initial_state(caster_angle=0.096)
+    fast, slow = (run_with_modes(g, x1, 0.15, 1e-3, record_every=3, compiled_path=c) for c in (True, False))
+    assert fast[0].stopped_reason == slow[0].stopped_reason == "caster angle below 0.01 rad"
+    assert len(fast[0].t) == len(slow[0].t) < 51 and np.max(np.abs(fast[0].x - slow[0].x)) < 1e-10
+    assert [e["to"] for e in fast[3]] == [e["to"] for e in slow[3]] and fast[2] == pytest.approx(
+        slow[2], abs=1e-12
+    )

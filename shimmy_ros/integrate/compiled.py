@@ -29,6 +29,48 @@ def jitable(fn: Callable) -> Callable:
     return numba.extending.register_jitable(fn)
 
 
+def select(cond, a, b):
+    """Return ``a`` where ``cond`` holds, else ``b``, elementwise: np.where on arrays, a branch when compiled.
+
+    Both ``a`` and ``b`` are evaluated; unlike arithmetic blending an inf or NaN in the unselected
+    branch does not leak into the result.
+    """
+    return np.where(cond, a, b)
+
+
+def anywhere(cond) -> bool:
+    """Return True if ``cond`` holds for any element (compiled: the scalar itself).
+
+    Lets a kernel skip terms that are absent for a whole ensemble (e.g. no member has a spring).
+    """
+    if isinstance(cond, np.ndarray):
+        return bool(cond.any())
+    return bool(cond)
+
+
+if numba is not None:
+
+    @numba.extending.overload(select)
+    def _select_scalar(cond, a, b):  # pragma: no cover - typing hook, runs at compile time
+        if isinstance(cond, numba.types.Array):
+            return None
+
+        def impl(cond, a, b):
+            return a if cond else b
+
+        return impl
+
+    @numba.extending.overload(anywhere)
+    def _anywhere_scalar(cond):  # pragma: no cover - typing hook, runs at compile time
+        if isinstance(cond, numba.types.Array):
+            return None
+
+        def impl(cond):
+            return bool(cond)
+
+        return impl
+
+
 @cache
 def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
     """Return ``steps(x, p, u, dt, n) -> x_new``: n RK4 steps of ``kernel``, compiled; None without numba.

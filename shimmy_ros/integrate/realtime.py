@@ -87,15 +87,28 @@ class RealTimeStepper:
         return max(0, int(math.floor(target_time / self.period + 1e-9)) - self.period_count)
 
     def advance_period(self, yaw_torque: float | None = None) -> None:
-        """Integrate one period (the state stays frozen while stopped; the clock advances)."""
+        """Integrate one period (the state stays frozen while stopped; the clock advances).
+
+        Only finiteness is checked here; the model's full validity check (which can cost as much
+        as the step) runs once per :meth:`catch_up` call, through :meth:`check_validity`.
+        """
         if self.running:
             torque = self.yaw_torque if yaw_torque is None else yaw_torque
-            self.state = self.model.advance(self.state, self.time_step, self.steps_per_period, torque)
+            new = self.model.advance(self.state, self.time_step, self.steps_per_period, torque)
+            if np.all(np.isfinite(new)):
+                self.state = new
+            else:
+                self.stopped_reason = "state is not finite (the integration diverged)"
+        self.period_count += 1
+        self.health.periods += 1
+
+    def check_validity(self) -> bool:
+        """Run the model's validity check on the current state; stop if invalid. Return running."""
+        if self.running:
             ok, reason = self.model.validity(self.state)
             if not ok:
                 self.stopped_reason = reason
-        self.period_count += 1
-        self.health.periods += 1
+        return self.running
 
     def catch_up(
         self,
@@ -120,6 +133,8 @@ class RealTimeStepper:
             self.advance_period(None if torque_for_period is None else torque_for_period())
             if on_period is not None:
                 on_period()
+        if due:
+            self.check_validity()
         return due
 
     def public_state(self) -> np.ndarray:

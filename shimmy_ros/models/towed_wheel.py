@@ -91,9 +91,29 @@ of the Figs 9-11 parameters, c_x/m_x = 200 1/s (lambda dt = 0.2, well inside RK4
 and the kinematic rate v/L = 25 1/s; Coulomb events are located inside the step regardless of dt.
 Near u = 0 the Coulomb slip direction relaxes at mu N lambda_max(B)/|u| (stiff), so slipping sub-steps are
 bounded by |u|/(mu N lambda_max(B)) as well: a slip phase with small slip velocities costs hundreds of
-sub-steps (about 0.2-0.3 s of CPU for one slip episode of the Figs 9-11 scenarios); rolling steps and
-large-slip steps cost one RK4 step. Measured self-convergence (psi0 = 0.096): psi order about 4, the
-fast u_x component order about 2 (tiny transient where sub-steps grow into full steps; 1e-8 m/s at dt).
+sub-steps (scenario 3: 268 sub-steps in its 106 slipping steps); rolling steps and large-slip steps cost
+one RK4 step. A slip that starts at a located roll -> slip crossing (|T*| = mu N exactly, so R = 0 in the
+seed u = R tau0 n) stays near |u| ~ 1e-25 m/s: that step uses up the _MAX_SUBSTEPS cap and finishes its
+remaining time with one plain RK4 sub-step (seen in the elastic king-pin runs and the yaw-torque run).
+Measured self-convergence (psi0 = 0.096): psi order about 4, the fast u_x component order about 2 (tiny
+transient where sub-steps grow into full steps; 1e-8 m/s at dt).
+
+Implementation: the physics is written once, as elementwise functions of state rows x[i], kernel parameter
+rows p[j] (:meth:`TowedWheel.kernel_parameters`) and the torque: :func:`towed_wheel_creep_kernel` (both
+creep laws, chosen by the 0/1 row ``nonlinear``), :func:`towed_wheel_rolling_kernel` and
+:func:`towed_wheel_slipping_kernel` (the Coulomb modes) and the event helpers (sub-step rule, slip seed
+along the repelling direction). Called with numpy rows they advance ensembles (:meth:`TowedWheel.step`,
+:meth:`TowedWheel.step_with_events`, :meth:`TowedWheel.rhs`); compiled by numba they advance one system
+(:meth:`TowedWheel.advance`, used by the real-time stepper and ``simulate``, and :func:`run_with_modes`):
+creep laws by RK4 on the creep kernel, Coulomb by a compiled copy of the step_with_events event logic
+(:func:`_coulomb_step`), both inside one compiled run loop (:func:`_single_run`, which also writes the
+recorded states for run_with_modes). Both paths give the same numbers to round-off (tests: 1e-10;
+observed bit-identical in the cases tested).
+Measured at dt = 1 ms (shared 2-core machine, best of repeats): one system runs 1600-1900x real time
+rolling or in nonlinear creep (linear creep ~3700x), 850-900x through the slip and re-stick of scenario 3
+(psi0 = 0.096), 450x over a 3 s elastic king-pin stick-slip run (each capped onset step above costs
+~1 ms); a call of advance() costs ~5-10 us on top. The numpy path of one system: 1-4x real time
+(elastic stick-slip ~0.2x).
 """
 
 from __future__ import annotations
@@ -101,9 +121,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 
+from shimmy_ros.integrate import compiled
+from shimmy_ros.integrate.compiled import anywhere, jitable, select
 from shimmy_ros.integrate.fixed_step import Trajectory, rk4_step
 from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal, sort_rightmost
 
@@ -123,6 +146,34 @@ _MAX_SUBSTEPS = 2000  # safety cap per step (a chattering accumulation point wou
 
 CONTACT_LAWS = ("coulomb", "linear_creep", "nonlinear_creep")
 
+# Kernel parameter rows (TowedWheel.kernel_parameters): parameters, derived groups, 0/1 flags.
+_KERNEL_ROWS = (
+    "caster_length",
+    "towing_speed",
+    "equivalent_mass_x",
+    "equivalent_mass_y",
+    "mu_n",  # mu N, the friction limit
+    "creep_coefficient_x",
+    "creep_coefficient_y",
+    "kingpin_lateral_stiffness",
+    "kingpin_lateral_damping",
+    "lateral_mass",
+    "caster_first_moment",
+    "yaw_inertia",  # J_Az = m_y L^2
+    "elastic",  # 1 if kingpin_lateral_stiffness > 0
+    "nonlinear",  # creep law: 0 linear (18), 1 nonlinear (21)
+)
+_L, _V, _MX, _MY, _MUN, _CX, _CY, _K, _B, _M, _S, _J, _ELASTIC, _NONLINEAR = range(len(_KERNEL_ROWS))
+
+# Entries of the tuple returned by _mech.
+_SIN, _COS, _YAW_RATE, _KP_Q, _KP_QD, _KP_FORCE, _QDD0, _PDD0 = range(8)
+_G11, _G12, _G21, _G22, _AX, _AY, _B11, _B12, _B22, _WITH_SPRING = range(8, 18)
+
+# Event codes of the compiled Coulomb stepper.
+_ROLL_TO_SLIP, _SLIP_TO_ROLL = 0, 1
+_EVENT_NAMES = (("rolling", "slipping"), ("slipping", "rolling"))
+_EVENT_BUFFER = 3 * _MAX_SUBSTEPS + 1024  # a step records at most 3 events per sub-step
+
 
 @dataclass
 class StepReport:
@@ -132,12 +183,463 @@ class StepReport:
     events: list[tuple[int, float, str, str]] = field(default_factory=list)
 
 
-def _tanhc(y: np.ndarray) -> np.ndarray:
+# ----------------------------------------------------------------------------- physics, elementwise
+# Each function below is elementwise arithmetic on x[i] (state rows), p[j] (kernel parameter rows) and
+# u (king-pin torque): called with numpy rows it serves ensembles, compiled by numba it serves one
+# system (floats). anywhere() skips terms absent from a whole ensemble (no spring, linear creep law).
+
+
+@jitable
+def _tanhc(y):
     """Return tanh(y)/y, smooth at y = 0."""
-    y = np.asarray(y, dtype=float)
     small = np.abs(y) < 1e-4
-    safe = np.where(small, 1.0, y)
-    return np.where(small, 1.0 - y * y / 3.0, np.tanh(safe) / safe)
+    safe = select(small, 1.0, y)
+    return select(small, 1.0 - y * y / 3.0, np.tanh(safe) / safe)
+
+
+@jitable
+def _mech(x, p, u):
+    """Return kinematics and the affine dynamics u' = a + B T, q'' = qdd0 + G1 T, psi'' = pdd0 + G2 T.
+
+    Tuple indexed by _SIN ... _B22, then _WITH_SPRING (False: no member has a king-pin spring, the zero
+    terms are skipped downstream). From the Lagrange equations of the module docstring; the rigid towing
+    point (25) is the limit m -> inf (inverse mass matrix diag(0, 1/J_Az)), B = diag(1/m_x, 1/m_y).
+    """
+    L, v = p[_L], p[_V]
+    psi, uy = x[_PSI], x[_UY]
+    s, c = np.sin(psi), np.cos(psi)
+    with_spring = anywhere(p[_ELASTIC] > 0.5)
+    if with_spring:
+        e = p[_ELASTIC]
+        q, qd = e * x[_Q], e * x[_QD]
+        rate = (-v * s + qd * c - uy) / L
+        J, m, S = p[_J], p[_M], p[_S]
+        det = e * (m * J - (S * c) ** 2) + (1.0 - e)
+        # Inverse mass matrix of (q, psi); a rigid member (e = 0) gets diag(0, 1/J).
+        i11 = e * J / det
+        i12 = e * S * c / det
+        i22 = e * m / det + (1.0 - e) / J
+        fq = -p[_K] * q - p[_B] * qd
+        q0 = fq - S * s * rate * rate
+        qdd0 = i11 * q0 + i12 * u
+        pdd0 = i12 * q0 + i22 * u
+        # Generalised friction forces Q = G T with G = [[s, c], [0, -L]]; MG = M^-1 G.
+        g11, g12 = i11 * s, i11 * c - i12 * L
+        g21, g22 = i12 * s, i12 * c - i22 * L
+        ax = -v * s * rate + qd * c * rate + s * qdd0
+        ay = -v * c * rate - qd * s * rate + c * qdd0 - L * pdd0
+        b11 = s * g11 + 1.0 / p[_MX]
+        b12 = s * g12
+        b22 = c * g12 - L * g22
+    else:  # the expressions above with i11 = i12 = 0, q = q' = 0 folded (same numbers)
+        zero = 0.0 * s
+        q = qd = fq = qdd0 = g11 = g12 = g21 = b12 = zero
+        rate = (-v * s - uy) / L
+        i22 = 1.0 / p[_J]
+        pdd0 = i22 * u
+        g22 = -(i22 * L)
+        ax = -v * s * rate
+        ay = -v * c * rate - L * pdd0
+        b11 = 1.0 / p[_MX] + zero
+        b22 = -L * g22
+    return (s, c, rate, q, qd, fq, qdd0, pdd0, g11, g12, g21, g22, ax, ay, b11, b12, b22, with_spring)
+
+
+@jitable
+def _required_force(mc):
+    """Return the constraint force T* = -B^-1 a that keeps u' = 0 (rolling)."""
+    ax, ay, b11, b12, b22 = mc[_AX], mc[_AY], mc[_B11], mc[_B12], mc[_B22]
+    if mc[_WITH_SPRING]:
+        det = b11 * b22 - b12**2
+        return -(b22 * ax - b12 * ay) / det, -(-b12 * ax + b11 * ay) / det
+    det = b11 * b22  # b12 = 0 folded (same numbers)
+    return -(b22 * ax) / det, -(b11 * ay) / det
+
+
+@jitable
+def _excess(x, p, u):
+    """Return |T*|/(mu N) - 1: > 0 means rolling cannot be sustained."""
+    tx, ty = _required_force(_mech(x, p, u))
+    return np.hypot(tx, ty) / p[_MUN] - 1.0
+
+
+@jitable
+def _creep_force(x, p):
+    """Return the creep force: linear (18) T = -(c_x u_x, c_y u_y), or nonlinear (21) (row _NONLINEAR)."""
+    ux, uy = x[_UX], x[_UY]
+    cx, cy = p[_CX], p[_CY]
+    if anywhere(p[_NONLINEAR] > 0.5):
+        speed = np.hypot(ux, uy)
+        mu_n = p[_MUN]
+        return -cx * ux * _tanhc(cx * speed / mu_n), -cy * uy * _tanhc(cy * speed / mu_n)
+    return -cx * ux, -cy * uy
+
+
+@jitable
+def _coulomb_slip_force(x, p, mc):
+    """Return the slipping Coulomb force -mu N u/|u|; at u = 0 (set-valued) T* clipped to the cone."""
+    ux, uy = x[_UX], x[_UY]
+    mu_n = p[_MUN]
+    speed = np.hypot(ux, uy)
+    moving = speed > 0.0
+    if anywhere(np.logical_not(moving)):
+        tsx, tsy = _required_force(mc)
+        clip = np.minimum(1.0, mu_n / np.maximum(np.hypot(tsx, tsy), 1e-300))
+        safe = select(moving, speed, 1.0)
+        return select(moving, -mu_n * ux / safe, tsx * clip), select(moving, -mu_n * uy / safe, tsy * clip)
+    return -mu_n * ux / speed, -mu_n * uy / speed
+
+
+@jitable
+def _dynamics(mc, tx, ty):
+    """Return (psi', psi'', u_x', u_y', q', q'') under the friction force (tx, ty)."""
+    if mc[_WITH_SPRING]:
+        drate = mc[_PDD0] + mc[_G21] * tx + mc[_G22] * ty
+        dux = mc[_AX] + mc[_B11] * tx + mc[_B12] * ty
+        duy = mc[_AY] + mc[_B12] * tx + mc[_B22] * ty
+        dqd = mc[_QDD0] + mc[_G11] * tx + mc[_G12] * ty
+        return mc[_YAW_RATE], drate, dux, duy, mc[_KP_QD], dqd
+    # The zero terms (g11 = g12 = g21 = b12 = qdd0 = 0) folded: same numbers.
+    drate = mc[_PDD0] + mc[_G22] * ty
+    dux = mc[_AX] + mc[_B11] * tx
+    duy = mc[_AY] + mc[_B22] * ty
+    return mc[_YAW_RATE], drate, dux, duy, mc[_KP_QD], mc[_QDD0]
+
+
+@jitable
+def towed_wheel_creep_kernel(x, p, u):
+    """Return dx/dt of (25) with the creep law (18) or (21) (kernel row ``nonlinear`` 0 or 1), elementwise.
+
+    ``x`` the 7 state rows, ``p`` the rows of :meth:`TowedWheel.kernel_parameters`, ``u`` the king-pin
+    torque [N m]. The caster_rate entry is psi'', the mode entry's derivative is 0.
+    """
+    mc = _mech(x, p, u)
+    tx, ty = _creep_force(x, p)
+    d = _dynamics(mc, tx, ty)
+    return (d[0], d[1], d[2], d[3], d[4], d[5], 0.0 * d[0])
+
+
+@jitable
+def towed_wheel_rolling_kernel(x, p, u):
+    """Return dx/dt of a rolling Coulomb wheel (u' = 0, T = T*; rigid: psi' = -(v/L) sin psi (36))."""
+    mc = _mech(x, p, u)
+    tx, ty = _required_force(mc)
+    d = _dynamics(mc, tx, ty)
+    zero = 0.0 * d[0]
+    return (d[0], d[1], zero, zero, d[4], d[5], zero)
+
+
+@jitable
+def towed_wheel_slipping_kernel(x, p, u):
+    """Return dx/dt of a slipping Coulomb wheel ((32): T = -mu N u/|u|; at u = 0 T* clipped to the cone)."""
+    mc = _mech(x, p, u)
+    tx, ty = _coulomb_slip_force(x, p, mc)
+    d = _dynamics(mc, tx, ty)
+    return (d[0], d[1], d[2], d[3], d[4], d[5], 0.0 * d[0])
+
+
+@jitable
+def _caster_rate(x, p):
+    """Return psi' = (-v sin psi + q' cos psi - u_y)/L, the value the caster_rate entry is kept at."""
+    psi = x[_PSI]
+    return (-p[_V] * np.sin(psi) + p[_ELASTIC] * x[_QD] * np.cos(psi) - x[_UY]) / p[_L]
+
+
+@jitable
+def _creep_project(y, p):
+    """After a creep step: no modes (entry 0), caster_rate rewritten from the state (in place)."""
+    y[_MODE] = SLIPPING
+    y[_RATE] = _caster_rate(y, p)
+
+
+@jitable
+def _shifted_solve(ax, ay, a11, a12, a22, r):
+    """Return (A + r I)^-1 a for the symmetric 2x2 A = [[a11, a12], [a12, a22]]."""
+    d11, d22 = a11 + r, a22 + r
+    det = d11 * d22 - a12 * a12
+    return (d22 * ax - a12 * ay) / det, (d11 * ay - a12 * ax) / det
+
+
+@jitable
+def _repelling_direction(mc, p):
+    """Return (n_x, n_y, R) of the repelling limit direction at u = 0 (requires |T*| > mu N).
+
+    Solves a = (mu N B + R I) n, |n| = 1, R > 0: |(mu N B + R I)^-1 a| decreases in R > 0 (B is positive
+    definite) from > 1 (exactly when |T*| > mu N) to < 1 at R = |a|, so bisection finds the unique root.
+    """
+    ax, ay = mc[_AX], mc[_AY]
+    mu_n = p[_MUN]
+    a11, a12, a22 = mu_n * mc[_B11], mu_n * mc[_B12], mu_n * mc[_B22]
+    lo = 0.0 * ax
+    hi = np.hypot(ax, ay) + 1e-300
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        nx, ny = _shifted_solve(ax, ay, a11, a12, a22, mid)
+        big = nx * nx + ny * ny > 1.0
+        lo, hi = select(big, mid, lo), select(big, hi, mid)
+    r = 0.5 * (lo + hi)
+    nx, ny = _shifted_solve(ax, ay, a11, a12, a22, r)
+    norm = np.hypot(nx, ny)
+    return nx / norm, ny / norm, r
+
+
+@jitable
+def _seed_slip(x, p, u, tau0):
+    """Return the state tau0 after a slip starts at u = 0 along the repelling direction: u = R tau0 n."""
+    mc = _mech(x, p, u)
+    nx, ny, r = _repelling_direction(mc, p)
+    mu_n = p[_MUN]
+    d = _dynamics(mc, -mu_n * nx, -mu_n * ny)
+    psi = x[_PSI] + tau0 * d[0]
+    ux, uy = r * tau0 * nx, r * tau0 * ny
+    q, qd = x[_Q] + tau0 * d[4], x[_QD] + tau0 * d[5]
+    mode = SLIPPING + 0.0 * psi
+    rate = _caster_rate((psi, 0.0 * psi, ux, uy, q, qd, mode), p)
+    return (psi, rate, ux, uy, q, qd, mode)
+
+
+@jitable
+def _slip_probe(x, p, u, rem, dt):
+    """Return (first RK4 stage, sub-step h, snap) of a slipping member with ``rem`` [s] left in the step.
+
+    The slip direction relaxes at the rate mu N lambda_max(B)/|u| (stiff near u = 0): h resolves it and
+    the time scale |u|/|u'| of the approach to / departure from u = 0. snap: the time-to-zero
+    |u|/(-d|u|/dt) is below _SNAP_FRACTION dt and within the step, h is that time (bridged linearly).
+    """
+    mc = _mech(x, p, u)
+    tx, ty = _coulomb_slip_force(x, p, mc)
+    d = _dynamics(mc, tx, ty)
+    ux, uy = x[_UX], x[_UY]
+    speed = np.hypot(ux, uy)
+    rate = np.hypot(d[2], d[3])
+    radial = (ux * d[2] + uy * d[3]) / np.maximum(speed, 1e-300)
+    tau = select(radial < 0.0, speed / np.maximum(-radial, 1e-300), math.inf)
+    snap = np.logical_or(tau <= np.minimum(_SNAP_FRACTION * dt, rem), speed == 0.0)
+    b11, b12, b22 = mc[_B11], mc[_B12], mc[_B22]
+    b_max = 0.5 * (b11 + b22) + np.hypot(0.5 * (b11 - b22), b12)
+    limit = p[_MUN] * b_max / _STIFF_FRACTION + rate / _SUBSTEP_FRACTION
+    h = select(snap, select(np.isfinite(tau), tau, 0.0), np.minimum(rem, speed / np.maximum(limit, 1e-300)))
+    return (d[0], d[1], d[2], d[3], d[4], d[5], 0.0 * d[0]), h, snap
+
+
+# ----------------------------------------------------------------------------- one system, compiled
+# The Coulomb event logic of TowedWheel.step_with_events for a single system, written on floats (state
+# as a 7-tuple) and compiled by numba; the physics are the elementwise functions above.
+
+
+@jitable
+def _axpy(x, a, k):
+    return (
+        x[0] + a * k[0],
+        x[1] + a * k[1],
+        x[2] + a * k[2],
+        x[3] + a * k[3],
+        x[4] + a * k[4],
+        x[5] + a * k[5],
+        x[6] + a * k[6],
+    )
+
+
+@jitable
+def _rk4_combine(x, h, k1, k2, k3, k4):
+    w = h / 6.0
+    return (
+        x[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        x[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        x[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        x[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        x[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        x[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        x[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+    )
+
+
+@jitable
+def _rk4_rolling(y, p, u, h):
+    k1 = towed_wheel_rolling_kernel(y, p, u)
+    k2 = towed_wheel_rolling_kernel(_axpy(y, 0.5 * h, k1), p, u)
+    k3 = towed_wheel_rolling_kernel(_axpy(y, 0.5 * h, k2), p, u)
+    k4 = towed_wheel_rolling_kernel(_axpy(y, h, k3), p, u)
+    return _rk4_combine(y, h, k1, k2, k3, k4)
+
+
+@jitable
+def _rk4_slipping(y, p, u, h, k1):
+    k2 = towed_wheel_slipping_kernel(_axpy(y, 0.5 * h, k1), p, u)
+    k3 = towed_wheel_slipping_kernel(_axpy(y, 0.5 * h, k2), p, u)
+    k4 = towed_wheel_slipping_kernel(_axpy(y, h, k3), p, u)
+    return _rk4_combine(y, h, k1, k2, k3, k4)
+
+
+@jitable
+def _with_rate(y, p):
+    return (y[0], _caster_rate(y, p), y[2], y[3], y[4], y[5], y[6])
+
+
+@jitable
+def _roll_substep(y, p, u, h):
+    """Roll by ``h`` or, if |T*| leaves the cone, to just past the crossing; return (state, time used)."""
+    y1 = _rk4_rolling(y, p, u, h)
+    if _excess(y1, p, u) > 0.0:
+        lo, hi = 0.0, h
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if _excess(_rk4_rolling(y, p, u, mid), p, u) > 0.0:
+                hi = mid
+            else:
+                lo = mid
+        y1 = _rk4_rolling(y, p, u, hi)
+        h = hi
+    return _with_rate((y1[0], y1[1], 0.0, 0.0, y1[4], y1[5], y1[6]), p), h
+
+
+@jitable
+def _slip_substep(y, p, u, rem, dt):
+    """One slipping sub-step; return (state, time used, whether the slip reached zero)."""
+    d0, h, snap = _slip_probe(y, p, u, rem, dt)
+    if snap:
+        y1 = _axpy(y, h, d0)
+        y1 = (y1[0], y1[1], 0.0, 0.0, y1[4], y1[5], y1[6])
+    else:
+        y1 = _rk4_slipping(y, p, u, h, d0)
+    return _with_rate(y1, p), h, snap
+
+
+@jitable
+def _start_slip(y, p, u, dt, t_used):
+    tau0 = min(_SEED_FRACTION * dt, max(dt - t_used, 0.0))
+    return _seed_slip(y, p, u, tau0), t_used + tau0
+
+
+@jitable
+def _record(events, n_ev, step, off, kind):
+    events[0, n_ev] = step
+    events[1, n_ev] = off
+    events[2, n_ev] = kind
+    return n_ev + 1
+
+
+@jitable
+def _coulomb_step(y, p, u, dt, step, events, n_ev):
+    """One Coulomb step of one system, as TowedWheel.step_with_events; return (state, t_roll, n_ev)."""
+    mode = ROLLING if y[_MODE] > 0.5 else SLIPPING
+    ux, uy = y[_UX], y[_UY]
+    if mode == ROLLING:
+        ux, uy = 0.0, 0.0
+    if ux == 0.0 and uy == 0.0:
+        mode = ROLLING
+    y = _with_rate((y[0], y[1], ux, uy, y[4], y[5], mode), p)
+    tiny = 1e-12 * dt
+    t_used = 0.0
+    t_roll = 0.0
+    finished = False
+    for _ in range(_MAX_SUBSTEPS):
+        rem = dt - t_used
+        if not rem > tiny:
+            finished = True
+            break
+        if y[_MODE] == ROLLING and _excess(y, p, u) > 0.0:
+            n_ev = _record(events, n_ev, step, t_used, _ROLL_TO_SLIP)
+            y, t_used = _start_slip(y, p, u, dt, t_used)
+        rem = dt - t_used
+        if y[_MODE] == ROLLING:
+            y, h = _roll_substep(y, p, u, rem)
+            t_used += h
+            t_roll += h
+        elif rem > tiny:
+            y, h, snap = _slip_substep(y, p, u, rem, dt)
+            t_used += h
+            if snap:
+                n_ev = _record(events, n_ev, step, t_used, _SLIP_TO_ROLL)
+                y = (y[0], y[1], y[2], y[3], y[4], y[5], ROLLING)
+                if not _excess(y, p, u) <= 0.0:  # region 2, area 'd': slips again at once
+                    n_ev = _record(events, n_ev, step, t_used, _ROLL_TO_SLIP)
+                    y, t_used = _start_slip(y, p, u, dt, t_used)
+    if not finished:  # pragma: no cover - safety net for an accumulation of events
+        rem = dt - t_used
+        if rem > tiny:
+            if y[_MODE] == ROLLING:
+                y = _rk4_rolling(y, p, u, rem)
+                t_roll += rem
+            else:
+                y = _rk4_slipping(y, p, u, rem, towed_wheel_slipping_kernel(y, p, u))
+    return _with_rate(y, p), t_roll, n_ev
+
+
+@jitable
+def _creep_step(y, p, u, dt):
+    """One creep-law step of one system: RK4 on the creep kernel, then mode 0 and psi' rewritten."""
+    k1 = towed_wheel_creep_kernel(y, p, u)
+    k2 = towed_wheel_creep_kernel(_axpy(y, 0.5 * dt, k1), p, u)
+    k3 = towed_wheel_creep_kernel(_axpy(y, 0.5 * dt, k2), p, u)
+    k4 = towed_wheel_creep_kernel(_axpy(y, dt, k3), p, u)
+    y1 = _rk4_combine(y, dt, k1, k2, k3, k4)
+    return _with_rate((y1[0], y1[1], y1[2], y1[3], y1[4], y1[5], SLIPPING), p)
+
+
+def _single_run(x, p, u, dt, n, step0, record_every, t_roll, events, xs, coulomb):
+    """Run up to n steps of one system (compiled); return (state, t_roll, n_events, done, records, finite).
+
+    ``coulomb`` selects the event stepper, else the creep step. Steps are numbered from ``step0`` (steps
+    already done); after every global step that is a multiple of ``record_every`` (0: never) the state
+    goes to the next row of ``xs``, and the run stops after a record with a non-finite entry (finite
+    False; the check of Model.validity). Events go to the columns of ``events`` (3, size) as (step index
+    in this call, offset in the step [s], code) and t_roll accumulates the rolling time; the run stops
+    early (done < n) when the event buffer could overflow in the next step.
+    """
+    y = (x[0], x[1], x[2], x[3], x[4], x[5], x[6])
+    n_ev = 0
+    done = 0
+    n_rec = 0
+    finite = True
+    room = events.shape[1] - 3 * _MAX_SUBSTEPS
+    for i in range(n):
+        if n_ev > room:
+            break
+        if coulomb:
+            y, t_r, n_ev = _coulomb_step(y, p, u, dt, i, events, n_ev)
+            t_roll = t_roll + t_r
+        else:
+            y = _creep_step(y, p, u, dt)
+        done = i + 1
+        if record_every > 0 and (step0 + done) % record_every == 0 and n_rec < xs.shape[0]:
+            for j in range(7):
+                xs[n_rec, j] = y[j]
+                finite = finite and np.isfinite(y[j])
+            n_rec += 1
+            if not finite:
+                break
+    out = np.empty(7)
+    for j in range(7):
+        out[j] = y[j]
+    return out, t_roll, n_ev, done, n_rec, finite
+
+
+@cache
+def _compiled_single_run():
+    """Return :func:`_single_run` compiled by numba, None without numba.
+
+    Compiling takes ~5 s, so the machine code is cached on disk (numba's cache, next to this file or in
+    the user cache directory; it is keyed to this file, so edits here recompile, but edits to the
+    helpers in shimmy_ros/integrate/compiled.py need the cache cleared). Loading it takes ~0.5 s.
+    """
+    if compiled.numba is None:
+        return None
+    try:
+        return compiled.numba.njit(_single_run, cache=True)
+    except RuntimeError:  # pragma: no cover - no writable cache location: compile in every process
+        return compiled.numba.njit(_single_run)
+
+
+_NO_RECORDS = np.empty((0, _N_STATE))
+
+
+def _cols(rows) -> np.ndarray:
+    """Stack elementwise results (rows of M values; later ones may be scalars) into an (M, n) array."""
+    out = np.empty(np.shape(rows[0]) + (len(rows),))
+    for i, r in enumerate(rows):
+        out[..., i] = r
+    return out
 
 
 class TowedWheel(Model):
@@ -309,197 +811,51 @@ class TowedWheel(Model):
         """Return the same parameter point(s) with another contact law."""
         return type(self)(dict(self.p), contact_law=contact_law)
 
+    # ----------------------------------------------------------------- kernel
+    kernel = staticmethod(towed_wheel_creep_kernel)
+
+    def kernel_parameters(self) -> np.ndarray:
+        """Return the rows of the elementwise physics' parameter vector (order of ``_KERNEL_ROWS``)."""
+        p = self.p
+        values = {
+            **p,
+            "mu_n": p["friction_coefficient"] * p["normal_load"],
+            "yaw_inertia": p["equivalent_mass_y"] * p["caster_length"] ** 2,
+            "elastic": (p["kingpin_lateral_stiffness"] > 0).astype(float),
+            "nonlinear": float(self.contact_law == "nonlinear_creep"),
+        }
+        return np.stack([np.broadcast_to(values[name], self.ensemble_shape) for name in _KERNEL_ROWS])
+
     # ----------------------------------------------------------------- helpers on flat arrays
     def _flat(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0):
-        """Broadcast state, parameters and torque to one leading shape and flatten to (M, ...)."""
+        """Broadcast state, kernel rows and torque to one leading shape: X (M, 7), P, Mk (M,).
+
+        P is the tuple of kernel parameter rows of the M members; a row that is the same for every member
+        is a float (cheaper numpy calls; the anywhere() tests on the 0/1 flags then cost nothing).
+        """
         x = np.asarray(x, dtype=float)
         if x.shape[-1:] != (_N_STATE,):
             raise ValueError(f"state must end in {_N_STATE} entries, got shape {x.shape}")
         lead = np.broadcast_shapes(x.shape[:-1], self.ensemble_shape, np.shape(yaw_torque))
         X = np.broadcast_to(x, lead + (_N_STATE,)).reshape(-1, _N_STATE).copy()
-        cache = self.__dict__.setdefault("_flat_cache", {})
-        if lead not in cache:  # parameters never change after construction
-            cache[lead] = {k: np.broadcast_to(v, lead).reshape(-1).copy() for k, v in self.p.items()}
-        P = cache[lead]
+        cache_ = self.__dict__.setdefault("_flat_cache", {})
+        if lead not in cache_:  # parameters never change after construction
+            rows = self._kernel_rows()
+            n = rows.shape[0]
+            rows = rows.reshape((n,) + (1,) * (len(lead) - rows.ndim + 1) + rows.shape[1:])
+            full = np.broadcast_to(rows, (n,) + lead).reshape(n, -1)
+            cache_[lead] = tuple(float(r[0]) if r.size and np.all(r == r[0]) else r.copy() for r in full)
+        P = cache_[lead]
         Mk = np.broadcast_to(np.asarray(yaw_torque, dtype=float), lead).reshape(-1).copy()
         return X, P, Mk, lead
 
     @staticmethod
-    def _sub(P: dict, idx: np.ndarray) -> dict:
-        first = next(iter(P.values()))
-        if idx.size == first.size and (idx.size == 0 or idx[-1] == idx.size - 1):
-            return P  # idx is arange(M): every member
-        return {k: v[idx] for k, v in P.items()}
+    def _sub(P: tuple, idx: np.ndarray) -> tuple:
+        return tuple(r[idx] if isinstance(r, np.ndarray) else r for r in P)
 
     @staticmethod
-    def _mech(X: np.ndarray, P: dict, Mk: np.ndarray) -> dict:
-        """Kinematics and the affine slip dynamics u' = a + B T (and q'', psi'' = ... + G T)."""
-        L, v = P["caster_length"], P["towing_speed"]
-        comp = P["kingpin_lateral_stiffness"] > 0
-        psi, uy = X[..., _PSI], X[..., _UY]
-        if not comp.any():  # rigid towing point: (25) directly, B = diag(1/m_x, 1/m_y)
-            s, c = np.sin(psi), np.cos(psi)
-            w = v * s + uy
-            my_l = P["equivalent_mass_y"] * L
-            return {
-                "comp": False, "s": s, "c": c, "p": -w / L, "q": 0.0, "qd": 0.0, "fq": 0.0,
-                "qdd0": 0.0, "pdd0": Mk / (my_l * L), "g11": 0.0, "g12": 0.0, "g21": 0.0, "g22": -1.0 / my_l,
-                "ax": w * v * s / L, "ay": w * v * c / L - Mk / my_l,
-                "b11": 1.0 / P["equivalent_mass_x"], "b12": 0.0, "b22": 1.0 / P["equivalent_mass_y"],
-            }  # fmt: skip
-        q = np.where(comp, X[..., _Q], 0.0)
-        qd = np.where(comp, X[..., _QD], 0.0)
-        s, c = np.sin(psi), np.cos(psi)
-        p = (-v * s + qd * c - uy) / L
-        J = P["equivalent_mass_y"] * L**2
-        m, S = P["lateral_mass"], P["caster_first_moment"]
-        det = np.where(comp, m * J - (S * c) ** 2, 1.0)
-        # Inverse mass matrix of (q, psi); a rigid king pin is the limit m -> inf.
-        i11 = np.where(comp, J / det, 0.0)
-        i12 = np.where(comp, S * c / det, 0.0)
-        i22 = np.where(comp, m / det, 1.0 / J)
-        fq = -P["kingpin_lateral_stiffness"] * q - P["kingpin_lateral_damping"] * qd
-        q0 = fq - S * s * p**2
-        qdd0 = i11 * q0 + i12 * Mk
-        pdd0 = i12 * q0 + i22 * Mk
-        # Generalised friction forces Q = G T with G = [[s, c], [0, -L]]; MG = M^-1 G.
-        g11, g12 = i11 * s, i11 * c - i12 * L
-        g21, g22 = i12 * s, i12 * c - i22 * L
-        return {
-            "comp": comp,
-            "s": s,
-            "c": c,
-            "p": p,
-            "q": q,
-            "qd": qd,
-            "fq": fq,
-            "qdd0": qdd0,
-            "pdd0": pdd0,
-            "g11": g11,
-            "g12": g12,
-            "g21": g21,
-            "g22": g22,
-            "ax": -v * s * p + qd * c * p + s * qdd0,
-            "ay": -v * c * p - qd * s * p + c * qdd0 - L * pdd0,
-            "b11": s * g11 + 1.0 / P["equivalent_mass_x"],
-            "b12": s * g12,
-            "b22": c * g12 - L * g22,
-        }
-
-    @staticmethod
-    def _required_force(mc: dict) -> tuple[np.ndarray, np.ndarray]:
-        """Constraint force T* = -B^-1 a that keeps u' = 0 (rolling)."""
-        det = mc["b11"] * mc["b22"] - mc["b12"] ** 2
-        tx = -(mc["b22"] * mc["ax"] - mc["b12"] * mc["ay"]) / det
-        ty = -(-mc["b12"] * mc["ax"] + mc["b11"] * mc["ay"]) / det
-        return tx, ty
-
-    def _law_force(self, X: np.ndarray, P: dict, mc: dict, rolling: np.ndarray | None):
-        """Friction force of the contact law; Coulomb rolling members get the constraint force."""
-        ux, uy = X[..., _UX], X[..., _UY]
-        mu_n = P["friction_coefficient"] * P["normal_load"]
-        if self.contact_law == "linear_creep":
-            return -P["creep_coefficient_x"] * ux, -P["creep_coefficient_y"] * uy
-        if rolling is not None and rolling.all():
-            return self._required_force(mc)
-        speed = np.hypot(ux, uy)
-        if self.contact_law == "nonlinear_creep":
-            cx, cy = P["creep_coefficient_x"], P["creep_coefficient_y"]
-            return -cx * ux * _tanhc(cx * speed / mu_n), -cy * uy * _tanhc(cy * speed / mu_n)
-        moving = speed > 0
-        if moving.all() and (rolling is None or not rolling.any()):
-            return -mu_n * ux / speed, -mu_n * uy / speed
-        tsx, tsy = self._required_force(mc)
-        safe = np.where(moving, speed, 1.0)
-        # At u = 0 without the rolling flag the law is set-valued; take T* clipped to the cone.
-        clip = np.minimum(1.0, mu_n / np.maximum(np.hypot(tsx, tsy), 1e-300))
-        tx = np.where(moving, -mu_n * ux / safe, tsx * clip)
-        ty = np.where(moving, -mu_n * uy / safe, tsy * clip)
-        if rolling is not None:
-            tx, ty = np.where(rolling, tsx, tx), np.where(rolling, tsy, ty)
-        return tx, ty
-
-    @staticmethod
-    def _deriv_with_force(X: np.ndarray, mc: dict, tx, ty, rolling) -> np.ndarray:
-        D = np.zeros_like(X)
-        D[..., _PSI] = mc["p"]
-        D[..., _RATE] = mc["pdd0"] + mc["g21"] * tx + mc["g22"] * ty
-        if rolling is None or not rolling.all():
-            dux = mc["ax"] + mc["b11"] * tx + mc["b12"] * ty
-            duy = mc["ay"] + mc["b12"] * tx + mc["b22"] * ty
-            if rolling is not None:
-                dux, duy = np.where(rolling, 0.0, dux), np.where(rolling, 0.0, duy)
-            D[..., _UX], D[..., _UY] = dux, duy
-        if mc["comp"] is not False:
-            qdd = mc["qdd0"] + mc["g11"] * tx + mc["g12"] * ty
-            D[..., _Q] = np.where(mc["comp"], mc["qd"], 0.0)
-            D[..., _QD] = np.where(mc["comp"], qdd, 0.0)
-        return D
-
-    def _deriv(self, X: np.ndarray, P: dict, Mk: np.ndarray, rolling) -> np.ndarray:
-        if rolling is not None and rolling.all() and not (P["kingpin_lateral_stiffness"] > 0).any():
-            # Rigid rolling (36): psi' = -(v/L) sin psi, psi'' = -(v/L) cos psi psi'; u stays 0.
-            D = np.zeros_like(X)
-            k = P["towing_speed"] / P["caster_length"]
-            D[:, _PSI] = -k * np.sin(X[:, _PSI])
-            D[:, _RATE] = -k * np.cos(X[:, _PSI]) * D[:, _PSI]
-            return D
-        rigid = not (P["kingpin_lateral_stiffness"] > 0).any()
-        if rigid and (rolling is None or not rolling.any()):
-            ux, uy = X[:, _UX], X[:, _UY]
-            if self.contact_law != "coulomb" or ((ux != 0) | (uy != 0)).all():
-                # Rigid slipping / creeping: (25) written out (the generic path below gives the same).
-                tx, ty = self._law_force(X, P, None, None)
-                L, v = P["caster_length"], P["towing_speed"]
-                s, c = np.sin(X[:, _PSI]), np.cos(X[:, _PSI])
-                D = np.zeros_like(X)
-                w = (v * s + uy) / L
-                D[:, _PSI] = -w
-                D[:, _UX] = w * v * s + tx / P["equivalent_mass_x"]
-                D[:, _UY] = w * v * c + (ty - Mk / L) / P["equivalent_mass_y"]
-                D[:, _RATE] = (v * c * w - D[:, _UY]) / L
-                return D
-        mc = self._mech(X, P, Mk)
-        tx, ty = self._law_force(X, P, mc, rolling)
-        return self._deriv_with_force(X, mc, tx, ty, rolling)
-
-    def _excess(self, X: np.ndarray, P: dict, Mk: np.ndarray) -> np.ndarray:
-        """Return |T*|/(mu N) - 1: > 0 means rolling cannot be sustained."""
-        tx, ty = self._required_force(self._mech(X, P, Mk))
-        return np.hypot(tx, ty) / (P["friction_coefficient"] * P["normal_load"]) - 1.0
-
-    @staticmethod
-    def _sync_rate(X: np.ndarray, P: dict) -> None:
-        comp = P["kingpin_lateral_stiffness"] > 0
-        qd = np.where(comp, X[..., _QD], 0.0)
-        X[..., _RATE] = (
-            -P["towing_speed"] * np.sin(X[..., _PSI]) + qd * np.cos(X[..., _PSI]) - X[..., _UY]
-        ) / (P["caster_length"])
-
-    def _repelling_direction(self, X: np.ndarray, P: dict, Mk: np.ndarray):
-        """Return (n_x, n_y, R) of the repelling limit direction at u = 0 (requires |T*| > mu N).
-
-        Solves a = (mu N B + R I) n, |n| = 1, R > 0: in B's eigenbasis sum alpha_i^2/(mu N b_i + R)^2 = 1,
-        decreasing in R > 0, so bisection on [0, |a|] finds the unique root.
-        """
-        mc = self._mech(X, P, Mk)
-        mu_n = P["friction_coefficient"] * P["normal_load"]
-        b11, b12, b22 = np.broadcast_arrays(mc["b11"], mc["b12"], mc["b22"], mu_n)[:3]
-        B = np.stack([np.stack([b11, b12], -1), np.stack([b12, b22], -1)], -2)
-        evals, evecs = np.linalg.eigh(B)
-        a = np.stack([mc["ax"], mc["ay"]], -1)
-        alpha = np.einsum("...ji,...j->...i", evecs, a)
-        cc = mu_n[..., None] * evals
-        lo = np.zeros(mu_n.shape)
-        hi = np.hypot(mc["ax"], mc["ay"]) + 1e-300
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            big = np.sum((alpha / (cc + mid[..., None])) ** 2, -1) > 1.0
-            lo, hi = np.where(big, mid, lo), np.where(big, hi, mid)
-        r = 0.5 * (lo + hi)
-        n = np.einsum("...ij,...j->...i", evecs, alpha / (cc + r[..., None]))
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
-        return n[..., 0], n[..., 1], r
+    def _sync_rate(X: np.ndarray, P: np.ndarray) -> None:
+        X[:, _RATE] = _caster_rate(X.T, P)
 
     # ----------------------------------------------------------------- public dynamics
     def rhs(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
@@ -508,17 +864,80 @@ class TowedWheel(Model):
         The caster_rate entry is psi'' (true derivative of psi'); the mode entry has derivative 0.
         """
         X, P, Mk, lead = self._flat(x, yaw_torque)
-        rolling = (X[:, _MODE] > 0.5) if self.contact_law == "coulomb" else None
-        return self._deriv(X, P, Mk, rolling).reshape(lead + (_N_STATE,))
+        if self.contact_law != "coulomb":
+            return _cols(towed_wheel_creep_kernel(X.T, P, Mk)).reshape(lead + (_N_STATE,))
+        rolling = X[:, _MODE] > 0.5
+        D = np.empty_like(X)
+        for kern, idx in (
+            (towed_wheel_rolling_kernel, np.nonzero(rolling)[0]),
+            (towed_wheel_slipping_kernel, np.nonzero(~rolling)[0]),
+        ):
+            if idx.size:
+                D[idx] = _cols(kern(X[idx].T, self._sub(P, idx), Mk[idx]))
+        return D.reshape(lead + (_N_STATE,))
 
     def step(self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
-        """Advance one fixed step ``dt`` [s]; Coulomb transitions are located and handled inside the step."""
+        """Advance one fixed step ``dt`` [s] through numpy (any ensemble); Coulomb events inside the step.
+
+        This is the reference path; :meth:`advance` steps a single system compiled, to round-off the same.
+        """
         return self.step_with_events(x, dt, yaw_torque)[0]
+
+    def advance(
+        self, x: np.ndarray, dt: float, n_steps: int, yaw_torque: np.ndarray | float = 0.0
+    ) -> np.ndarray:
+        """Advance ``n_steps`` fixed steps of ``dt`` [s] with a constant ``yaw_torque`` [N m].
+
+        A single system steps as compiled code when numba is there (creep laws: RK4 on the creep kernel;
+        Coulomb: the event stepper on the rolling/slipping kernels), to round-off the numbers of the
+        numpy :meth:`step`, which loops otherwise (ensembles, no numba).
+        """
+        if self._compiled_single(x, yaw_torque):
+            x = np.asarray(x, dtype=float)  # read only: the compiled run returns a new array
+            return self._run_compiled(x, float(dt), int(n_steps), float(yaw_torque))[0]
+        for _ in range(n_steps):
+            x = self.step(x, dt, yaw_torque)
+        return x
+
+    def _compiled_single(self, x: np.ndarray, yaw_torque: np.ndarray | float) -> bool:
+        """Return True if ``x`` is one system that the compiled path can step (numba installed)."""
+        if not compiled.HAVE_NUMBA or self.ensemble_shape != ():
+            return False
+        if not isinstance(yaw_torque, float | int) and np.ndim(yaw_torque) != 0:
+            return False
+        return (x.shape if isinstance(x, np.ndarray) else np.shape(x)) == (_N_STATE,)
+
+    def _run_compiled(self, x, dt, n, u, step0=0, record_every=0, t_roll=0.0, xs=_NO_RECORDS):
+        """Run n compiled steps of one system (see :func:`_single_run`, resumed while its buffer fills).
+
+        Returns (x, t_roll, events, done, records, finite); events are (0-based step index in this
+        run, offset in that step [s], from mode, to mode).
+        """
+        run = _compiled_single_run()
+        buf = self.__dict__.get("_event_buffer")
+        if buf is None:
+            buf = self._event_buffer = np.zeros((3, _EVENT_BUFFER))
+        p = self._kernel_rows()
+        coulomb = self.contact_law == "coulomb"
+        t_roll = float(t_roll)
+        events = []
+        done = n_rec = 0
+        while True:
+            x, t_roll, n_ev, d, r, finite = run(
+                x, p, u, dt, n - done, step0 + done, record_every, t_roll, buf, xs[n_rec:], coulomb
+            )
+            events.extend(
+                (done + int(buf[0, e]), float(buf[1, e]), *_EVENT_NAMES[int(buf[2, e])]) for e in range(n_ev)
+            )
+            done += d
+            n_rec += r
+            if done >= n or not finite:
+                return x, t_roll, events, done, n_rec, finite
 
     def step_with_events(
         self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0
     ) -> tuple[np.ndarray, StepReport]:
-        """Advance one step and report the rolling time per member and the transitions in it.
+        """Advance one step (numpy, any ensemble) and report the rolling time per member and the transitions.
 
         Events are (flat member index, time offset in the step [s], from mode, to mode). Creep laws have
         no modes: RK4 on the smooth rhs, no rolling time, no events. A slipping flag with exactly zero slip
@@ -527,9 +946,8 @@ class TowedWheel(Model):
         X, P, Mk, lead = self._flat(x, yaw_torque)
         M = X.shape[0]
         if self.contact_law != "coulomb":
-            X = rk4_step(lambda y: self._deriv(y, P, Mk, None), X, dt)
-            X[:, _MODE] = SLIPPING
-            self._sync_rate(X, P)
+            X = rk4_step(lambda y: _cols(towed_wheel_creep_kernel(y.T, P, Mk)), X, dt)
+            _creep_project(X.T, P)
             return X.reshape(lead + (_N_STATE,)), StepReport(np.zeros(lead))
         X[:, _MODE] = np.where(X[:, _MODE] > 0.5, ROLLING, SLIPPING)
         roll0 = X[:, _MODE] == ROLLING
@@ -546,18 +964,8 @@ class TowedWheel(Model):
 
         def start_slip(idx):
             """Seed a slip along the repelling limit direction at the members ``idx`` (u = 0 there)."""
-            Ps = self._sub(P, idx)
-            nx, ny, r = self._repelling_direction(X[idx], Ps, Mk[idx])
-            mu_n = Ps["friction_coefficient"] * Ps["normal_load"]
             tau0 = np.minimum(_SEED_FRACTION * dt, np.maximum(dt - t_used[idx], 0.0))
-            Xs = X[idx]
-            mc = self._mech(Xs, Ps, Mk[idx])
-            D = self._deriv_with_force(Xs, mc, -mu_n * nx, -mu_n * ny, None)
-            Xs = Xs + tau0[:, None] * D
-            Xs[:, _UX], Xs[:, _UY] = r * tau0 * nx, r * tau0 * ny
-            Xs[:, _MODE] = SLIPPING
-            self._sync_rate(Xs, Ps)
-            X[idx] = Xs
+            X[idx] = _cols(_seed_slip(X[idx].T, self._sub(P, idx), Mk[idx], tau0))
             t_used[idx] += tau0
 
         for _ in range(_MAX_SUBSTEPS):
@@ -568,7 +976,7 @@ class TowedWheel(Model):
             # Rolling members whose required force left the cone start slipping now.
             ri = np.nonzero(active & (X[:, _MODE] == ROLLING))[0]
             if ri.size:
-                out = ri[self._excess(X[ri], self._sub(P, ri), Mk[ri]) > 0]
+                out = ri[_excess(X[ri].T, self._sub(P, ri), Mk[ri]) > 0]
                 if out.size:
                     record(out, ROLLING, SLIPPING)
                     start_slip(out)
@@ -582,7 +990,7 @@ class TowedWheel(Model):
             if si.size:
                 arrived = self._slip_phase(X, si, rem[si], P, Mk, t_used, dt)
                 if arrived.size:
-                    stick = arrived[self._excess(X[arrived], self._sub(P, arrived), Mk[arrived]) <= 0]
+                    stick = arrived[_excess(X[arrived].T, self._sub(P, arrived), Mk[arrived]) <= 0]
                     again = np.setdiff1d(arrived, stick)
                     record(arrived, SLIPPING, ROLLING)
                     X[arrived, _MODE] = ROLLING
@@ -595,34 +1003,38 @@ class TowedWheel(Model):
         events.sort(key=lambda e: (e[1], e[0]))
         return X.reshape(lead + (_N_STATE,)), StepReport(t_roll.reshape(lead), events)
 
+    @staticmethod
+    def _rk4_mode(kern, X, P, Mk, h):
+        """One RK4 step of ``kern`` (rolling or slipping kernel) with per-member steps ``h``."""
+        return rk4_step(lambda y: _cols(kern(y.T, P, Mk)), X, h[:, None])
+
     def _finish_plainly(self, X, P, Mk, rem, t_roll, tiny) -> None:
         """Finish the members with time left by one RK4 sub-step in their current mode."""
         left = np.nonzero(rem > tiny)[0]
-        if left.size:
-            Ps, Ms = self._sub(P, left), Mk[left]
-            rolling = X[left, _MODE] == ROLLING
-            X[left] = rk4_step(lambda y: self._deriv(y, Ps, Ms, rolling), X[left], rem[left][:, None])
-            t_roll[left] += np.where(rolling, rem[left], 0.0)
+        rolling = X[:, _MODE] == ROLLING
+        for kern, idx in (
+            (towed_wheel_rolling_kernel, left[rolling[left]]),
+            (towed_wheel_slipping_kernel, left[~rolling[left]]),
+        ):
+            if idx.size:
+                X[idx] = self._rk4_mode(kern, X[idx], self._sub(P, idx), Mk[idx], rem[idx])
+        t_roll[left] += np.where(rolling[left], rem[left], 0.0)
 
     def _roll_phase(self, X, idx, h, P, Mk) -> np.ndarray:
         """Advance rolling members by ``h`` or, if |T*| leaves the cone, to just past the crossing."""
         Ps, Ms = self._sub(P, idx), Mk[idx]
         X0 = X[idx]
-
-        def advance(Xa, Pa, Ma, hh):
-            rolling = np.ones(Xa.shape[0], dtype=bool)
-            return rk4_step(lambda y: self._deriv(y, Pa, Ma, rolling), Xa, hh[:, None])
-
-        X1 = advance(X0, Ps, Ms, h)
-        bad = np.nonzero(self._excess(X1, Ps, Ms) > 0)[0]
+        kern = towed_wheel_rolling_kernel
+        X1 = self._rk4_mode(kern, X0, Ps, Ms, h)
+        bad = np.nonzero(_excess(X1.T, Ps, Ms) > 0)[0]
         if bad.size:
             Pb, Mb, Xb = self._sub(Ps, bad), Ms[bad], X0[bad]
             lo, hi = np.zeros(bad.size), h[bad].copy()
             for _ in range(_BISECTIONS):
                 mid = 0.5 * (lo + hi)
-                out = self._excess(advance(Xb, Pb, Mb, mid), Pb, Mb) > 0
+                out = _excess(self._rk4_mode(kern, Xb, Pb, Mb, mid).T, Pb, Mb) > 0
                 lo, hi = np.where(out, lo, mid), np.where(out, mid, hi)
-            X1[bad] = advance(Xb, Pb, Mb, hi)
+            X1[bad] = self._rk4_mode(kern, Xb, Pb, Mb, hi)
             h = h.copy()
             h[bad] = hi
         X1[:, _UX] = 0.0
@@ -635,31 +1047,15 @@ class TowedWheel(Model):
         """One slipping sub-step per member; return the members whose slip reached zero (u set to 0).
 
         A member whose time-to-zero |u|/(-d|u|/dt) is below _SNAP_FRACTION * dt (and within the step)
-        is moved there linearly instead of taking a sub-step.
+        is moved there linearly instead of taking a sub-step (:func:`_slip_probe`).
         """
         Ps, Ms = self._sub(P, idx), Mk[idx]
         X0 = X[idx]
-        slipping = np.zeros(idx.size, dtype=bool)
-        mc = self._mech(X0, Ps, Ms)
-        tx, ty = self._law_force(X0, Ps, mc, None)
-        D0 = self._deriv_with_force(X0, mc, tx, ty, None)
-        speed = np.hypot(X0[:, _UX], X0[:, _UY])
-        rate = np.hypot(D0[:, _UX], D0[:, _UY])
-        radial = (X0[:, _UX] * D0[:, _UX] + X0[:, _UY] * D0[:, _UY]) / np.maximum(speed, 1e-300)
-        tau = np.where(radial < 0, speed / np.maximum(-radial, 1e-300), np.inf)
-        snap = (tau <= np.minimum(_SNAP_FRACTION * dt, rem)) | (speed == 0)
-        # The slip direction relaxes at the rate mu N lambda_max(B)/|u| (stiff near u = 0): the sub-step
-        # resolves it and the time scale |u|/|u'| of the approach to / departure from u = 0.
-        half_tr, half_diff = 0.5 * (mc["b11"] + mc["b22"]), 0.5 * (mc["b11"] - mc["b22"])
-        b_max = half_tr + np.hypot(half_diff, mc["b12"])
-        mu_n = Ps["friction_coefficient"] * Ps["normal_load"]
-        limit = mu_n * b_max / _STIFF_FRACTION + rate / _SUBSTEP_FRACTION
-        h = np.where(
-            snap, np.where(np.isfinite(tau), tau, 0.0), np.minimum(rem, speed / np.maximum(limit, 1e-300))
-        )
+        d0, h, snap = _slip_probe(X0.T, Ps, Ms, rem, dt)
+        D0 = _cols(d0)
 
         def f(y):
-            return self._deriv(y, Ps, Ms, slipping)
+            return _cols(towed_wheel_slipping_kernel(y.T, Ps, Ms))
 
         # Classical RK4 with the already computed first stage.
         hh = h[:, None]
@@ -693,9 +1089,8 @@ class TowedWheel(Model):
         X, P, _, lead = self._flat(x)
         if "caster_rate" in public:
             r = X[:, _RATE].copy()
-            comp = P["kingpin_lateral_stiffness"] > 0
-            qd = np.where(comp, X[:, _QD], 0.0)
-            uy = -P["caster_length"] * r - P["towing_speed"] * np.sin(X[:, _PSI]) + qd * np.cos(X[:, _PSI])
+            qd = P[_ELASTIC] * X[:, _QD]
+            uy = -P[_L] * r - P[_V] * np.sin(X[:, _PSI]) + qd * np.cos(X[:, _PSI])
             if "slip_velocity_y" in public and not np.allclose(uy, X[:, _UY], rtol=1e-12, atol=1e-12):
                 raise ParameterError(
                     "states 'caster_rate' and 'slip_velocity_y' are inconsistent: psi' = "
@@ -716,12 +1111,11 @@ class TowedWheel(Model):
         """
         X, P, _, lead = self._flat(x)
         d = np.broadcast_to(np.asarray(delta_rate, dtype=float), lead).reshape(-1)
-        comp = P["kingpin_lateral_stiffness"] > 0
         s, c = np.sin(X[:, _PSI]), np.cos(X[:, _PSI])
-        dqd = np.where(comp, P["caster_first_moment"] * c * d / P["lateral_mass"], 0.0)
+        dqd = P[_ELASTIC] * P[_S] * c * d / P[_M]
         X[:, _QD] += dqd
         X[:, _UX] += s * dqd
-        X[:, _UY] += c * dqd - P["caster_length"] * d
+        X[:, _UY] += c * dqd - P[_L] * d
         if self.contact_law == "coulomb":
             moved = (X[:, _UX] != 0) | (X[:, _UY] != 0)
             X[:, _MODE] = np.where(moved, SLIPPING, X[:, _MODE])
@@ -733,39 +1127,42 @@ class TowedWheel(Model):
         return np.asarray(x, dtype=float)[..., _MODE].copy()
 
     # ----------------------------------------------------------------- outputs
-    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """Return contact forces, utilisation, mode, slip speed, powers, energy and king-pin force."""
-        X, P, Mk, lead = self._flat(x)
-        mc = self._mech(X, P, Mk)
-        rolling = (X[:, _MODE] > 0.5) if self.contact_law == "coulomb" else np.zeros(X.shape[0], bool)
-        tx, ty = self._law_force(X, P, mc, rolling if self.contact_law == "coulomb" else None)
+    def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
+        """Return contact forces, utilisation, mode, slip speed, powers, energy and king-pin force.
+
+        ``yaw_torque`` [N m] enters the constraint force of rolling Coulomb members.
+        """
+        X, P, Mk, lead = self._flat(x, yaw_torque)
+        rows = X.T
+        mc = _mech(rows, P, Mk)
+        if self.contact_law == "coulomb":
+            rolling = X[:, _MODE] > 0.5
+            tsx, tsy = _required_force(mc)
+            slx, sly = _coulomb_slip_force(rows, P, mc)
+            tx, ty = np.where(rolling, tsx, slx), np.where(rolling, tsy, sly)
+        else:
+            rolling = np.zeros(X.shape[0], bool)
+            tx, ty = _creep_force(rows, P)
         ux, uy = np.where(rolling, 0.0, X[:, _UX]), np.where(rolling, 0.0, X[:, _UY])
-        mu_n = P["friction_coefficient"] * P["normal_load"]
-        v, L = P["towing_speed"], P["caster_length"]
-        s, c, p, qd = mc["s"], mc["c"], mc["p"], mc["qd"]
-        J = P["equivalent_mass_y"] * L**2
+        v = P[_V]
+        s, c, p, q, qd = mc[_SIN], mc[_COS], mc[_YAW_RATE], mc[_KP_Q], mc[_KP_QD]
+        elastic = P[_ELASTIC] > 0.5
         spin = v * c + qd * s - ux  # R theta'
         energy = (
-            0.5 * P["equivalent_mass_x"] * spin**2
-            + 0.5 * J * p**2
-            + np.where(
-                mc["comp"],
-                0.5 * P["lateral_mass"] * qd**2
-                - P["caster_first_moment"] * c * qd * p
-                + 0.5 * P["kingpin_lateral_stiffness"] * mc["q"] ** 2,
-                0.0,
-            )
+            0.5 * P[_MX] * spin**2
+            + 0.5 * P[_J] * p**2
+            + np.where(elastic, 0.5 * P[_M] * qd**2 - P[_S] * c * qd * p + 0.5 * P[_K] * q**2, 0.0)
         )
         out = {
             "friction_force_x": tx,
             "friction_force_y": ty,
-            "friction_utilisation": np.hypot(tx, ty) / mu_n,
+            "friction_utilisation": np.hypot(tx, ty) / P[_MUN],
             "rolling": rolling.astype(float),
             "slip_speed": np.hypot(ux, uy),
             "friction_power": tx * ux + ty * uy,
             "road_power": -v * (tx * c - ty * s),
             "energy": energy,
-            "kingpin_force": np.where(mc["comp"], mc["fq"], 0.0),
+            "kingpin_force": np.where(elastic, mc[_KP_FORCE], 0.0),
         }
         return {k: np.broadcast_to(val, (X.shape[0],)).reshape(lead).copy() for k, val in out.items()}
 
@@ -839,13 +1236,13 @@ class TowedWheel(Model):
         """
         if self.ensemble_shape != ():
             raise ParameterError("limit_directions() needs a single parameter point, not an ensemble")
-        P = {k: np.atleast_1d(v) for k, v in self.p.items()}
-        P["kingpin_lateral_stiffness"] = np.zeros(1)
-        X = np.zeros((1, _N_STATE))
-        X[0, _PSI] = caster_angle
-        mc = self._mech(X, P, np.zeros(1))
-        mu_n = float(P["friction_coefficient"][0] * P["normal_load"][0])
-        ax, ay, b11, b12, b22 = (float(np.ravel(mc[k])[0]) for k in ("ax", "ay", "b11", "b12", "b22"))
+        P = self._kernel_rows().copy()
+        P[[_K, _B, _ELASTIC]] = 0.0  # rigid towing point
+        x = np.zeros(_N_STATE)
+        x[_PSI] = caster_angle
+        mc = _mech(x, P, 0.0)
+        mu_n = float(P[_MUN])
+        ax, ay, b11, b12, b22 = (float(mc[k]) for k in (_AX, _AY, _B11, _B12, _B22))
 
         def rv(phi):
             cp, sp = np.cos(phi), np.sin(phi)
@@ -925,6 +1322,7 @@ def run_with_modes(
     dt: float | None = None,
     record_every: int = 1,
     yaw_torque: float | np.ndarray = 0.0,
+    compiled_path: bool | None = None,
 ):
     """Integrate like :func:`shimmy_ros.integrate.fixed_step.simulate` and account for the Coulomb modes.
 
@@ -932,12 +1330,18 @@ def run_with_modes(
     slipping (floats for one system, arrays of the ensemble shape otherwise; creep laws: 0 rolling)
     and the transitions in time order as dicts ``{"t": s, "from": "rolling"|"slipping", "to": ...,
     "member": index tuple (() for one system)}``.
+
+    A single system runs compiled (numba) unless ``compiled_path`` is False (the numpy
+    :meth:`TowedWheel.step_with_events` loop, also used for ensembles); True demands the compiled path.
     """
     dt = model.default_time_step if dt is None else float(dt)
     if not dt > 0:
         raise ValueError(f"time step dt must be > 0 s, got {dt}")
     if not duration >= 0:
         raise ValueError(f"duration must be >= 0 s, got {duration}")
+    fast = compiled_path is not False and model._compiled_single(x0, yaw_torque)
+    if compiled_path and not fast:
+        raise ValueError("the compiled path needs numba and a single system with a scalar yaw_torque")
     n_steps = int(round(duration / dt))
     n_rec = n_steps // record_every + 1
     x = np.array(x0, dtype=float, copy=True)
@@ -949,20 +1353,40 @@ def run_with_modes(
     reason = ""
     k = 0
     done = 0
-    for i in range(1, n_steps + 1):
-        t_start = (i - 1) * dt
-        x, rep = model.step_with_events(x, dt, yaw_torque)
-        t_roll = t_roll + rep.time_rolling
-        done = i
-        for flat, off, frm, to in rep.events:
-            member = tuple(int(j) for j in np.unravel_index(flat, t_roll.shape)) if t_roll.shape else ()
-            transitions.append({"t": t_start + off, "from": frm, "to": to, "member": member})
-        if i % record_every == 0:
-            k += 1
-            xs[k] = x
-            ok, reason = model.validity(x)
-            if not ok:
-                break
+    if fast:
+        # With the plain finite check of Model.validity the compiled run checks each record itself and
+        # runs to the end in one call; a model with its own validity() gets it called at every record.
+        plain = type(model).validity is Model.validity
+        u = float(yaw_torque)
+        t_roll = float(t_roll)
+        while done < n_steps:
+            n = n_steps - done if plain else min(record_every - done % record_every, n_steps - done)
+            x, t_roll, events, d, n_new, finite = model._run_compiled(
+                x, dt, n, u, done, record_every, t_roll, xs[k + 1 :]
+            )
+            for j, off, frm, to in events:
+                transitions.append({"t": (done + j) * dt + off, "from": frm, "to": to, "member": ()})
+            done += d
+            k += n_new
+            if n_new and not (plain and finite):
+                ok, reason = model.validity(xs[k])
+                if not ok:
+                    break
+    else:
+        for i in range(1, n_steps + 1):
+            t_start = (i - 1) * dt
+            x, rep = model.step_with_events(x, dt, yaw_torque)
+            t_roll = t_roll + rep.time_rolling
+            done = i
+            for flat, off, frm, to in rep.events:
+                member = tuple(int(j) for j in np.unravel_index(flat, t_roll.shape)) if t_roll.shape else ()
+                transitions.append({"t": t_start + off, "from": frm, "to": to, "member": member})
+            if i % record_every == 0:
+                k += 1
+                xs[k] = x
+                ok, reason = model.validity(x)
+                if not ok:
+                    break
     total = done * dt
     t_roll = np.minimum(t_roll, total)  # round-off of the summed sub-step lengths
     t_slip = np.maximum(total - t_roll, 0.0)

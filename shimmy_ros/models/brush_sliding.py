@@ -1,0 +1,411 @@
+"""Towed caster on a brush tyre with partial sliding in the contact patch (non-smooth, delayed).
+
+Model
+-----
+The delayed tyre of :mod:`shimmy_ros.models.delayed_tyre` (same yaw equation, same transport PDE
+for sticking bristles, brush paper eqs (2), (7)-(9)) with the friction limit of the brush paper:
+parabolic pressure p(x) = 3 F_z (a^2 - x^2)/(4 a^3), so a bristle can hold at most
+k |q| <= mu p(x), i.e. |q(x)| <= N (a^2 - x^2) with N = 3 F_z mu / (4 a^3 k)  (eq (6)).
+A sticking bristle moves with the ground (the PDE). A bristle whose sticking motion would carry
+it beyond the limit slides and stays on the limiting parabola (its deformation at the fixed
+patch position x is then constant: dq/dt = 0 there); it sticks again as soon as its sticking
+motion points back inside. This is evaluated at every node, so sliding may occur anywhere in the
+patch (the paper assumes rear-end sliding for its analysis only). The zero-pressure edges
+x = +-a always have q = 0. Friction is Coulomb with equal static and kinetic coefficient mu.
+
+Discretisation
+--------------
+The deformation is non-smooth where bristles start to slide, so the patch uses a uniform grid
+with upwind-biased differences (third order: two upstream and one downstream node) instead of
+Chebyshev collocation, and trapezoidal force integrals, with two non-smooth repairs:
+
+* a node whose downstream neighbour sits at the friction limit differentiates with the fully
+  upwind second-order stencil, so no sticking node reads across the kink of a sliding zone
+  (without this the amplitudes near a boundary converged erratically, by several per cent);
+* small oscillations slide only in a zone at the rear edge whose length grows with the amplitude
+  (x* + a = H / (2 a N), H = rear deformation if it stuck; brush (32)). The cell ahead of that zone
+  integrates the sticking field extrapolated from the three nodes ahead of it (a quadratic), the
+  zone itself the exact parabola, with the stick/slip point x* in closed form. Without it a zone
+  shorter than a cell is rounded to whole cells and the small-amplitude dynamics change by
+  O(h / a), hiding the paper's second-order non-smooth terms (the limit-cycle cone).
+  Other sliding zones (front, interior, at large amplitude) are integrated by the trapezoid,
+  O(h^2): with the whole patch sliding the force is 0.24 % below mu F_z at 20 nodes.
+
+Time stepping: three-stage SSP-RK3 (Shu-Osher) on the stick rates with sliding nodes frozen,
+projecting every node onto [-N (a^2 - x^2), N (a^2 - x^2)] after each stage; Courant number
+V dt / h kept <= 1 by equal sub-steps (the one-sided stencils are unstable with RK schemes well
+below the eigenvalue estimate). Defaults, 20 intervals and 10 ms, come from a convergence study on
+10 s trajectories (l = 0.02 m at V = 0.35 and 0.6 (violent), 0.14 (bistable cycle), 0.108 (near the
+boundary); l = 0.2 at 0.6 (micro-shimmy); l = 0.1 at 0.35): amplitude within 0.75 % and frequency
+within 0.45 % of a 192-node, 1.25 ms RK4 reference, and changes below 0.71 % (amplitude) and 0.4 %
+(frequency) when the step is halved and the nodes doubled. One system then steps at about 70x
+real time at V = 0.35 m/s (one sub-step up to V = 0.4 m/s; above that the cost grows with V).
+Near a boundary the growth rate mu is tiny and the amplitude -mu/delta is sensitive to the
+linear accuracy: use more nodes there (64 in the cone test).
+
+Defaults caster_length = 0.02 m, towing_speed = 0.35 m/s are the paper's Fig 7 violent-shimmy point.
+
+The linearisation about straight rolling is that of the delayed tyre (sliding enters at second
+order only: brush paper section 4.3), so :meth:`characteristic_roots` is inherited.
+
+Sign conventions and units as in :mod:`shimmy_ros.models.delayed_tyre`.
+Sources: /work/shared/seeds/brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (6), (31)-(37),
+Table 1 (F_z = 51.3651 N, mu = 0.6).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from shimmy_ros.models.base import Parameter, Signal
+from shimmy_ros.models.delayed_tyre import DelayedTyre, contact_patch
+
+__all__ = ["BrushSliding"]
+
+
+def _first_root(f0, f1, f2):
+    """Smallest eta in [0, 1] where f0 + f1 eta + f2 eta^2 falls to 0 (0 if f0 <= 0, 1 if none)."""
+    disc = f1 * f1 - 4.0 * f2 * f0
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    qq = -0.5 * (f1 + np.where(f1 >= 0, sq, -sq))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = np.where(f2 != 0, qq / f2, np.inf)
+        r2 = np.where(qq != 0, f0 / qq, np.inf)
+    real = disc >= 0
+    r1 = np.where(real & (r1 >= 0) & (r1 <= 1), r1, np.inf)
+    r2 = np.where(real & (r2 >= 0) & (r2 <= 1), r2, np.inf)
+    return np.where(f0 <= 0, 0.0, np.minimum(np.minimum(r1, r2), 1.0))
+
+
+def _first_root_float(f0, f1, f2):
+    """Scalar twin of :func:`_first_root`."""
+    if f0 <= 0.0:
+        return 0.0
+    disc = f1 * f1 - 4.0 * f2 * f0
+    eta = 1.0
+    if disc >= 0.0:
+        sq = math.sqrt(disc)
+        qq = -0.5 * (f1 + (sq if f1 >= 0 else -sq))
+        for r in ((qq / f2) if f2 != 0 else math.inf, (f0 / qq) if qq != 0 else math.inf):
+            if 0.0 <= r < eta:
+                eta = r
+    return eta
+
+
+def _zone_terms(e0, e1, e2, s, bc0, bc1, bc2, g0c, g1h, h, eta_fn):
+    """Cell integrals of the rear-zone correction (works on floats and arrays alike)."""
+    f0 = s * e0 - bc0
+    f1 = s * e1 - bc1
+    f2 = s * e2 - bc2
+    eta = eta_fn(f0, f1, f2)
+    c0 = g0c * f0
+    c1 = g0c * f1 + g1h * f0
+    c2 = g0c * f2 + g1h * f1
+    c3 = g1h * f2
+    zone = h * eta * (c0 + eta * (c1 / 2.0 + eta * (c2 / 3.0 + eta * c3 / 4.0)))
+    cell = h * (g0c * (e0 + e1 / 2.0 + e2 / 3.0) + g1h * (e0 / 2.0 + e1 / 3.0 + e2 / 4.0))
+    return cell, zone
+
+
+_BRUSH_DEFAULTS = {
+    "caster_length": Parameter(
+        "caster_length", "m", 0.02, -1.0, 10.0, description="king pin to wheel centre, l"
+    ),
+    "towing_speed": Parameter(
+        "towing_speed", "m/s", 0.35, 0.0, 50.0, low_open=True, description="towing speed V"
+    ),
+    "patch_nodes": Parameter(
+        "patch_nodes",
+        "1",
+        20.0,
+        6.0,
+        1024.0,
+        description="intervals of the uniform contact-patch grid (one value for an ensemble)",
+    ),
+}
+
+
+class BrushSliding(DelayedTyre):
+    """Delayed brush tyre with parabolic pressure and Coulomb sliding of the bristles anywhere."""
+
+    name: ClassVar[str] = "brush_sliding"
+    summary: ClassVar[str] = (
+        "caster on a brush tyre with delay and partial sliding (non-smooth, parabolic pressure)"
+    )
+    source: ClassVar[str] = (
+        "brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (6), (31)-(37), (52), Table 1"
+    )
+    parameters: ClassVar[tuple[Parameter, ...]] = tuple(
+        [
+            _BRUSH_DEFAULTS.get(spec.name, spec)
+            for spec in DelayedTyre.parameters
+            if spec.name != "relaxation_length"
+        ]
+        + [
+            Parameter(
+                "normal_load",
+                "N",
+                51.3651,
+                0.0,
+                math.inf,
+                low_open=True,
+                description="vertical tyre load F_z",
+            ),
+            Parameter(
+                "friction_coefficient",
+                "1",
+                0.6,
+                0.0,
+                math.inf,
+                low_open=True,
+                description="tyre-ground friction coefficient mu",
+            ),
+        ]
+    )
+    outputs: ClassVar[tuple[Signal, ...]] = DelayedTyre.outputs + (
+        Signal(
+            "sliding_fraction", "1", "fraction of the patch length whose bristles are at the friction limit"
+        ),
+        Signal("stick_slip_point", "m", "x* where the rear sliding zone begins (-a: no rear sliding)"),
+    )
+    default_time_step: ClassVar[float] = 1e-2  # s
+    patch_kind: ClassVar[str] = "upwind"
+    scheme: ClassVar[str] = "ssprk3"
+
+    # ----------------------------------------------------------------- operators
+    def _build_operators(self) -> None:
+        super()._build_operators()
+        p = self.p
+        a = p["contact_half_length"]
+        nb = 3.0 * p["normal_load"] * p["friction_coefficient"] / (4.0 * a**3 * p["tyre_stiffness"])
+        self._nb = nb
+        xn = a[..., None] * self.patch.xi
+        bound = nb[..., None] * (a[..., None] ** 2 - xn**2)
+        bound[..., 0] = 0.0
+        bound[..., -1] = 0.0
+        self._bound = np.ascontiguousarray(bound)
+        self._neg_bound = -self._bound
+        w = a[..., None] * self.patch.weights
+        # Suffix sums of the trapezoid of B and x B behind node j, exact integrals from the rear edge.
+        wb0, wb1 = w * bound, w * xn * bound
+        self._tb0 = np.flip(np.cumsum(np.flip(wb0, -1), -1), -1) - wb0
+        self._tb1 = np.flip(np.cumsum(np.flip(wb1, -1), -1), -1) - wb1
+        a1 = a[..., None]
+        self._pb0 = nb[..., None] * (a1**2 * (xn + a1) - (xn**3 + a1**3) / 3.0)
+        self._pb1 = nb[..., None] * (a1**2 * (xn**2 - a1**2) / 2.0 - (xn**4 - a1**4) / 4.0)
+        self._xn = xn
+        h = a * 2.0 / self.patch.n
+        self._h_phys = self._sc(h)
+        self._nb_s = self._sc(nb)
+        self._k = self._sc(p["tyre_stiffness"])
+        self._rows = np.arange(int(np.prod(self.ensemble_shape, dtype=int)))
+        n1 = self._n1
+        self._flat = {
+            name: np.ascontiguousarray(np.broadcast_to(arr, self.ensemble_shape + (n1,)).reshape(-1, n1))
+            for name, arr in (
+                ("xn", xn),
+                ("b", bound),
+                ("t0", self._tb0),
+                ("t1", self._tb1),
+                ("p0", self._pb0),
+                ("p1", self._pb1),
+            )
+        }
+        n1 = self._n1
+        self._alt_lo, self._alt_hi = n1 + 2, n1 + 2 + n1 - 1
+        self._brush_fast = self._fast and not self._has_damping
+        if self._brush_fast:
+            y = np.empty(self._mat.shape[1])
+            at = np.empty(n1, dtype=bool)
+            self._buf = {
+                "y": y,
+                "dq": y[:n1],
+                "dq_head": y[: n1 - 1],
+                "alt": y[self._alt_lo : self._alt_hi],
+                "at": at,
+                "at_tail": at[1:],
+                "t": np.empty(n1),
+                "m": np.empty(n1, dtype=bool),
+            }
+
+    # ----------------------------------------------------------------- rear sliding zone
+    def rear_zone_correction(self, q, g0, g1):
+        """Return exact minus trapezoidal int (g0 + g1 x) q dx over the rear sliding zone's cells.
+
+        The rear zone is every node behind the last sticking node j*. In the cell ahead of the zone
+        the sticking field is the quadratic through nodes j*, j*-1, j*-2, the sliding part is the
+        exact parabola; the stick/slip point x* is their intersection (closed form). ``q`` has the
+        ensemble's shape + (nodes,); returns the ensemble shape (a float for one system).
+        """
+        n = self.patch.n
+        if self._single:
+            return self._rear_zone_float(q, float(g0), float(g1))
+        at = np.abs(q) >= self._bound
+        stick = ~at[..., n - 1 :: -1]
+        js = n - 1 - np.argmax(stick, axis=-1)
+        js = np.maximum(js, 2).reshape(-1)
+        shape = q.shape[:-1]
+        rows = self._rows
+        qf = q.reshape(-1, n + 1)
+        flat = self._flat
+
+        def take(name, offset):  # flat fancy indexing: one gather per array
+            return flat[name][rows, js + offset].reshape(shape)
+
+        p1, p2, p3, qn = (qf[rows, js + o].reshape(shape) for o in (0, -1, -2, 1))
+        e2 = 0.5 * (p1 - 2.0 * p2 + p3)
+        e1 = (p2 - p1) - 3.0 * e2
+        e0 = 3.0 * p1 - 3.0 * p2 + p3
+        xc, xj = take("xn", 1), take("xn", 0)
+        h, nb = self._h_phys, self._nb_s
+        s = np.where(qn > 0, 1.0, np.where(qn < 0, -1.0, np.where(e0 >= 0, 1.0, -1.0)))
+        cell, zone = _zone_terms(
+            e0,
+            e1,
+            e2,
+            s,
+            take("b", 1),
+            -2.0 * nb * xc * h,
+            -nb * h * h,
+            g0 + g1 * xc,
+            g1 * h,
+            h,
+            _first_root,
+        )
+        tail = 0.5 * h * (g0 + g1 * xj) * p1 + s * (g0 * take("t0", 0) + g1 * take("t1", 0))
+        exact_sliding = s * (g0 * take("p0", 1) + g1 * take("p1", 1))
+        return exact_sliding + cell - s * zone - tail
+
+    def _rear_zone_float(self, q, g0, g1, at=None):
+        """Single-system twin of :meth:`rear_zone_correction` in Python floats."""
+        n = self.patch.n
+        if at is None:
+            at = np.abs(q) >= self._bound
+        # Last sticking node ahead of the rear (bytes.rfind is much cheaper than a numpy call here).
+        j = at[:n].tobytes().rfind(b"\x00")
+        j = n - 1 if j < 0 else max(j, 2)  # no sticking node at all: as the vectorised version
+        p1, p2, p3, qn = q.item(j), q.item(j - 1), q.item(j - 2), q.item(j + 1)
+        e2 = 0.5 * (p1 - 2.0 * p2 + p3)
+        e1 = (p2 - p1) - 3.0 * e2
+        e0 = 3.0 * p1 - 3.0 * p2 + p3
+        xc, xj = self._xn.item(j + 1), self._xn.item(j)
+        h, nb = self._h_phys, self._nb_s
+        s = 1.0 if qn > 0 else (-1.0 if qn < 0 else (1.0 if e0 >= 0 else -1.0))
+        # _zone_terms inlined (same formulas) to save Python calls on the real-time path.
+        f0 = s * e0 - self._bound.item(j + 1)
+        f1 = s * e1 + 2.0 * nb * xc * h
+        f2 = s * e2 + nb * h * h
+        eta = _first_root_float(f0, f1, f2)
+        g0c, g1h = g0 + g1 * xc, g1 * h
+        c1 = g0c * f1 + g1h * f0
+        c2 = g0c * f2 + g1h * f1
+        zone = h * eta * (g0c * f0 + eta * (c1 / 2.0 + eta * (c2 / 3.0 + eta * g1h * f2 / 4.0)))
+        cell = h * (g0c * (e0 + e1 / 2.0 + e2 / 3.0) + g1h * (e0 / 2.0 + e1 / 3.0 + e2 / 4.0))
+        tail = 0.5 * h * (g0 + g1 * xj) * p1 + s * (g0 * self._tb0.item(j) + g1 * self._tb1.item(j))
+        exact_sliding = s * (g0 * self._pb0.item(j + 1) + g1 * self._pb1.item(j + 1))
+        return exact_sliding + cell - s * zone - tail
+
+    # ----------------------------------------------------------------- dynamics
+    def _rates(self, psi, om, q, yaw):
+        """Rates of the split state; one system with full kinematics takes an inlined fast path."""
+        if not self._brush_fast:
+            return super()._rates(psi, om, q, yaw)
+        # Same equations as the general path (_q_rates + _tyre_torque), fewer numpy calls: the
+        # matrix product and the masks go to preallocated buffers whose views are fixed.
+        n = self._n1 - 1
+        b = self._buf
+        y = np.matmul(q, self._mat, out=b["y"])
+        at = np.greater_equal(np.abs(q, out=b["t"]), self._bound, out=b["at"])
+        np.copyto(b["dq_head"], b["alt"], where=b["at_tail"])
+        tmp = np.multiply(q, -om, out=b["t"])
+        tmp += self._v * math.cos(psi)
+        qdot = b["dq"] * tmp
+        qdot += np.multiply(self._lever, om, out=b["t"])
+        qdot += self._v * math.sin(psi)
+        qdot[0] = -self._lead_relax * q.item(0)
+        mask = np.greater(np.multiply(q, qdot, out=b["t"]), 0.0, out=b["m"])
+        mask &= at
+        np.copyto(qdot, 0.0, where=mask)
+        qdot[n] = 0.0
+        torque = self._ka * (self._a * y.item(n + 1) - self._l * y.item(n + 2))
+        torque += self._k * self._rear_zone_float(q, -self._l, 1.0, at)
+        return om, (torque - self._bt * om + yaw) * self._inv_ja, qdot
+
+    def _extra_derivatives(self) -> list[np.ndarray]:
+        """Return the fully upwind second-order d/dxi, used at nodes just ahead of a sliding node."""
+        return [contact_patch("upwind2", self.patch.n).diff]
+
+    def _q_rates(self, psi, om, q, y, dq=None):
+        """Stick rates, frozen where a bristle sits on its friction limit and would move outwards.
+
+        A node whose downstream neighbour is at the limit differentiates with the fully upwind
+        stencil, so no sticking node reads across the kink of a sliding zone.
+        """
+        n1 = self._n1
+        at = np.abs(q) >= self._bound
+        dq = y[..., :n1]
+        np.copyto(dq[..., :-1], y[..., n1 + 2 : n1 + 1 + n1 + 1][..., :-1], where=at[..., 1:])
+        qdot = super()._q_rates(psi, om, q, y, dq)
+        sliding = at & (q * qdot > 0.0)
+        np.copyto(qdot, 0.0, where=sliding)
+        qdot[..., -1] = 0.0
+        return qdot
+
+    def _tyre_torque(self, q, y, qdot):
+        """Trapezoidal tyre torque plus the exact rear sliding zone (k int (x - l) q dx)."""
+        torque = super()._tyre_torque(q, y, qdot)
+        return torque + self._k * self.rear_zone_correction(q, -self._l, 1.0)
+
+    def _project(self, q):
+        """Clip every node onto its friction limit (bristles that overshot within the step slide)."""
+        np.minimum(q, self._bound, out=q)
+        np.maximum(q, self._neg_bound, out=q)
+        return q
+
+    def _project_state(self, state: np.ndarray) -> np.ndarray:
+        state = np.array(state, copy=True)
+        self._project(state[..., 2:])
+        return state
+
+    # ----------------------------------------------------------------- outputs
+    def friction_limit(self) -> np.ndarray:
+        """Return the deformation limit N (a^2 - x^2) [m] at the patch nodes, shape E + (nodes,)."""
+        return np.array(self._bound, copy=True)
+
+    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Delayed-tyre outputs with the exact rear sliding zone, plus sliding measures."""
+        x = np.asarray(x, dtype=float)
+        out = super().output_values(x)
+        q = x[..., 2:]
+        p = self.p
+        k = p["tyre_stiffness"]
+        if self._single:
+            corr_f = self.rear_zone_correction(q, 1.0, 0.0)
+            corr_m = self.rear_zone_correction(q, 0.0, 1.0)
+        else:
+            ones = np.ones(self.ensemble_shape)
+            corr_f = self.rear_zone_correction(q, ones, 0.0)
+            corr_m = self.rear_zone_correction(q, 0.0 * ones, 1.0)
+        out["lateral_force"] = out["lateral_force"] + k * corr_f
+        out["aligning_moment"] = out["aligning_moment"] + k * corr_m
+        out["tyre_torque"] = out["aligning_moment"] - out["lateral_force"] * p["caster_length"]
+        at_limit = np.abs(q) >= self._bound * (1 - 1e-9)
+        w = self.patch.weights
+        out["sliding_fraction"] = np.sum(at_limit[..., 1:-1] * w[1:-1], axis=-1) / 2.0
+        out["stick_slip_point"] = self._stick_slip_point(q)
+        return out
+
+    def _stick_slip_point(self, q):
+        a = self.p["contact_half_length"]
+        n = self.patch.n
+        at = np.abs(q) >= self._bound
+        stick = ~at[..., n - 1 :: -1]
+        js = n - 1 - np.argmax(stick, axis=-1)
+        return np.where(
+            js >= n - 1,
+            -a,
+            np.take_along_axis(np.broadcast_to(self._xn, q.shape), (js + 1)[..., None], -1)[..., 0],
+        )

@@ -1,0 +1,762 @@
+"""Towed caster with an elastic (delayed) tyre: contact-line deformation q(x, t) with memory.
+
+Model
+-----
+A rigid caster turns about a vertical king pin A that is towed straight at speed V. The tyre
+touches the ground along a contact line x in [-a, a] (x from the wheel centre, positive towards
+the king pin, which sits at x = l). Its lateral deformation q(x, t) obeys the kinematic
+constraint that contact points do not slip (brush paper eq (2), thesis eq (8)):
+
+    dq/dt = V sin(psi) + (l - x) dpsi/dt + q' (V cos(psi) - q dpsi/dt),
+
+or, with ``nonlinear_kinematics = 0``, its linearisation dq/dt = V psi + (l - x) dpsi/dt + V q'.
+Material enters at the leading edge x = a and travels to the rear x = -a in the delay
+tau = 2a/V, so q carries the history of psi over that delay (travelling-wave solution (3)).
+Leading edge: q(a, t) = 0 as in both papers (``relaxation_length`` sigma = 0, brush tyre); with
+sigma > 0 a stretched-string leading edge is used instead: the string ahead of the patch decays
+as exp(-(x - a)/sigma), so q'(a) = -q(a)/sigma and the leading-edge deformation obeys
+dq(a)/dt = V sin(psi) + (l - a) dpsi/dt - (q(a)/sigma)(V cos(psi) - q(a) dpsi/dt)
+(the von Schlippe/Pacejka relaxation equation of the review). Forces stay the contact-patch
+integrals: the free string outside the patch carries no force in this model.
+
+Forces (brush paper (8)-(9)) with distributed tyre stiffness k and damping c_d (thesis eq (9)):
+F = int (k q + c_d dq/dt) dx, M = int x (k q + c_d dq/dt) dx, and the yaw equation (brush (7)):
+
+    J_A psi'' + b_t psi' = M - F l + yaw_torque.
+
+Yaw inertia: ``yaw_inertia`` J_A > 0 is used as given (thesis: theta_A measured). With
+``yaw_inertia = 0`` (the default) J_A = J_C + m (r l)^2 from ``cg_inertia`` J_C, ``mass`` m and
+``cg_ratio`` r = l_C / l (brush paper: J_A = J_C + m l_C^2, Table 1 has l_C / l = 1), so J_A then
+changes with the caster length, as in the paper's stability chart.
+
+Linearisation and roots
+-----------------------
+For q = Q(x) e^(lambda t) the PDE gives Q = l - x + C exp(-lambda (a - x)/V) with
+C = V (sigma - l + a)/(sigma lambda + V) (C = a - l for sigma = 0), hence
+
+    D(lambda) = J_A lambda^2 + b_t lambda + (k + c_d lambda) [2a^3/3 + 2 a l^2 + C E(lambda)],
+    E(lambda) = (l - a)(1 - e^-z)/s + (1 - e^-z (1 + z))/s^2,  s = lambda/V, z = 2 a s,
+
+which for c_d = sigma = 0 is J_A times the brush paper's (52) (checked form in seed-notes) and for
+b_t = sigma = 0 the thesis' (35) with D = c_d alpha/(2k). :meth:`characteristic_roots` finds its
+rightmost roots by Chebyshev collocation of the linearised PDE along the patch with a resolution
+doubling check and Newton refinement on D (:mod:`shimmy_ros.analysis.delay_roots`).
+
+Simulation
+----------
+Method of lines: q is held on ``patch_nodes`` + 1 nodes along the patch (internal states, node 0
+at the leading edge x = a, the last at the rear x = -a), the x-derivative and the force integrals
+use Chebyshev collocation and Clenshaw-Curtis weights (spectral accuracy for the smooth
+deformation of this model), time stepping is classical RK4 at the caller's fixed step, split
+into equal sub-steps where the collocated transport needs it (|lambda dt| < 2.5). An ensemble
+advances in lock-step with the sub-step count of its most demanding member. Defaults, 16
+intervals and 2 ms, from the convergence study: the simulated system's own rightmost
+eigenvalues solve D to 1e-12 at 16 nodes, and a 10 s nonlinear trajectory (l = 0.1 m, V = 0.5 m/s,
+psi0 = 0.05 rad) has amplitude 0.0851673 / 0.0851677 rad and frequency 5.18930 Hz at (16, 2 ms) /
+(32, 1 ms); 8 nodes at 4 ms are still within 0.2 %. One system steps at about 80x real time.
+
+Sign conventions: psi > 0 turns the caster counter-clockwise seen from above; q > 0 points to the
+caster's left; yaw_torque > 0 acts in the psi direction. Units SI.
+Sources: /work/shared/seeds/brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (52), Table 1;
+/work/shared/seeds/takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt ch. 3 eqs (8), (9), (27)-(35).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+from typing import ClassVar
+
+import numpy as np
+
+from shimmy_ros.analysis.delay_roots import (
+    chebyshev_differentiation_matrix,
+    chebyshev_points,
+    clenshaw_curtis_weights,
+    rightmost_roots,
+)
+from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal
+
+__all__ = ["ContactPatch", "DelayedTyre", "characteristic_function", "contact_patch"]
+
+RK4_STABLE = 2.5  # |lambda dt| kept below this (RK4 reaches 2.78 on the real, 2.83 on the imaginary axis)
+
+
+# --------------------------------------------------------------------------- contact-patch grids
+@dataclass(frozen=True)
+class ContactPatch:
+    """Nodes, x-derivative and quadrature on the reference patch xi = x/a in [-1, 1].
+
+    Node 0 is the leading edge xi = +1, node n the rear edge xi = -1. ``diff`` is d/dxi,
+    ``weights`` integrate over xi. ``rho`` is the spectral radius of the transport operator
+    d/dxi restricted to the nodes behind the leading edge (the RK4 step limit is
+    RK4_STABLE a / (V rho)).
+    """
+
+    kind: str
+    n: int
+    xi: np.ndarray
+    diff: np.ndarray
+    weights: np.ndarray
+    rho: float
+
+
+@cache
+def contact_patch(kind: str, n: int) -> ContactPatch:
+    """Return the ``kind`` ("chebyshev", "upwind" or "upwind2") patch grid with ``n`` intervals (cached)."""
+    n = int(n)
+    if kind == "chebyshev":
+        if n < 2:
+            raise ParameterError(f"a Chebyshev patch needs at least 2 intervals, got {n}")
+        xi = chebyshev_points(n)
+        diff = chebyshev_differentiation_matrix(n)
+        weights = clenshaw_curtis_weights(n)
+    elif kind in ("upwind", "upwind2"):
+        if n < 4:
+            raise ParameterError(f"an upwind patch needs at least 4 intervals, got {n}")
+        xi = 1.0 - 2.0 * np.arange(n + 1) / n
+        diff = _upwind_matrix(xi, biased=kind == "upwind")
+        weights = np.full(n + 1, 2.0 / n)
+        weights[0] = weights[-1] = 1.0 / n
+    else:
+        raise ParameterError(f"unknown contact patch kind '{kind}' (chebyshev, upwind, upwind2)")
+    rho = float(np.max(np.abs(np.linalg.eigvals(diff[1:, 1:]))))
+    if kind != "chebyshev":
+        # The eigenvalues of the (non-normal) one-sided stencils understate the step limit: the
+        # second-order fully upwind symbol reaches |lambda| h / V = 4 (CFL 0.7 for RK4). Keep the
+        # Courant number V dt / h below 1 (RK4_STABLE / rho in units of a / V).
+        rho = max(rho, RK4_STABLE * n / 2.0)
+    for arr in (xi, diff, weights):
+        arr.setflags(write=False)
+    return ContactPatch(kind, n, xi, diff, weights, rho)
+
+
+def _fd_weights(z: float, nodes: np.ndarray) -> np.ndarray:
+    """First-derivative finite-difference weights at ``z`` on ``nodes`` (Lagrange interpolant)."""
+    m = len(nodes)
+    w = np.zeros(m)
+    for i in range(m):
+        others = [nodes[j] for j in range(m) if j != i]
+        denom = np.prod([nodes[i] - o for o in others])
+        # d/dz of prod_{j != i} (z - x_j)
+        total = 0.0
+        for k in range(m - 1):
+            total += np.prod([z - o for j, o in enumerate(others) if j != k])
+        w[i] = total / denom
+    return w
+
+
+def _upwind_matrix(xi: np.ndarray, biased: bool = True) -> np.ndarray:
+    """Upwind d/dxi for transport from the leading edge (node 0) to the rear (node n).
+
+    ``biased``: third order with two upstream and one downstream node inside, second-order fully
+    upwind at the last two nodes. Otherwise second-order fully upwind everywhere (no node ever
+    reads values downstream of it, where the brush model may clip the deformation). Node 1 uses
+    the central second-order stencil in both.
+    """
+    n = len(xi) - 1
+    d = np.zeros((n + 1, n + 1))
+    for j in range(1, n + 1):
+        if j == 1:
+            idx = [0, 1, 2]
+        elif biased and j <= n - 2:
+            idx = [j - 2, j - 1, j, j + 1]
+        else:
+            idx = [j - 2, j - 1, j]
+        d[j, idx] = _fd_weights(xi[j], xi[idx])
+    return d
+
+
+# --------------------------------------------------------------------------- characteristic function
+def _g1(z: np.ndarray) -> np.ndarray:
+    """(1 - exp(-z)) / z, with its series near z = 0."""
+    small = np.abs(z) < 1e-3
+    zs = np.where(small, 1.0, z)
+    exact = -np.expm1(-zs) / zs
+    series = 1.0 - z / 2.0 + z * z / 6.0 - z**3 / 24.0
+    return np.where(small, series, exact)
+
+
+def _g2(z: np.ndarray) -> np.ndarray:
+    """(1 - exp(-z)(1 + z)) / z^2, with its series near z = 0."""
+    small = np.abs(z) < 1e-2
+    zs = np.where(small, 1.0, z)
+    exact = (-np.expm1(-zs) - zs * np.exp(-zs)) / (zs * zs)
+    series = 0.5 - z / 3.0 + z * z / 8.0 - z**3 / 30.0 + z**4 / 144.0
+    return np.where(small, series, exact)
+
+
+def characteristic_function(
+    lam,
+    *,
+    caster_length,
+    contact_half_length,
+    tyre_stiffness,
+    yaw_inertia,
+    towing_speed,
+    yaw_damping=0.0,
+    tyre_damping=0.0,
+    relaxation_length=0.0,
+):
+    """Return D(lambda) of straight rolling (J_A times brush paper (52); thesis (35) with damping).
+
+    D(lambda) = J_A lambda^2 + b_t lambda + (k + c_d lambda)[2a^3/3 + 2 a l^2 + C E(lambda)] with
+    C = V (sigma - l + a)/(sigma lambda + V) and E = (l - a) 2a g1(z) + 4 a^2 g2(z), z = 2 a lambda / V,
+    g1 = (1 - e^-z)/z, g2 = (1 - e^-z (1 + z))/z^2. All arguments broadcast (SI units).
+    """
+    lam = np.asarray(lam, dtype=complex)
+    l, a, k = caster_length, contact_half_length, tyre_stiffness
+    v, sigma = towing_speed, relaxation_length
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        z = 2.0 * a * lam / v
+        e = (l - a) * 2.0 * a * _g1(z) + 4.0 * a * a * _g2(z)
+        c = v * (sigma - l + a) / (sigma * lam + v)
+        g = 2.0 * a**3 / 3.0 + 2.0 * a * l * l + c * e
+        return yaw_inertia * lam * lam + yaw_damping * lam + (k + tyre_damping * lam) * g
+
+
+# --------------------------------------------------------------------------- the model
+class DelayedTyre(Model):
+    """Caster with an elastic tyre whose contact-line deformation has memory (delay 2a/V)."""
+
+    name: ClassVar[str] = "delayed_tyre"
+    summary: ClassVar[str] = (
+        "caster on an elastic tyre: transport PDE of the contact-line deformation (distributed delay)"
+    )
+    source: ClassVar[str] = (
+        "brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (52), Table 1; "
+        "takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt ch. 3 eqs (8), (9), (35)"
+    )
+    parameters: ClassVar[tuple[Parameter, ...]] = (
+        Parameter("caster_length", "m", 0.1, -1.0, 10.0, description="king pin to wheel centre, l"),
+        Parameter("towing_speed", "m/s", 0.5, 0.0, 50.0, low_open=True, description="towing speed V"),
+        Parameter(
+            "contact_half_length", "m", 0.04, 0.0, 1.0, low_open=True, description="contact half-length a"
+        ),
+        Parameter(
+            "tyre_stiffness",
+            "N/m^2",
+            240000.0,
+            0.0,
+            math.inf,
+            low_open=True,
+            description="lateral tyre stiffness per unit contact length, k (thesis: c)",
+        ),
+        Parameter(
+            "tyre_damping",
+            "N s/m^2",
+            0.0,
+            0.0,
+            math.inf,
+            description="lateral tyre damping per unit contact length, c_d (thesis: k, eq (9))",
+        ),
+        Parameter(
+            "yaw_damping", "N m s/rad", 0.0, 0.0, math.inf, description="king-pin torsional damping b_t"
+        ),
+        Parameter(
+            "yaw_inertia",
+            "kg m^2",
+            0.0,
+            0.0,
+            math.inf,
+            description="J_A about the king pin; 0 = compute J_C + m (cg_ratio l)^2",
+        ),
+        Parameter(
+            "mass", "kg", 5.236, 0.0, math.inf, description="caster + wheel mass m (used if yaw_inertia = 0)"
+        ),
+        Parameter(
+            "cg_inertia",
+            "kg m^2",
+            0.164,
+            0.0,
+            math.inf,
+            description="yaw inertia about the centre of gravity J_C (used if yaw_inertia = 0)",
+        ),
+        Parameter(
+            "cg_ratio",
+            "1",
+            1.0,
+            -10.0,
+            10.0,
+            description="l_C / l, centre of gravity distance over caster length (used if yaw_inertia = 0)",
+        ),
+        Parameter(
+            "relaxation_length",
+            "m",
+            0.0,
+            0.0,
+            10.0,
+            description="stretched-string leading edge sigma; 0 = brush leading edge q(a) = 0",
+        ),
+        Parameter(
+            "nonlinear_kinematics",
+            "1",
+            1.0,
+            0.0,
+            1.0,
+            description="1 = full kinematic constraint (brush (2)), 0 = its linearisation",
+        ),
+        Parameter(
+            "patch_nodes",
+            "1",
+            16.0,
+            2.0,
+            1024.0,
+            description="intervals of the contact-patch discretisation (one value for an ensemble)",
+        ),
+    )
+    states: ClassVar[tuple[Signal, ...]] = (
+        Signal("caster_angle", "rad", "caster yaw angle psi"),
+        Signal("caster_rate", "rad/s", "caster yaw rate dpsi/dt"),
+    )
+    outputs: ClassVar[tuple[Signal, ...]] = (
+        Signal("lateral_force", "N", "tyre lateral force F = int (k q + c_d dq/dt) dx"),
+        Signal("aligning_moment", "N m", "self-aligning moment about the wheel centre M = int x (...) dx"),
+        Signal("tyre_torque", "N m", "tyre torque about the king pin M - F l"),
+        Signal("rear_deformation", "m", "lateral deformation at the rear edge q(-a)"),
+        Signal("max_deformation", "m", "largest |q| along the patch"),
+        Signal("relaxation_delay", "s", "transport delay through the patch 2a/V"),
+    )
+    default_time_step: ClassVar[float] = 2e-3  # s
+    patch_kind: ClassVar[str] = "chebyshev"
+    scheme: ClassVar[str] = "rk4"  # time stepping: "rk4" (classical) or "ssprk3" (Shu-Osher, TVD)
+
+    # ----------------------------------------------------------------- construction
+    def _check_consistency(self) -> None:
+        """Check integer/flag parameters and J_A > 0, then build the patch operators."""
+        nodes = self.p["patch_nodes"]
+        n = float(nodes.flat[0]) if nodes.size else 16.0
+        if np.any(nodes != n) or n != round(n):
+            raise ParameterError(
+                f"parameter 'patch_nodes' must be one integer for the whole ensemble, got {np.unique(nodes)}"
+            )
+        nk = self.p["nonlinear_kinematics"]
+        if np.any((nk != 0.0) & (nk != 1.0)):
+            raise ParameterError(
+                "parameter 'nonlinear_kinematics' must be 0 or 1 (allowed range [0, 1], flags)"
+            )
+        ja = self.yaw_inertia_value()
+        if np.any(ja <= 0):
+            raise ParameterError(
+                "parameter 'yaw_inertia' is 0 and cg_inertia + mass (cg_ratio caster_length)^2 is not > 0: "
+                "give yaw_inertia > 0 kg m^2 or a positive mass/cg_inertia"
+            )
+        self.patch = contact_patch(self.patch_kind, int(n))
+        self.internal_state_size = self.patch.n + 1
+        self._build_operators()
+
+    def _sigma(self) -> np.ndarray:
+        """Relaxation length sigma [m] (models without the parameter have a brush edge, sigma = 0)."""
+        if "relaxation_length" in self.p:
+            return self.p["relaxation_length"]
+        return np.zeros(self.ensemble_shape)
+
+    def yaw_inertia_value(self) -> np.ndarray:
+        """Return J_A [kg m^2]: ``yaw_inertia`` if > 0, else J_C + m (cg_ratio l)^2."""
+        p = self.p
+        derived = p["cg_inertia"] + p["mass"] * (p["cg_ratio"] * p["caster_length"]) ** 2
+        return np.where(p["yaw_inertia"] > 0, p["yaw_inertia"], derived)
+
+    def _force_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """Quadrature weights (w, w xi) of int q dxi and int xi q dxi on the patch nodes."""
+        w = self.patch.weights
+        return w, w * self.patch.xi
+
+    def _extra_columns(self) -> list[np.ndarray]:
+        """Further linear functionals of q computed in the same matrix product (subclass hook)."""
+        return []
+
+    def _extra_derivatives(self) -> list[np.ndarray]:
+        """Further d/dxi matrices evaluated in the same matrix product, after the extra columns."""
+        return []
+
+    def _build_operators(self) -> None:
+        p = self.p
+        patch = self.patch
+        single = self.ensemble_shape == ()
+        self._single = single
+
+        def sc(arr):  # a per-system scalar: Python float for one system (fast), array for ensembles
+            return float(arr) if single else np.asarray(arr, dtype=float)
+
+        def ex(arr):  # the same, broadcastable against per-node arrays
+            return float(arr) if single else np.asarray(arr, dtype=float)[..., None]
+
+        self._sc, self._ex = sc, ex
+        w0, w1 = self._force_weights()
+        n1 = patch.n + 1
+        self._n1 = n1
+        # One matrix product gives dq/dxi at every node, both force moments and any extra functionals.
+        sigma = self._sigma()
+        self._fast = single and not bool(np.any(sigma > 0)) and bool(p["nonlinear_kinematics"] == 1)
+        dscale = 1.0 / float(p["contact_half_length"]) if self._fast else 1.0
+        cols = [patch.diff.T * dscale, w1[:, None], w0[:, None]]
+        cols += [c[:, None] for c in self._extra_columns()]
+        cols += [c.T * dscale for c in self._extra_derivatives()]
+        self._mat = np.ascontiguousarray(np.hstack(cols))
+        self._wmat = np.ascontiguousarray(np.column_stack([w1, w0]))
+        a = p["contact_half_length"]
+        l = p["caster_length"]
+        ja = self.yaw_inertia_value()
+        self._ja = ja
+        self._inv_ja = sc(1.0 / ja)
+        self._a, self._l = sc(a), sc(l)
+        self._inv_a = ex(1.0 / a)
+        self._v = sc(p["towing_speed"])
+        self._v_ex = ex(p["towing_speed"])
+        lever = l[..., None] - a[..., None] * patch.xi  # l - x at the nodes
+        self._lever = lever if not single else np.ascontiguousarray(lever)
+        self._lever0 = sc(l - a)
+        self._ka = sc(p["tyre_stiffness"] * a)
+        self._cda = sc(p["tyre_damping"] * a)
+        self._bt = sc(p["yaw_damping"])
+        self._has_damping = bool(np.any(p["tyre_damping"] > 0))
+        lead_on = sigma > 0
+        self._has_lead = bool(np.any(lead_on))
+        self._lead_mixed = self._has_lead and not bool(np.all(lead_on))
+        self._lead_on = lead_on if not single else bool(lead_on)
+        self._inv_sigma = sc(np.where(lead_on, 1.0 / np.where(lead_on, sigma, 1.0), 0.0))
+        rho_rate = p["towing_speed"] * patch.rho / a
+        self._lead_relax = sc(rho_rate)
+        nk = p["nonlinear_kinematics"]
+        self._nk_mode = "nonlinear" if np.all(nk == 1) else ("linear" if np.all(nk == 0) else "mixed")
+        self._nk, self._nk_ex = sc(nk), ex(nk)
+        # RK4 stability of the collocated transport (and of the leading-edge relaxation).
+        g0 = 2 * a**3 / 3 + 2 * a * l**2
+        rate = (
+            rho_rate
+            + p["towing_speed"] * np.where(lead_on, 1.0 / np.where(lead_on, sigma, 1.0), 0.0)
+            + np.sqrt(p["tyre_stiffness"] * g0 / ja)
+            + (p["yaw_damping"] + p["tyre_damping"] * g0) / ja
+        )
+        self._dt_stable = float(RK4_STABLE / np.max(rate))
+
+    # ----------------------------------------------------------------- dynamics
+    def _rates(self, psi, om, q, yaw):
+        """Return (dpsi/dt, domega/dt, dq/dt) for split states (floats for one system, arrays else)."""
+        y = q @ self._mat
+        qdot = self._q_rates(psi, om, q, y)
+        torque = self._tyre_torque(q, y, qdot)
+        dom = (torque - self._bt * om + yaw) * self._inv_ja
+        return om, dom, qdot
+
+    def _q_rates(self, psi, om, q, y, dq=None):
+        """Return dq/dt at the nodes when every contact point sticks (the transport PDE).
+
+        ``dq`` is the x-derivative from the matrix product (default: its first columns); for one
+        system with full kinematics it is already divided by a.
+        """
+        n1 = self._n1
+        single = self._single
+        if dq is None:
+            dq = y[..., :n1]
+        if self._fast:
+            # One system, full kinematics, brush edge: the same formula with fewer array operations
+            # (1/a is folded into the derivative columns of the matrix product).
+            qdot = dq * (self._v * math.cos(psi) - om * q)
+            qdot += self._lever * om
+            qdot += self._v * math.sin(psi)
+            qdot[0] = -self._lead_relax * q[0]
+            return qdot
+        om1 = om if single else om[..., None]
+        if self._nk_mode == "nonlinear":
+            vs = self._v * np.sin(psi)
+            u = self._v * np.cos(psi)
+            u = (u if single else u[..., None]) - q * om1
+        elif self._nk_mode == "linear":
+            vs = self._v * psi
+            u = self._v_ex
+        else:
+            nk = self._nk
+            vs = self._v * (nk * np.sin(psi) + (1 - nk) * psi)
+            u = self._v * (nk * np.cos(psi) + (1 - nk))
+            u = (u if single else u[..., None]) - (self._nk_ex * q) * om1
+        qx = dq * self._inv_a
+        qdot = (vs if single else vs[..., None]) + self._lever * om1 + qx * u
+        if self._has_lead:
+            # Stretched-string leading edge: q'(a) = -q(a)/sigma replaces the collocated derivative.
+            u0 = u if self._nk_mode == "linear" else u[..., 0]
+            u0 = u0 if np.ndim(u0) == np.ndim(q[..., 0]) else u0[..., 0]
+            lead = vs + self._lever0 * om - self._inv_sigma * q[..., 0] * u0
+            if self._lead_mixed:
+                lead = np.where(self._lead_on, lead, -self._lead_relax * q[..., 0])
+            qdot[..., 0] = lead
+        else:
+            # Brush edge q(a) = 0: a state started at 0 stays there; anything else relaxes to 0
+            # at the transport rate (keeps the Jacobian free of a spurious zero eigenvalue).
+            qdot[..., 0] = -self._lead_relax * q[..., 0]
+        return qdot
+
+    def _tyre_torque(self, q, y, qdot):
+        """Return the tyre torque about the king pin int (x - l)(k q + c_d dq/dt) dx."""
+        n1 = self._n1
+        a, l = self._a, self._l
+        if self._single:
+            torque = self._ka * (a * float(y[n1]) - l * float(y[n1 + 1]))
+        else:
+            torque = self._ka * (a * y[..., n1] - l * y[..., n1 + 1])
+        if self._has_damping:
+            sd = qdot @ self._wmat
+            torque = torque + self._cda * (a * sd[..., 0] - l * sd[..., 1])
+        return torque
+
+    def _split(self, x: np.ndarray):
+        x = np.asarray(x, dtype=float)
+        if self._single and x.ndim == 1:
+            return float(x[0]), float(x[1]), x[2:]
+        if self._single:
+            raise ParameterError(
+                f"state of shape {x.shape} given to a single-system '{self.name}' model "
+                f"(expects ({self.state_size},))"
+            )
+        return x[..., 0], x[..., 1], x[..., 2:]
+
+    def _join(self, psi, om, q) -> np.ndarray:
+        out = np.empty(np.shape(q)[:-1] + (self.state_size,))
+        out[..., 0] = psi
+        out[..., 1] = om
+        out[..., 2:] = q
+        return out
+
+    def _yaw(self, yaw_torque):
+        if self._single:
+            return float(yaw_torque)
+        return np.asarray(yaw_torque, dtype=float)
+
+    def rhs(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
+        """Return dx/dt: [psi', psi'', dq/dt at the nodes] for the full state ``x``."""
+        psi, om, q = self._split(x)
+        return self._join(*self._rates(psi, om, q, self._yaw(yaw_torque)))
+
+    def substeps(self, dt: float) -> int:
+        """Return how many equal RK4 sub-steps one step of ``dt`` [s] is split into for stability."""
+        return max(1, math.ceil(dt / self._dt_stable - 1e-9))
+
+    def _project(self, q):
+        """Map the deformation back onto its admissible set after a step (identity here)."""
+        return q
+
+    def step(self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
+        """Advance by ``dt`` [s] (``scheme``: RK4 or SSP-RK3) in equal sub-steps as the transport needs.
+
+        An ensemble advances in lock-step with the sub-step count of its most demanding member.
+        """
+        if self.scheme == "ssprk3":
+            return self._step_ssprk3(x, dt, yaw_torque)
+        n = self.substeps(dt)
+        h = dt / n
+        hh = 0.5 * h
+        h6 = h / 6.0
+        psi, om, q = self._split(x)
+        yaw = self._yaw(yaw_torque)
+        rates = self._rates
+        for _ in range(n):
+            d1p, d1o, d1q = rates(psi, om, q, yaw)
+            d2p, d2o, d2q = rates(psi + hh * d1p, om + hh * d1o, q + hh * d1q, yaw)
+            d3p, d3o, d3q = rates(psi + hh * d2p, om + hh * d2o, q + hh * d2q, yaw)
+            d4p, d4o, d4q = rates(psi + h * d3p, om + h * d3o, q + h * d3q, yaw)
+            psi = psi + h6 * (d1p + 2.0 * (d2p + d3p) + d4p)
+            om = om + h6 * (d1o + 2.0 * (d2o + d3o) + d4o)
+            d2q += d3q
+            d2q *= 2.0
+            d2q += d1q
+            d2q += d4q
+            d2q *= h6
+            q = self._project(q + d2q)
+        return self._join(psi, om, q)
+
+    def _step_ssprk3(self, x: np.ndarray, dt: float, yaw_torque) -> np.ndarray:
+        """Three-stage strong-stability-preserving RK3 (Shu-Osher), projecting after every stage."""
+        n = self.substeps(dt)
+        h = dt / n
+        psi, om, q = self._split(x)
+        yaw = self._yaw(yaw_torque)
+        rates = self._rates
+        project = self._project
+        for _ in range(n):
+            d1p, d1o, d1q = rates(psi, om, q, yaw)
+            p1, o1 = psi + h * d1p, om + h * d1o
+            d1q *= h
+            q1 = project(d1q.__iadd__(q))
+            d2p, d2o, d2q = rates(p1, o1, q1, yaw)
+            p2 = 0.75 * psi + 0.25 * (p1 + h * d2p)
+            o2 = 0.75 * om + 0.25 * (o1 + h * d2o)
+            d2q *= h
+            d2q += q1
+            d2q *= 0.25
+            q2 = project(d2q.__iadd__(0.75 * q))
+            d3p, d3o, d3q = rates(p2, o2, q2, yaw)
+            psi = psi / 3.0 + (2.0 / 3.0) * (p2 + h * d3p)
+            om = om / 3.0 + (2.0 / 3.0) * (o2 + h * d3o)
+            d3q *= h
+            d3q += q2
+            d3q *= 2.0 / 3.0
+            q = project(d3q.__iadd__(q / 3.0))
+        return self._join(psi, om, q)
+
+    def mode_state(
+        self, amplitude: float | np.ndarray, root: complex | np.ndarray | None = None
+    ) -> np.ndarray:
+        """Return a state on the linear mode of ``root`` (default: the rightmost) with caster amplitude [rad].
+
+        psi = A cos(0), dpsi/dt = Re(A lambda), q(x) = A Re(Q(x)) with the eigenfunction
+        Q(x) = l - x + C exp(-lambda (a - x)/V) of the linearised patch PDE (module docstring), so a
+        simulation started here excites that mode only (up to the discretisation error).
+        """
+        if root is None:
+            roots = self.characteristic_roots(2)
+            root = np.where(roots[..., 0].imag >= 0, roots[..., 0], roots[..., 1])
+        lam = np.asarray(root, dtype=complex)
+        p = self.p
+        e = (...,) + (None,)
+        a, l, v = p["contact_half_length"], p["caster_length"], p["towing_speed"]
+        sigma = self._sigma()
+        c = v * (sigma - l + a) / (sigma * lam + v)
+        x_nodes = a[e] * self.patch.xi
+        shape_q = l[e] - x_nodes + c[e] * np.exp(-lam[e] * (a[e] - x_nodes) / v[e])
+        amp = np.asarray(amplitude, dtype=float)
+        state = np.zeros(np.broadcast_shapes(self.ensemble_shape, amp.shape) + (self.state_size,))
+        state[..., 0] = amp
+        state[..., 1] = amp * lam.real
+        state[..., 2:] = amp[e] * shape_q.real
+        if sigma.ndim == 0 and float(sigma) == 0.0 or np.all(sigma == 0):
+            state[..., 2] = 0.0
+        return self._project_state(state)
+
+    def _project_state(self, state: np.ndarray) -> np.ndarray:
+        return state
+
+    # ----------------------------------------------------------------- outputs
+    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Return tyre force, aligning moment, king-pin torque and deformation measures."""
+        x = np.asarray(x, dtype=float)
+        q = x[..., 2:]
+        qdot = self.rhs(x)[..., 2:]
+        a = self.p["contact_half_length"]
+        w0, w1 = self._force_weights()
+        line = self.p["tyre_stiffness"][..., None] * q + self.p["tyre_damping"][..., None] * qdot
+        force = np.sum(line * w0, axis=-1) * a
+        moment = np.sum(line * w1, axis=-1) * a**2
+        return {
+            "lateral_force": force,
+            "aligning_moment": moment,
+            "tyre_torque": moment - force * self.p["caster_length"],
+            "rear_deformation": q[..., -1],
+            "max_deformation": np.max(np.abs(q), axis=-1),
+            "relaxation_delay": 2 * self.p["contact_half_length"] / self.p["towing_speed"],
+        }
+
+    def validity(self, x: np.ndarray) -> tuple[bool, str]:
+        """Invalid once |psi| >= 90 deg or the patch material stops moving rearwards."""
+        x = np.asarray(x, dtype=float)
+        if not math.isfinite(x.sum()):  # NaN and inf propagate through the sum
+            return False, "state is not finite"
+        psi, om, q = x[..., 0], x[..., 1], x[..., 2:]
+        if self._single:
+            psi, om = float(psi), float(om)
+            if abs(psi) >= 0.5 * math.pi:
+                return (
+                    False,
+                    "caster angle reached 90 degrees: the wheel would roll backwards (model singular)",
+                )
+            qom = float(q.max() if om >= 0 else q.min()) * om  # largest q dpsi/dt over the patch
+            if self._nk_mode != "linear" and self._v * math.cos(psi) - self._nk * qom <= 0:
+                return (
+                    False,
+                    "tyre material no longer moves rearwards through the patch (V cos psi <= q dpsi/dt)",
+                )
+            return True, ""
+        if np.max(np.abs(psi)) >= 0.5 * math.pi:
+            return False, "caster angle reached 90 degrees: the wheel would roll backwards (model singular)"
+        if self._nk_mode != "linear":
+            # Slowest rearward speed of the material in the patch, V cos psi - q dpsi/dt.
+            qom = np.max(q * (om if self._single else om[..., None]), axis=-1)
+            if np.any(self.p["towing_speed"] * np.cos(psi) - self.p["nonlinear_kinematics"] * qom <= 0):
+                return (
+                    False,
+                    "tyre material no longer moves rearwards through the patch (V cos psi <= q dpsi/dt)",
+                )
+        return True, ""
+
+    # ----------------------------------------------------------------- linear analysis
+    def characteristic_function(self, lam: np.ndarray) -> np.ndarray:
+        """Return D(lambda) for this model's parameters; ``lam`` has shape ensemble + (k,) or ()."""
+        lam = np.asarray(lam, dtype=complex)
+        extra = lam.ndim - len(self.ensemble_shape)
+        idx = (...,) + (None,) * max(extra, 0)
+        p = self.p
+        return characteristic_function(
+            lam,
+            caster_length=p["caster_length"][idx],
+            contact_half_length=p["contact_half_length"][idx],
+            tyre_stiffness=p["tyre_stiffness"][idx],
+            yaw_inertia=self._ja[idx],
+            towing_speed=p["towing_speed"][idx],
+            yaw_damping=p["yaw_damping"][idx],
+            tyre_damping=p["tyre_damping"][idx],
+            relaxation_length=self._sigma()[idx],
+        )
+
+    def collocation_matrix(self, n: int) -> np.ndarray:
+        """Return the linearised system matrix with an n-interval Chebyshev patch, shape E + (n+3, n+3).
+
+        States [psi, omega, q_0..q_n]. For a brush leading edge (sigma = 0) q_0 is pinned to 0 by a
+        far-left decoupled eigenvalue so that it cannot enter the rightmost roots.
+        """
+        patch = contact_patch("chebyshev", n)
+        p = self.p
+        shp = self.ensemble_shape
+        e = (...,) + (None,)
+        a = p["contact_half_length"]
+        l = p["caster_length"]
+        v = p["towing_speed"]
+        m = n + 3
+        mat = np.zeros(shp + (m, m))
+        lever = l[e] - a[e] * patch.xi
+        # q rows: dq/dt = V psi + (l - x) omega + (V/a) D q
+        mat[..., 2:, 0] = v[e]
+        mat[..., 2:, 1] = lever
+        mat[..., 2:, 2:] = (v / a)[e + (None,)] * patch.diff
+        sigma = self._sigma()
+        lead = sigma > 0
+        inv_sigma = np.where(lead, 1.0 / np.where(lead, sigma, 1.0), 0.0)
+        mat[..., 2, :] = 0.0
+        mat[..., 2, 0] = np.where(lead, v, 0.0)
+        mat[..., 2, 1] = np.where(lead, l - a, 0.0)
+        far = -1e3 * (v / a) * patch.rho - 1e3
+        mat[..., 2, 2] = np.where(lead, -v * inv_sigma, far)
+        # omega row: (k int (x - l) q + c_d int (x - l) dq/dt - b_t omega) / J_A
+        wl = -(patch.weights * lever) * a[e]  # int (x - l) f dx = sum wl f
+        ja = self._ja
+        mat[..., 0, 1] = 1.0
+        mat[..., 1, 2:] = (p["tyre_stiffness"][e] * wl) / ja[e]
+        mat[..., 1, 1] = -p["yaw_damping"] / ja
+        damp = (p["tyre_damping"][e] * wl) / ja[e]
+        qrows = mat[..., 2:, :].copy()
+        qrows[..., 0, 2] = np.where(lead, qrows[..., 0, 2], 0.0)  # q_0 rate is 0 for the brush edge
+        mat[..., 1, :] += np.einsum("...j,...jk->...k", damp, qrows)
+        return mat
+
+    def characteristic_roots(self, count: int = 8) -> np.ndarray:
+        """Return the ``count`` rightmost roots of D(lambda) [1/s], rightmost first, shape E + (count,).
+
+        Chebyshev collocation of the linearised patch PDE, resolution doubled until the roots
+        agree, each refined by Newton on the exact D(lambda) (see :mod:`shimmy_ros.analysis.delay_roots`).
+        NaN marks roots that do not exist (e.g. l = a, where D has only two roots).
+        """
+        roots, used = self.characteristic_roots_with_resolution(count)
+        return roots
+
+    def characteristic_roots_with_resolution(self, count: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        """Return (roots, resolution used); a negative resolution marks points that did not converge."""
+        p = self.p
+        a = p["contact_half_length"]
+        g0 = 2 * a**3 / 3 + 2 * a * p["caster_length"] ** 2
+        omega_n = np.sqrt(p["tyre_stiffness"] * g0 / self._ja)
+        phase = 2 * a * omega_n / p["towing_speed"]  # radians of the natural-frequency wave on the patch
+        n_start = np.maximum(12, 0.6 * phase).astype(int)
+        delay = 2 * a / p["towing_speed"]
+        return rightmost_roots(
+            self.collocation_matrix, self.characteristic_function, delay, count, n_start, n_max=1024
+        )
