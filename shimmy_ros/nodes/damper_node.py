@@ -43,6 +43,10 @@ SETTING_PARAMETERS = (
 )
 
 
+def _mode_name(value) -> str:
+    return "off" if value is False else str(value)
+
+
 def load_schedule(path_text: str) -> TableSchedule | None:
     """Load a damping schedule; relative paths are under config/damping/. Empty text: none."""
     if not path_text:
@@ -59,10 +63,12 @@ class DamperNode(Node):
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        values = {
-            name: self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-            for name, default, text in SETTING_PARAMETERS
-        }
+        values = {}
+        for name, default, text in SETTING_PARAMETERS:
+            # YAML reads an unquoted `mode:=off` as the boolean false: accept it as 'off'.
+            descriptor = ParameterDescriptor(description=text, dynamic_typing=name == "mode")
+            values[name] = self.declare_parameter(name, default, descriptor).value
+        values["mode"] = _mode_name(values["mode"])
         schedule_file = self.declare_parameter(
             "schedule_file", "", ParameterDescriptor(description="damping schedule YAML (config/damping/)")
         ).value
@@ -81,7 +87,8 @@ class DamperNode(Node):
         qos = QoSProfile(depth=100)
         self.command_pub = self.create_publisher(WrenchStamped, "damper/torque_command", qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "caster/state", self._on_state, qos)
+        # A short queue: a burst of states is answered in order, but no long backlog can build up.
+        self.create_subscription(JointState, "caster/state", self._on_state, 10)
         self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -93,7 +100,9 @@ class DamperNode(Node):
         schedule = self.schedule
         speed = self.speed
         for p in params:
-            if p.name in settings:
+            if p.name == "mode":
+                settings["mode"] = _mode_name(p.value)
+            elif p.name in settings:
                 settings[p.name] = p.value
             elif p.name == "schedule_file":
                 try:

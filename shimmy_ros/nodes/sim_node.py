@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from array import array
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -43,7 +44,15 @@ NODE_NAME = "shimmy_sim"
 # In as-fast-as-possible mode one timer callback integrates at most this many periods, so the
 # executor keeps serving the other callbacks.
 FAST_PERIODS_PER_CALL = 50
-STARTUP_ONLY = ("model", "parameter_set", "model_options", "publish_rate", "time_step", "qos_depth")
+STARTUP_ONLY = (
+    "model",
+    "parameter_set",
+    "model_options",
+    "publish_rate",
+    "time_step",
+    "qos_depth",
+    "wrench_decimation",
+)
 
 
 def _stamp(ns: int) -> Time:
@@ -79,7 +88,12 @@ class SimNode(Node):
         self.command_timeout = self._declare(
             "command_timeout", 0.5, "damper torque falls back to 0 when no command came for this long [s]"
         )
+        self.wrench_decimation = self._declare(
+            "wrench_decimation", 5, "publish caster/tyre_wrench every N-th state (its outputs are costly)"
+        )
         self._check_startup(self.publish_rate, time_step, self.real_time_factor, qos_depth)
+        if self.wrench_decimation < 1:
+            raise NodeConfigError(f"wrench_decimation must be >= 1, got {self.wrench_decimation}")
         try:
             self.model = create_model(model_name, pset or None, None, _options([o for o in options if o]))
         except ParameterError as exc:
@@ -97,6 +111,7 @@ class SimNode(Node):
             (name, self.model.state_index(pos), None if vel is None else self.model.state_index(vel))
             for name, pos, vel in self.model.joints
         ]
+        self._build_messages()
         self.rejected_commands = 0
         self.rejected_speeds = 0
         self.rejected_kicks = 0
@@ -110,16 +125,19 @@ class SimNode(Node):
         self.wrench_pub = self.create_publisher(WrenchStamped, "caster/tyre_wrench", qos)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos) if self.publish_clock else None
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(WrenchStamped, "damper/torque_command", self._on_command, qos)
+        # Depth 1: only the newest command matters; a queue of old ones would add latency to the loop.
+        self.create_subscription(WrenchStamped, "damper/torque_command", self._on_command, 1)
         self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
         self.create_subscription(Float64, "caster/kick", self._on_kick, 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        # Compile the model's kernel now (about a second with numba), not in the first timer callback.
+        self.model.advance(self.stepper.state, self.stepper.time_step, 1)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.clock_origin_ns = time.time_ns()
         self._rebase()
-        self.timer = self.create_timer(period, self._on_timer, clock=self._steady)
+        self.timer = self.create_timer(period, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
 
     # ----------------------------------------------------------------- parameters
@@ -136,6 +154,17 @@ class SimNode(Node):
             raise NodeConfigError(f"real_time_factor must be >= 0 (0 = as fast as possible), got {rtf}")
         if depth < 1:
             raise NodeConfigError(f"qos_depth must be >= 1, got {depth}")
+
+    def _build_messages(self) -> None:
+        """Create the published messages once; each period only their numbers change."""
+        self._state_msg = JointState(name=[j[0] for j in self._joint_idx])
+        self._clock_msg = ClockMsg()
+        self._wrench_msg = WrenchStamped()
+        self._wrench_msg.header.frame_id = "contact"
+        self._wrench_fields = [
+            (getattr(self._wrench_msg.wrench, field.split(".")[0]), field.split(".")[1], name)
+            for field, name in self.model.wrench_outputs.items()
+        ]
 
     def _declare_model_parameters(self) -> None:
         """Expose every model parameter as ``params.<name>`` (SI units, range in the descriptor)."""
@@ -243,29 +272,28 @@ class SimNode(Node):
         return self.clock_origin_ns + round(self.stepper.sim_time * 1e9)
 
     def _publish(self) -> None:
-        stamp = _stamp(self.sim_stamp_ns())
+        ns = self.sim_stamp_ns()
+        sec, nanosec = divmod(ns, 1_000_000_000)
         if self.clock_pub is not None:
-            self.clock_pub.publish(ClockMsg(clock=stamp))
+            self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = sec, nanosec
+            self.clock_pub.publish(self._clock_msg)
         if not self.stepper.running:
             return
         x = self.stepper.state
         torque = self.stepper.yaw_torque
-        msg = JointState()
-        msg.header.stamp = stamp
-        msg.name = [j[0] for j in self._joint_idx]
-        msg.position = [float(x[pos]) for _, pos, _ in self._joint_idx]
-        msg.velocity = [math.nan if vel is None else float(x[vel]) for _, _, vel in self._joint_idx]
-        msg.effort = [torque if name == "caster" else 0.0 for name, _, _ in self._joint_idx]
+        msg = self._state_msg
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+        msg.position = array("d", (x[pos] for _, pos, _ in self._joint_idx))
+        msg.velocity = array("d", (math.nan if vel is None else x[vel] for _, _, vel in self._joint_idx))
+        msg.effort = array("d", (torque if name == "caster" else 0.0 for name, _, _ in self._joint_idx))
         self.state_pub.publish(msg)
         self.published += 1
-        if self.model.wrench_outputs:
+        if self._wrench_fields and self.published % self.wrench_decimation == 0:
             out = self.model.output_values(x, torque)
-            wrench = WrenchStamped()
-            wrench.header.stamp = stamp
-            wrench.header.frame_id = "contact"
-            for field, name in self.model.wrench_outputs.items():
-                part, axis = field.split(".")
-                setattr(getattr(wrench.wrench, part), axis, float(out[name]))
+            wrench = self._wrench_msg
+            wrench.header.stamp.sec, wrench.header.stamp.nanosec = sec, nanosec
+            for part, axis, name in self._wrench_fields:
+                setattr(part, axis, float(out[name]))
             self.wrench_pub.publish(wrench)
 
     # ----------------------------------------------------------------- health
