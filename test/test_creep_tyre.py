@@ -20,7 +20,7 @@ def test_parameter_set_is_derived_from_brush_table_1():
     assert p["cornering_stiffness"] == pytest.approx(2 * K_BRUSH * A**2)  # 768 N/rad
     assert p["relaxation_length"] == p["contact_half_length"] == A
     assert p["pneumatic_trail"] == pytest.approx(A / 3, rel=1e-5)
-    assert (p["normal_load"], p["friction_coefficient"], p["mass"], p["yaw_inertia"]) == (F_Z, MU, MASS, J_C)
+    assert (p["normal_load"], p["friction_coefficient"], p["mass"], p["cg_inertia"]) == (F_Z, MU, MASS, J_C)
     assert float(model.kingpin_inertia()) == pytest.approx(J_C + MASS * p["caster_length"] ** 2)
     # The Magic Formula has the cornering stiffness at zero slip and approximates Fiala's brush
     # characteristics (parabolic pressure) to the accuracy stated in the YAML notes.
@@ -62,7 +62,7 @@ def test_undamped_critical_caster_length_is_a_plus_sigma(v, a, sigma):
     [
         {},
         {"yaw_damping": 2.0, "towing_speed": 5.0},
-        {"caster_length": 0.03, "mass": 0.0, "yaw_inertia": 0.05},
+        {"caster_length": 0.03, "mass": 0.0, "cg_inertia": 0.05},
         {"relaxation_length": 0.12, "towing_speed": 15.0, "mf_curvature_factor": -1.0},
     ],
 )
@@ -173,7 +173,7 @@ def test_bad_parameters_are_rejected_naming_them():
     for name, value in bad:
         with pytest.raises(ParameterError, match=name):
             CreepTyre({name: value})
-    with pytest.raises(ParameterError, match="yaw_inertia"):
-        CreepTyre({"mass": 0.0, "yaw_inertia": 0.0})
+    with pytest.raises(ParameterError, match="cg_inertia"):
+        CreepTyre({"mass": 0.0, "cg_inertia": 0.0})
     with pytest.raises(ParameterError, match="unknown parameter"):
         CreepTyre({"sigma": 0.04})

@@ -31,7 +31,7 @@ parameters:
   contact_half_length: 0.04     # m      a
   relaxation_length: 0.04       # m      sigma = a (derived)
   mass: 5.236                   # kg     m
-  yaw_inertia: 0.164            # kg m^2 J_C
+  cg_inertia: 0.164             # kg m^2 J_C, about the centre of mass
   yaw_damping: 0.0              # N m s/rad  b
   cornering_stiffness: 768.0    # N/rad  C_alpha = 2 k a^2
   normal_load: 51.3651          # N      F_z

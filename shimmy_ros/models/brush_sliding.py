@@ -172,6 +172,7 @@ class BrushSliding(DelayedTyre):
         Signal("stick_slip_point", "m", "x* where the rear sliding zone begins (-a: no rear sliding)"),
     )
     default_time_step: ClassVar[float] = 1e-2  # s
+    diagnostic_outputs = ("max_deformation", "sliding_fraction")
     patch_kind: ClassVar[str] = "upwind"
     scheme: ClassVar[str] = "ssprk3"
 
@@ -375,7 +376,7 @@ class BrushSliding(DelayedTyre):
         """Return the deformation limit N (a^2 - x^2) [m] at the patch nodes, shape E + (nodes,)."""
         return np.array(self._bound, copy=True)
 
-    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
         """Delayed-tyre outputs with the exact rear sliding zone, plus sliding measures."""
         x = np.asarray(x, dtype=float)
         out = super().output_values(x)

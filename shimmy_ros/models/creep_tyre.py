@@ -116,7 +116,7 @@ class CreepTyre(Model):
         Parameter("contact_half_length", "m", 0.04, 0.0, _INF, low_open=True, description="a"),
         Parameter("relaxation_length", "m", 0.04, 0.0, _INF, low_open=True, description="sigma"),
         Parameter("mass", "kg", 5.236, 0.0, _INF, description="m, at the wheel centre (l_C = l)"),
-        Parameter("yaw_inertia", "kg m^2", 0.164, 0.0, _INF, description="J_C, about the centre of mass"),
+        Parameter("cg_inertia", "kg m^2", 0.164, 0.0, _INF, description="J_C, about the centre of mass"),
         Parameter("yaw_damping", "N m s/rad", 0.0, 0.0, _INF, description="b, torsional king-pin damper"),
         Parameter(
             "cornering_stiffness",
@@ -161,10 +161,10 @@ class CreepTyre(Model):
 
     def _check_consistency(self) -> None:
         p = self.p
-        self._J = p["yaw_inertia"] + p["mass"] * p["caster_length"] ** 2
+        self._J = p["cg_inertia"] + p["mass"] * p["caster_length"] ** 2
         if np.any(self._J <= 0.0):
             raise ParameterError(
-                "parameters 'yaw_inertia' and 'mass' give a zero yaw inertia about the king pin "
+                "parameters 'cg_inertia' and 'mass' give a zero yaw inertia about the king pin "
                 "J_A = J_C + m l^2; it must be > 0 kg m^2"
             )
         peak = p["friction_coefficient"] * p["normal_load"]

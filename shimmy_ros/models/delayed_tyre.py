@@ -319,6 +319,8 @@ class DelayedTyre(Model):
         Signal("relaxation_delay", "s", "transport delay through the patch 2a/V"),
     )
     default_time_step: ClassVar[float] = 2e-3  # s
+    wrench_outputs = {"force.y": "lateral_force", "torque.z": "aligning_moment"}
+    diagnostic_outputs = ("max_deformation",)
     patch_kind: ClassVar[str] = "chebyshev"
     scheme: ClassVar[str] = "rk4"  # time stepping: "rk4" (classical) or "ssprk3" (Shu-Osher, TVD)
 
@@ -628,7 +630,7 @@ class DelayedTyre(Model):
         return state
 
     # ----------------------------------------------------------------- outputs
-    def output_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
         """Return tyre force, aligning moment, king-pin torque and deformation measures."""
         x = np.asarray(x, dtype=float)
         q = x[..., 2:]

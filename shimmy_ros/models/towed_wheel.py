@@ -762,6 +762,12 @@ class TowedWheel(Model):
     internal_state_size = 1
     integrator_order = 4
     default_time_step = 1e-3  # s
+    joints = (
+        ("caster", "caster_angle", "caster_rate"),
+        ("kingpin_lateral", "kingpin_displacement", "kingpin_velocity"),
+    )
+    wrench_outputs = {"force.x": "friction_force_x", "force.y": "friction_force_y"}
+    diagnostic_outputs = ("friction_utilisation", "rolling")
     options = {"contact_law": CONTACT_LAWS}  # noqa: RUF012 - class-level variant table
 
     def __init__(self, params: Mapping[str, object] | None = None, contact_law: str = "coulomb"):

@@ -72,6 +72,11 @@ def run_nodes(
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT can shut the context down while a callback is publishing; that callback's
+        # failure is part of shutting down, anything else is a real error.
+        if context.ok():
+            raise
     finally:
         for node in nodes:
             executor.remove_node(node)
