@@ -64,7 +64,7 @@ def test_sixty_seconds_at_500_hz_no_drift_no_loss_and_a_stall_is_caught_up(make_
     lag, published = sim.lag(), sim.published
     assert spin_until(executor, lambda: len(received) >= published, timeout=5.0)
     assert abs(lag) < 0.005, f"simulated time off wall time by {lag * 1e3:.2f} ms"
-    assert abs(published - 30_000) <= 30 + 1, published  # +1: the sample that marked the end
+    assert abs(published - 30_000) <= 30, published
     assert len(received) == published  # nothing lost, including the burst after the stall
     stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received])
     assert np.allclose(np.diff(stamps), 0.002, atol=1e-6)  # one sample per simulated period

@@ -1,36 +1,112 @@
-"""``shimmy run``: the main job, the whole node graph in this process for a set duration."""
+"""``shimmy run``: the main job, a scenario played on the whole node graph in this process."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
+from pathlib import Path
 
-COUNTERS = ("published", "received", "commands_sent", "sim_time")
+import numpy as np
+
+COUNTERS = ("published", "received", "commands_sent")
+DEFAULT_SCENARIO = "brush_bistable_kick"
 
 
 def _run(args: argparse.Namespace) -> int:
     # Imported here so the pure-core subcommands work without a ROS installation.
-    from shimmy_ros.nodes.graph import run_graph
+    from rclpy.parameter import Parameter
 
-    if not args.duration > 0:
-        raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+    from shimmy_ros.nodes.damper_node import DamperNode
+    from shimmy_ros.nodes.graph import run_graph
+    from shimmy_ros.nodes.monitor_node import MonitorNode
+    from shimmy_ros.nodes.recorder_node import RecorderNode
+    from shimmy_ros.nodes.scenario_driver import ScenarioDriver, damper_parameters
+    from shimmy_ros.nodes.sim_node import SimNode
+    from shimmy_ros.scenario import load_scenario, phase_summary
+
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario = scenario.scaled(args.duration)
+    sim_params = [
+        Parameter("model", value=scenario.model),
+        Parameter("parameter_set", value=scenario.parameter_set),
+        Parameter("model_options", value=[f"{k}={v}" for k, v in scenario.options.items()] or [""]),
+        Parameter("initial_caster_angle", value=scenario.initial_caster_angle),
+    ]
+    sim_params += [Parameter(f"params.{k}", value=v) for k, v in scenario.overrides.items()]
+    first_damper = next((s for t, s in scenario.damper if t == 0.0), {})
+    nodes: dict = {}
+
+    def make(name, cls, overrides=()):
+        def factory(context):
+            nodes[name] = cls(context=context, parameter_overrides=list(overrides))
+            return nodes[name]
+
+        return factory
+
+    def make_driver(context):
+        nodes["driver"] = ScenarioDriver(context, scenario, nodes["sim"], nodes["damper"])
+        return nodes["driver"]
+
+    factories = [
+        make("sim", SimNode, sim_params),
+        make("monitor", MonitorNode),
+        make("damper", DamperNode, damper_parameters(first_damper)),
+        make("recorder", RecorderNode),
+        make_driver,
+    ]
     started = time.monotonic()
-    result = run_graph(args=["shimmy_run", *args.ros_args], duration=args.duration)
+    rtf = 1.0
+    wall_limit = scenario.duration / rtf + 30.0  # start-up and compilation slack
+    result = run_graph(
+        ["shimmy_run", *args.ros_args],
+        duration=wall_limit,
+        factories=factories,
+        until=lambda: "driver" in nodes and nodes["driver"].done,
+    )
     wall = time.monotonic() - started
-    summary = {"exit_status": result.status, "wall_time_s": round(wall, 3), "nodes": {}}
+    summary = {
+        "scenario": scenario.name,
+        "model": scenario.model,
+        "parameter_set": scenario.parameter_set,
+        "duration_s": scenario.duration,
+        "exit_status": result.status,
+        "wall_time_s": round(wall, 3),
+        "nodes": {},
+    }
     for name, node in zip(result.names, result.nodes, strict=True):
         summary["nodes"][name] = {k: v for k, v in vars(node).items() if k in COUNTERS}
+    if result.status == 0 and "driver" in nodes:
+        driver, sim = nodes["driver"], nodes["sim"]
+        t, angle = driver.recorded()
+        summary["sim_time_s"] = round(sim.stepper.sim_time, 6)
+        summary["late_callbacks"] = sim.stepper.health.late_calls
+        summary["stopped_reason"] = sim.stepper.stopped_reason
+        summary["events"] = driver.applied
+        summary["phases"] = phase_summary(scenario, t, angle)
+        if args.output:
+            out = Path(args.output)
+            out.mkdir(parents=True, exist_ok=True)
+            summary["output"] = str(out)
+            np.savetxt(out / "caster_angle.csv", np.column_stack([t, angle]), delimiter=",",
+                       header="t_s,caster_angle_rad", comments="")
+            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
-    return result.status
+    return result.status if math.isfinite(wall) else 1
 
 
 def add_parser(subparsers) -> None:
     """Register the ``run`` subcommand."""
     parser = subparsers.add_parser(
         "run",
-        help="run the node graph in this process (the main job)",
+        help="play a scenario on the node graph in this process (the main job)",
         epilog="Arguments from --ros-args on go to the nodes: parameters (-p), remaps (-r), params files.",
     )
-    parser.add_argument("--duration", type=float, default=5.0, help="wall-clock duration [s]")
+    parser.add_argument(
+        "--scenario", default=DEFAULT_SCENARIO, help="scenario file or name in config/scenarios/"
+    )
+    parser.add_argument("--duration", type=float, help="stretch the scenario to this many seconds")
+    parser.add_argument("--output", help="directory for the run's summary and recorded caster angle")
     parser.set_defaults(func=_run)

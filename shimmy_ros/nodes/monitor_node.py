@@ -22,7 +22,7 @@ class MonitorNode(Node):
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self.received = 0
-        self.create_subscription(JointState, "caster/state", self._on_state, 10)
+        self.create_subscription(JointState, "caster/state", self._on_state, 100)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._publish_diagnostics)
 

@@ -20,7 +20,7 @@ class RecorderNode(Node):
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self.received = 0
-        self.create_subscription(JointState, "caster/state", self._on_state, 10)
+        self.create_subscription(JointState, "caster/state", self._on_state, 100)
 
     def _on_state(self, msg: JointState) -> None:
         self.received += 1

@@ -7,6 +7,7 @@ the process exits 0 without a traceback.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -26,6 +27,24 @@ class NodeConfigError(Exception):
 NodeFactory = Callable[[Context], Node]
 
 
+def make_executor(context: Context):
+    """Return the executor the package runs on: $SHIMMY_ROS_EXECUTOR = events (default) or single.
+
+    The EventsExecutor serves a 500 Hz graph of five nodes in one process without losing samples,
+    where the SingleThreadedExecutor's per-cycle wait-set rebuild falls behind (measured with the
+    main job: 58 % of states delivered). It is driven by spin_once only (its spin() ignores
+    SIGINT). Never MultiThreadedExecutor: on these rclpy builds its timers collapse.
+    """
+    kind = os.environ.get("SHIMMY_ROS_EXECUTOR", "events")
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind != "single":
+        raise NodeConfigError(f"SHIMMY_ROS_EXECUTOR must be 'single' or 'events', got '{kind}'")
+    return SingleThreadedExecutor(context=context)
+
+
 @dataclass
 class RunResult:
     """Outcome of :func:`run_nodes`: exit status, the (destroyed) nodes and their qualified names."""
@@ -40,17 +59,19 @@ def run_nodes(
     args: Sequence[str] | None = None,
     duration: float | None = None,
     on_started: Callable[[list[Node]], None] | None = None,
+    until: Callable[[], bool] | None = None,
 ) -> RunResult:
-    """Create the nodes, spin them on one SingleThreadedExecutor, return the status and nodes.
+    """Create the nodes, spin them on one executor (:func:`make_executor`), return status and nodes.
 
-    ``duration`` [s] of wall time ends the spin on its own (the main job); otherwise it runs
-    until SIGINT or an external shutdown. A NodeConfigError at start-up is printed and gives
-    exit status 2. The returned nodes are destroyed but keep their Python attributes (counters).
+    ``duration`` [s] of wall time or ``until()`` becoming true ends the spin on its own (the main
+    job); otherwise it runs until SIGINT or an external shutdown. A NodeConfigError at start-up
+    is printed and gives exit status 2. The returned nodes are destroyed but keep their Python
+    attributes (counters).
     """
     context = Context()
     rclpy.init(args=list(args) if args is not None else None, context=context)
     nodes: list[Node] = []
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)
     status = 0
     names: list[str] = []
     try:
@@ -61,11 +82,11 @@ def run_nodes(
         names = [node.get_fully_qualified_name() for node in nodes]
         if on_started is not None:
             on_started(nodes)
-        if duration is None:
+        if duration is None and until is None and isinstance(executor, SingleThreadedExecutor):
             executor.spin()
         else:
-            deadline = time.monotonic() + duration
-            while context.ok() and time.monotonic() < deadline:
+            deadline = time.monotonic() + (duration if duration is not None else float("inf"))
+            while context.ok() and time.monotonic() < deadline and not (until is not None and until()):
                 executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
     except (NodeConfigError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)

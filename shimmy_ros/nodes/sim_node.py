@@ -221,6 +221,8 @@ class SimNode(Node):
         if not math.isfinite(speed):
             self.rejected_speeds += 1
             return
+        if speed == float(self.model.p["towing_speed"]):
+            return
         try:
             self.model = self.model.with_params(towing_speed=speed)
         except ParameterError as exc:

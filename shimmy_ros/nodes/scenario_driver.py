@@ -1,0 +1,83 @@
+"""scenario_driver: plays a scenario on an in-process graph (speed profile, kicks, damper switches).
+
+It follows the sim's simulated time, publishes ``towing/velocity`` (geometry_msgs/TwistStamped) and
+``caster/kick`` (std_msgs/Float64), switches the damper's parameters at the scenario's times and
+records the caster angle from ``caster/state`` for the run summary.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import TwistStamped
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from shimmy_ros.scenario import Scenario
+
+NODE_NAME = "shimmy_scenario"
+
+
+def damper_parameters(settings: dict) -> list[Parameter]:
+    """Return damper_node parameters for one scenario damper entry."""
+    # YAML writes 1 for 1.0; the damper's double parameters refuse an integer.
+    return [
+        Parameter(k, value=float(v) if isinstance(v, int) and not isinstance(v, bool) else v)
+        for k, v in settings.items()
+    ]
+
+
+class ScenarioDriver(Node):
+    """Drive one scenario against the sim and damper nodes of the same process."""
+
+    def __init__(self, context: Context, scenario: Scenario, sim, damper, **kwargs):
+        super().__init__(NODE_NAME, context=context, **kwargs)
+        self.scenario, self.sim, self.damper = scenario, sim, damper
+        self._impulses = list(scenario.impulses)
+        self._switches = [(t, s) for t, s in scenario.damper if t > 0.0]
+        self.applied: list[dict] = []
+        self.samples: list[tuple[float, float]] = []
+        self.speed_pub = self.create_publisher(TwistStamped, "towing/velocity", 10)
+        self.kick_pub = self.create_publisher(Float64, "caster/kick", 10)
+        self.create_subscription(JointState, "caster/state", self._on_state, QoSProfile(depth=1000))
+        self._last_speed: float | None = None
+        self.create_timer(0.01, self._on_timer)
+
+    @property
+    def done(self) -> bool:
+        """True once the sim has passed the scenario's duration."""
+        return self.sim.stepper.sim_time >= self.scenario.duration
+
+    def _on_state(self, msg: JointState) -> None:
+        i = list(msg.name).index("caster")
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.samples.append(((stamp_ns - self.sim.clock_origin_ns) * 1e-9, msg.position[i]))
+
+    def _on_timer(self) -> None:
+        t = self.sim.stepper.sim_time
+        speed = self.scenario.speed_at(t)
+        # Each new speed rebuilds the model in the sim: send it only when it moved by 1 mm/s.
+        if speed is not None and (self._last_speed is None or abs(speed - self._last_speed) >= 1e-3):
+            self._last_speed = speed
+            msg = TwistStamped()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.twist.linear.x = speed
+            self.speed_pub.publish(msg)
+        while self._impulses and self._impulses[0][0] <= t:
+            at, kick = self._impulses.pop(0)
+            self.kick_pub.publish(Float64(data=kick))
+            self.applied.append({"t_s": round(t, 4), "scheduled_s": at, "kick_rad_per_s": kick})
+        while self._switches and self._switches[0][0] <= t:
+            at, settings = self._switches.pop(0)
+            results = self.damper.set_parameters(damper_parameters(settings))
+            refused = [r.reason for r in results if not r.successful]
+            entry = {"t_s": round(t, 4), "scheduled_s": at, "damper": settings, "refused": refused}
+            self.applied.append(entry)
+
+    def recorded(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the recorded (simulated time [s], caster angle [rad]) samples."""
+        data = np.array(self.samples) if self.samples else np.zeros((0, 2))
+        return data[:, 0], data[:, 1]
