@@ -80,3 +80,22 @@ def test_realtime_stepper_freezes_an_invalid_state_keeps_time_and_recovers_on_re
     stepper.reset_state()
     assert stepper.running and np.isclose(stepper.sim_time, 0.02)
     assert np.isclose(stepper.public_state()[0], start)
+
+
+@pytest.mark.parametrize("speed", [0.35, 3.0, 8.0])  # 1, 2 and 4 RK4 sub-steps per step
+def test_linear_delayed_tyre_one_matrix_step_equals_its_rk4_steps(speed):
+    overrides = {"caster_length": 0.2, "towing_speed": speed, "nonlinear_kinematics": 0}
+    model = create_model("delayed_tyre", "beregi_table1", overrides)
+    x0, dt = model.mode_state(1e-3), model.default_time_step
+    fast = model.advance(x0, dt, 200, yaw_torque=0.1)
+    looped = x0
+    for _ in range(200):
+        looped = model.step(looped, dt, 0.1)
+    assert np.allclose(fast, looped, rtol=1e-10, atol=1e-14) and not np.allclose(fast, x0)
+
+
+def test_models_with_friction_limits_do_not_take_the_linear_shortcut():
+    brush = create_model("brush_sliding", "beregi_table1", {"nonlinear_kinematics": 0})
+    assert not brush._uses_linear_propagator()
+    nonlinear = create_model("delayed_tyre", "beregi_table1", {"nonlinear_kinematics": 1})
+    assert not nonlinear._uses_linear_propagator()

@@ -105,3 +105,39 @@ def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
         return y
 
     return steps
+
+
+def _linear_steps_py(P, G, x, u, n):
+    y = x.copy()
+    for _ in range(n):
+        y = P @ y + G * u
+    return y
+
+
+@cache
+def _linear_steps_compiled():
+    if numba is None:
+        return _linear_steps_py
+
+    @numba.njit
+    def steps(P, G, x, u, n):  # pragma: no cover - runs as machine code
+        m = x.size
+        y = x.copy()
+        tmp = np.empty(m)
+        for _ in range(n):
+            for i in range(m):
+                acc = G[i] * u
+                for j in range(m):
+                    acc += P[i, j] * y[j]
+                tmp[i] = acc
+            y[:] = tmp
+        return y
+
+    return steps
+
+
+def linear_steps(P: np.ndarray, G: np.ndarray, x: np.ndarray, u: float, n: int) -> np.ndarray:
+    """Return x after ``n`` steps of x <- P x + G u (a linear model's exact step), compiled if possible."""
+    P = np.ascontiguousarray(P, dtype=float)
+    G = np.ascontiguousarray(G, dtype=float)
+    return _linear_steps_compiled()(P, G, np.asarray(x, dtype=float), float(u), int(n))

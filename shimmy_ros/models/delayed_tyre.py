@@ -76,6 +76,7 @@ from shimmy_ros.analysis.delay_roots import (
     clenshaw_curtis_weights,
     rightmost_roots,
 )
+from shimmy_ros.integrate.compiled import linear_steps
 from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal
 
 __all__ = ["ContactPatch", "DelayedTyre", "characteristic_function", "contact_patch"]
@@ -567,6 +568,52 @@ class DelayedTyre(Model):
             d2q *= h6
             q = self._project(q + d2q)
         return self._join(psi, om, q)
+
+    def _uses_linear_propagator(self) -> bool:
+        # Only the plain linear model: brush_sliding projects onto its friction limits after each step.
+        return (
+            self.ensemble_shape == ()
+            and self._nk_mode == "linear"
+            and self.scheme == "rk4"
+            and type(self)._project is DelayedTyre._project
+        )
+
+    def linear_propagator(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return (P, G) with step(x, dt, u) = P x + G u exactly, for the linear model (one system).
+
+        RK4 on x' = M x + b u is x <- R(hM) x + h S(hM) b u with R(z) = sum_{k<=4} z^k/k! and
+        S(z) = sum_{k<=3} z^k/(k+1)!; the sub-steps of :meth:`step` compose to one matrix, so a
+        step costs one matrix-vector product instead of four evaluations of the patch transport.
+        """
+        cache = self.__dict__.setdefault("_propagators", {})
+        if dt not in cache:
+            size = self.state_size
+            zero = self.rhs(np.zeros(size))
+            M = np.column_stack([self.rhs(np.eye(size)[j]) - zero for j in range(size)])
+            b = self.rhs(np.zeros(size), 1.0) - zero
+            n = self.substeps(dt)
+            hM = (dt / n) * M
+            eye = np.eye(size)
+            powers = [eye]
+            for k in range(1, 5):
+                powers.append(powers[-1] @ hM / k)  # (hM)^k / k!
+            R = sum(powers)
+            S = sum(powers[k] / (k + 1) for k in range(4))
+            g = (dt / n) * (S @ b)
+            P, G = eye, np.zeros(size)
+            for _ in range(n):
+                P, G = R @ P, R @ G + g
+            cache[dt] = (P, G)
+        return cache[dt]
+
+    def advance(
+        self, x: np.ndarray, dt: float, n_steps: int, yaw_torque: np.ndarray | float = 0.0
+    ) -> np.ndarray:
+        """Advance ``n_steps`` steps; the linear model (one system) uses its exact one-step matrix."""
+        if self._uses_linear_propagator() and np.ndim(yaw_torque) == 0:
+            P, G = self.linear_propagator(dt)
+            return linear_steps(P, G, x, float(yaw_torque), n_steps)
+        return super().advance(x, dt, n_steps, yaw_torque)
 
     def _step_ssprk3(self, x: np.ndarray, dt: float, yaw_torque) -> np.ndarray:
         """Three-stage strong-stability-preserving RK3 (Shu-Osher), projecting after every stage."""
