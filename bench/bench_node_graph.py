@@ -1,27 +1,30 @@
 """Benchmark: closed-loop latency, CPU per node and executor choice of the ROS 2 node graph.
 
-One run measures, prints and writes bench/results/node_graph.json:
+One run (about 3.5 min) measures, prints and writes bench/results/node_graph.json. Publish rate
+1 kHz unless stated, damper mode passive (0.005 N m s/rad), sim_node defaults otherwise.
 
 1. Loop latency, per caster state: wall time from the sim publishing the state to the sim receiving
-   the damper command stamped with that state's stamp (damper mode passive, 0.005 N m s/rad).
-   In one process the sim is a subclass of SimNode (``TimedSim``) that records ``time.time_ns()`` on
-   entry to ``_publish`` (keyed by the state's stamp) and on entry to ``_on_command`` (keyed by the
-   command's stamp); the node files are not touched. Also reported: the time until the command
-   takes effect (the next period's torque read). Across processes sim_node and damper_node run as
-   ``python -m`` subprocesses and a probe in this process subscribes to both topics: latency there is
-   state stamp (simulated time = wall time at real_time_factor 1, the instant the period was due)
-   -> command arrival at the probe. A second cross-process variant runs the instrumented sim in this
-   process and only the damper as a subprocess, which measures exactly publish -> sim receipt.
-2. CPU per node: utime+stime from /proc/<pid>/stat over a 10 s window of sim_node and of
-   damper_node (separate processes, running together) at 200, 500 and 1000 Hz, and of the whole
-   graph (``python -m shimmy_ros.nodes.graph``) at 1 kHz, with states counted by a probe and the
-   sim's ``lag_s`` read from /diagnostics.
-3. SingleThreadedExecutor (the peer) vs rclpy.experimental.EventsExecutor: in-process loop latency
-   and CPU (time.process_time of this process) of the in-process graph at 1 kHz, each executor
-   driven by spin_once in a loop; plus a short cProfile of the in-process graph on each.
+   the damper command stamped with that state's stamp. The sim is ``TimedSim``, a subclass of SimNode
+   (the node files are not touched) recording ``time.time_ns()`` on entry to ``_publish`` (keyed by
+   the state's stamp), on entry to ``_on_command`` (keyed by the command's stamp) and at each
+   period's torque read (when the command takes effect). In one process: sim + damper, and the
+   whole graph (sim, monitor, damper, recorder, as graph.py), on one executor. Across processes:
+   (a) TimedSim here and damper_node as a subprocess, the exact publish -> receipt measure; (b)
+   sim_node and damper_node as ``python -m`` subprocesses and a probe here on both topics: state
+   stamp (simulated time = wall time the period was due, at real_time_factor 1) -> arrival of the
+   command at the probe.
+2. CPU per node: utime+stime from /proc/<pid>/stat over 10 s windows of sim_node and damper_node
+   (separate processes running together) at 200, 500 and 1000 Hz, and of the whole graph
+   (``python -m shimmy_ros.nodes.graph -p publish_rate:=1000.0``), with states counted by a probe,
+   the sim's ``lag_s`` and the monitor's and damper's counters read from /diagnostics.
+3. SingleThreadedExecutor (the peer) vs rclpy.experimental.EventsExecutor, everywhere above: in this
+   process Single is driven by spin_once() without a timeout (what ``executor.spin()`` does) and
+   EventsExecutor by spin_once(timeout_sec=0.05); subprocesses get $SHIMMY_ROS_EXECUTOR (read by
+   runner.make_executor). Then a short cProfile of the in-process graph on each executor.
 
-Run: ``python bench/bench_node_graph.py`` (about 2.5 min). Set ROS_AUTOMATIC_DISCOVERY_RANGE,
-ROS_DOMAIN_ID and ROS_LOG_DIR to isolate the run (defaults: loopback, domain 83, a temp dir).
+Every window also records the CPU used by all other processes (other_processes_cores): other work
+on the machine competes with the nodes. Run: ``python bench/bench_node_graph.py``. Isolation:
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, ROS_DOMAIN_ID (default 83), ROS_LOG_DIR (default a temp dir).
 """
 
 from __future__ import annotations
@@ -54,8 +57,8 @@ from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from peer_compare import write_result  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -68,16 +71,22 @@ from shimmy_ros.nodes.sim_node import SimNode  # noqa: E402
 RATE_HZ = 1000.0  # loop-latency and executor runs
 CPU_RATES_HZ = (200.0, 500.0, 1000.0)
 WINDOW_S = 10.0  # CPU windows and in-process graph runs
-PAIR_WINDOW_S = 5.0  # in-process sim + damper latency runs
-INSTRUMENTED_WINDOW_S = 5.0
+SHORT_WINDOW_S = 5.0  # in-process sim + damper, instrumented cross-process
 PROFILE_WINDOW_S = 3.0
 WARMUP_S = 1.0
+SPIN_TIMEOUT_S = 0.05  # constant, so SingleThreadedExecutor reuses its ready-callback generator
 DAMPER = {"mode": "passive", "passive_damping": 0.005}
 LATENCY_TARGET_MS = 2.0
 COUNT_TOLERANCE = 0.001  # 10,000 +- 0.1 % states in 10 s at 1 kHz
 LAG_LIMIT_PERIODS = 5  # the sim's own "behind real time" warning threshold
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 EXECUTORS = {"single": SingleThreadedExecutor, "events": EventsExecutor}
+# Single is driven like executor.spin() (graph.py); EventsExecutor with a timeout (its spin() never returns).
+DEFAULT_SPIN = {"single": "none", "events": "constant"}
+SPIN_MODES = {
+    "none": "spin_once() without a timeout, as executor.spin()",
+    "constant": f"spin_once(timeout_sec={SPIN_TIMEOUT_S})",
+}
 
 
 def params(**values):
@@ -94,7 +103,7 @@ def stats_ms(values_ns) -> dict:
     """Return n, p50, p99, max and mean [ms] of latencies given in ns."""
     v = np.asarray(values_ns, float) / 1e6
     if v.size == 0:
-        return {"n": 0}
+        return {"n": 0, "p50_ms": None, "p99_ms": None, "max_ms": None, "mean_ms": None}
     return {
         "n": int(v.size),
         "p50_ms": round(float(np.percentile(v, 50)), 4),
@@ -105,8 +114,13 @@ def stats_ms(values_ns) -> dict:
 
 
 def ratio(a, b):
-    """Return a / b rounded, or None when b is 0 or missing."""
+    """Return a / b rounded, or None when either is missing or b is 0."""
     return round(a / b, 3) if a is not None and b else None
+
+
+def within(value, expected) -> bool:
+    """Return whether ``value`` is within COUNT_TOLERANCE of ``expected``."""
+    return value is not None and abs(value / expected - 1) <= COUNT_TOLERANCE
 
 
 class TimedSim(SimNode):
@@ -132,11 +146,66 @@ class TimedSim(SimNode):
         return super()._torque_for_period()
 
 
-# ---------------------------------------------------------------------------- process helpers
+# ---------------------------------------------------------------------------- measurement helpers
 def cpu_seconds(pid: int) -> float:
     """Return utime + stime [s] of process ``pid`` (all its threads) from /proc."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def all_processes_cpu() -> dict[int, float]:
+    """Return utime + stime [s] of every process on the machine, by pid (those readable now)."""
+    out = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            out[int(stat.parent.name)] = cpu_seconds(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            pass
+    return out
+
+
+class Window:
+    """Wall time and CPU over a window: this process, the named processes and everything else.
+
+    "Everything else" (other_processes_cores) sums the CPU of all other processes alive at both ends
+    of the window: the competition for the machine's cores. (Per-process accounting is used
+    because /proc/stat's tick-sampled totals were seen to under-count on this VM.)
+    """
+
+    def __init__(self, pids: dict[str, int] | None = None):
+        self.pids = pids or {}
+
+    def __enter__(self):
+        self.all = all_processes_cpu()
+        self.proc = {n: cpu_seconds(p) for n, p in self.pids.items()}
+        self.cpu = time.process_time()
+        self.w0 = time.time_ns()
+        return self
+
+    def __exit__(self, *exc):
+        self.w1 = time.time_ns()
+        self.cpu = time.process_time() - self.cpu
+        self.proc = {n: cpu_seconds(p) - self.proc[n] for n, p in self.pids.items()}
+        after = all_processes_cpu()
+        mine = {os.getpid(), *self.pids.values()}
+        self.other = sum(after[p] - t for p, t in self.all.items() if p in after and p not in mine)
+
+    @property
+    def wall(self) -> float:
+        """Window length [s]."""
+        return (self.w1 - self.w0) / 1e9
+
+    def summary(self) -> dict:
+        """Window length and the cores used by other processes."""
+        return {
+            "window_s": round(self.wall, 3),
+            "other_processes_cores": round(self.other / self.wall, 3),
+            "machine_cores": os.cpu_count(),
+        }
+
+    def fraction(self, name: str | None = None) -> float:
+        """CPU fraction of one core of this process (``None``) or of the process ``name``."""
+        return round((self.cpu if name is None else self.proc[name]) / self.wall, 4)
 
 
 def node_command(module: str, ns: str, **values) -> list[str]:
@@ -148,13 +217,13 @@ def node_command(module: str, ns: str, **values) -> list[str]:
 
 
 @contextmanager
-def node_processes(commands: dict[str, list[str]]):
-    """Start the node subprocesses; always stop them (SIGINT, then kill after 10 s)."""
-    env = dict(
-        os.environ,
-        PYTHONUNBUFFERED="1",
-        PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
-    )
+def node_processes(commands: dict[str, list[str]], returncodes: dict, executor: str):
+    """Start the node subprocesses on ``executor`` (runner.make_executor's $SHIMMY_ROS_EXECUTOR).
+
+    They are always stopped (SIGINT, then kill after 10 s); exit statuses go into ``returncodes``.
+    """
+    env = dict(os.environ, PYTHONUNBUFFERED="1", SHIMMY_ROS_EXECUTOR=executor)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
     try:
@@ -174,11 +243,13 @@ def node_processes(commands: dict[str, list[str]]):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=5)
+            returncodes[name] = p.returncode
             if p.returncode != 0:
                 logs[name].seek(0)
-                print(f"  [{name} exited {p.returncode}] {logs[name].read()[-2000:]}", file=sys.stderr)
+                tail = logs[name].read().strip().splitlines()[-1:]
+                print(f"  [{name} exited {p.returncode} on SIGINT: {tail}]", file=sys.stderr)
+                returncodes[f"{name}_error"] = tail[0] if tail else ""
             logs[name].close()
-        node_processes.returncodes = {name: p.returncode for name, p in procs.items()}
 
 
 @contextmanager
@@ -204,24 +275,31 @@ def ros_session(kind: str):
         rclpy.try_shutdown(context=context)
 
 
-def spin_until(executor, predicate, timeout: float) -> bool:
-    """Spin until ``predicate()`` or ``timeout`` [s]; return the predicate."""
+def spin_until(executor, predicate, timeout: float, mode: str = "constant") -> bool:
+    """Spin until ``predicate()`` or ``timeout`` [s]; return the predicate.
+
+    ``mode`` is how spin_once is called: "none" without a timeout (what executor.spin() does; only
+    for graphs with a 1 kHz timer, which always wakes it) or "constant" with SPIN_TIMEOUT_S.
+    """
     deadline = time.monotonic() + timeout
     while not predicate():
         remaining = deadline - time.monotonic()
         if remaining <= 0:
             return predicate()
-        executor.spin_once(timeout_sec=min(0.05, remaining))
+        if mode == "none":
+            executor.spin_once()
+        else:
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     return True
 
 
-def spin_for(executor, seconds: float) -> None:
+def spin_for(executor, seconds: float, mode: str = "constant") -> None:
     """Spin for ``seconds`` of wall time."""
-    spin_until(executor, lambda: False, seconds)
+    spin_until(executor, lambda: False, seconds, mode)
 
 
 class DiagnosticsProbe:
-    """Keep (wall time, stamp, key-values) of the /diagnostics statuses whose name contains a node name."""
+    """Keep (wall time, stamp, key-values) of the /diagnostics statuses of the named nodes."""
 
     def __init__(self, node, names: list[str]):
         self.samples: dict[str, list[tuple[int, int, dict]]] = {n: [] for n in names}
@@ -246,10 +324,14 @@ class DiagnosticsProbe:
             return None
         return round((float(s[-1][2][key]) - float(s[0][2][key])) / ((s[-1][1] - s[0][1]) / 1e9), 2)
 
-    def max_lag(self, name: str, w0: int, w1: int):
-        """Return the largest lag_s [s] the sim reported in the window."""
-        lags = [float(s[2]["lag_s"]) for s in self.in_window(name, w0, w1)]
-        return max(lags) if lags else None
+    def delta(self, name: str, key: str, w0: int, w1: int):
+        """Return the change of ``key`` between the first and last status in the window."""
+        s = self.in_window(name, w0, w1)
+        return int(float(s[-1][2][key]) - float(s[0][2][key])) if len(s) > 1 else None
+
+    def lags(self, name: str, w0: int, w1: int) -> list[float]:
+        """Return the lag_s values [s] the sim reported in the window."""
+        return [float(s[2]["lag_s"]) for s in self.in_window(name, w0, w1)]
 
 
 # ---------------------------------------------------------------------------- latency analysis
@@ -263,323 +345,361 @@ def sim_loop_latency(sim: TimedSim, w0: int, w1: int) -> dict:
     stamps = np.array(matched, dtype=np.int64)
     idx = np.searchsorted(applied, arrival, side="right")
     ok = idx < applied.size
-    effect = applied[idx[ok]] - pub[ok]
     return {
         "states_in_window": len(keys),
         "answered_fraction": round(len(matched) / len(keys), 5) if keys else None,
         "publish_to_sim_receipt": stats_ms(arrival - pub),
-        "publish_to_effect": stats_ms(effect),
+        "publish_to_effect": stats_ms(applied[idx[ok]] - pub[ok]),
         "stamp_to_publish": stats_ms(pub - stamps),
         "stamp_to_sim_receipt": stats_ms(arrival - stamps),
     }
-
-
-# ---------------------------------------------------------------------------- in-process runs
-def run_in_process(kind: str, graph: bool, window: float, profile: bool = False) -> dict:
-    """Sim + damper (and, for ``graph``, monitor and recorder) on one ``kind`` executor at 1 kHz."""
-    label = f"{kind}_{'graph' if graph else 'pair'}{'_profile' if profile else ''}"
-    ns = f"/inproc_{label}"
-    with ros_session(kind) as (context, executor, add):
-        sim = add(TimedSim(context=context, namespace=ns, parameter_overrides=params(publish_rate=RATE_HZ)))
-        monitor = add(MonitorNode(context=context, namespace=ns)) if graph else None
-        damper = add(DamperNode(context=context, namespace=ns, parameter_overrides=params(**DAMPER)))
-        if graph:
-            add(RecorderNode(context=context, namespace=ns))
-        if not spin_until(executor, lambda: len(sim.cmd_wall) > 100, timeout=15.0):
-            raise RuntimeError(f"{label}: damper not answering")
-        spin_for(executor, WARMUP_S)
-        h = sim.stepper.health
-        health0 = (h.late_calls, h.caught_up_periods)
-        received0 = monitor.received if graph else 0
-        sent0 = damper.commands_sent
-        profiler = cProfile.Profile() if profile else None
-        w0, c0 = time.time_ns(), time.process_time()
-        if profiler:
-            profiler.enable()
-        spin_for(executor, window)
-        if profiler:
-            profiler.disable()
-        w1, c1 = time.time_ns(), time.process_time()
-        lag = sim.lag()
-        received = monitor.received - received0 if graph else None
-        sent = damper.commands_sent - sent0
-        spin_for(executor, 0.1)  # collect the commands answering the last states of the window
-        wall = (w1 - w0) / 1e9
-        out = {
-            "executor": kind,
-            "nodes": [n.get_name() for n in executor.get_nodes()],
-            "window_s": round(wall, 3),
-            "cpu_fraction_of_one_core": round((c1 - c0) / wall, 4),
-            "states_per_s": round(sum(1 for t in sim.pub_wall.values() if w0 <= t < w1) / wall, 2),
-            "monitor_states_received": received,
-            "damper_commands_per_s": round(sent / wall, 2),
-            "sim_lag_at_end_s": round(lag, 6),
-            "late_timer_calls": h.late_calls - health0[0],
-            "caught_up_periods": h.caught_up_periods - health0[1],
-            **sim_loop_latency(sim, w0, w1),
-        }
-    if profiler:
-        out["profile"] = profile_summary(profiler, window)
-    return out
 
 
 def profile_summary(profiler: cProfile.Profile, window: float, top: int = 15) -> dict:
     """Top functions by own time and by cumulative time, per second of the window."""
     stats = pstats.Stats(profiler, stream=io.StringIO())
     rows = []
-    for (file, line, func), (cc, nc, tt, ct, _) in stats.stats.items():
-        where = f"{Path(file).name}:{line}({func})" if line else func
+    for (file, line, func), (_cc, nc, tt, ct, _) in stats.stats.items():
         rows.append(
             {
-                "function": where,
+                "function": f"{Path(file).name}:{line}({func})" if line else func,
                 "calls_per_s": round(nc / window),
                 "tottime_ms_per_s": round(tt / window * 1e3, 2),
                 "cumtime_ms_per_s": round(ct / window * 1e3, 2),
             }
         )
-    by_tot = sorted(rows, key=lambda r: -r["tottime_ms_per_s"])[:top]
-    by_cum = sorted(rows, key=lambda r: -r["cumtime_ms_per_s"])[:top]
-    return {"window_s": window, "top_tottime": by_tot, "top_cumtime": by_cum}
+    rows = [r for r in rows if "bench_node_graph" not in r["function"] or "TimedSim" in r["function"]]
+    return {
+        "window_s": window,
+        "note": "times with the profiler on (inflated, compare ranks); ms of CPU per s of wall",
+        "top_tottime": sorted(rows, key=lambda r: -r["tottime_ms_per_s"])[:top],
+        "top_cumtime": sorted(rows, key=lambda r: -r["cumtime_ms_per_s"])[:top],
+    }
 
 
-def run_instrumented_cross_process(window: float) -> dict:
-    """TimedSim in this process (SingleThreadedExecutor), damper_node as a subprocess, 1 kHz."""
-    ns = "/xinst"
-    with node_processes({"damper": node_command("shimmy_ros.nodes.damper_node", ns, **DAMPER)}):
-        with ros_session("single") as (context, executor, add):
-            sim = add(
-                TimedSim(context=context, namespace=ns, parameter_overrides=params(publish_rate=RATE_HZ))
-            )
-            if not spin_until(executor, lambda: len(sim.cmd_wall) > 100, timeout=20.0):
-                raise RuntimeError("instrumented cross-process: damper not answering")
-            spin_for(executor, WARMUP_S)
-            w0 = time.time_ns()
-            spin_for(executor, window)
-            w1 = time.time_ns()
-            spin_for(executor, 0.1)
-            out = {
-                "executor_of_sim": "single",
-                "window_s": round((w1 - w0) / 1e9, 3),
-                **sim_loop_latency(sim, w0, w1),
-            }
-    out["returncodes"] = node_processes.returncodes
+# ---------------------------------------------------------------------------- in-process runs
+def run_in_process(
+    kind: str, graph: bool, window: float, profile: bool = False, mode: str | None = None
+) -> dict:
+    """Sim + damper (and, for ``graph``, monitor and recorder, as graph.py) on one executor, 1 kHz."""
+    mode = mode or DEFAULT_SPIN[kind]
+    ns = f"/inproc_{kind}_{int(graph)}{int(profile)}_{mode}"
+    with ros_session(kind) as (context, executor, add):
+        sim = add(TimedSim(context=context, namespace=ns, parameter_overrides=params(publish_rate=RATE_HZ)))
+        monitor = add(MonitorNode(context=context, namespace=ns)) if graph else None
+        damper = add(DamperNode(context=context, namespace=ns, parameter_overrides=params(**DAMPER)))
+        recorder = add(RecorderNode(context=context, namespace=ns)) if graph else None
+        if not spin_until(executor, lambda: len(sim.cmd_wall) > 100, timeout=15.0, mode=mode):
+            raise RuntimeError(f"in-process {kind}: damper not answering")
+        spin_for(executor, WARMUP_S, mode)
+        h = sim.stepper.health
+        before = (h.late_calls, h.caught_up_periods, damper.commands_sent)
+        counts = (monitor.received, recorder.received) if graph else (0, 0)
+        profiler = cProfile.Profile() if profile else None
+        with Window() as win:
+            if profiler:
+                profiler.enable()
+            spin_for(executor, window, mode)
+            if profiler:
+                profiler.disable()
+        lag = sim.lag()
+        received = (monitor.received - counts[0], recorder.received - counts[1]) if graph else None
+        sent = damper.commands_sent - before[2]
+        spin_for(executor, 0.1, mode)  # collect the commands answering the last states of the window
+        states = sum(1 for t in sim.pub_wall.values() if win.w0 <= t < win.w1)
+        out = {
+            "executor": kind,
+            "spin_once_timeout": SPIN_MODES[mode],
+            "nodes": [n.get_name() for n in executor.get_nodes()],
+            **win.summary(),
+            "cpu_fraction_of_one_core": win.fraction(),
+            "states_per_s": round(states / win.wall, 2),
+            "monitor_states_per_s": round(received[0] / win.wall, 2) if graph else None,
+            "recorder_states_per_s": round(received[1] / win.wall, 2) if graph else None,
+            "damper_commands_per_s": round(sent / win.wall, 2),
+            "sim_lag_at_end_s": round(lag, 6),
+            "late_timer_calls": h.late_calls - before[0],
+            "caught_up_periods": h.caught_up_periods - before[1],
+            **sim_loop_latency(sim, win.w0, win.w1),
+        }
+    rates = [out["states_per_s"], out["damper_commands_per_s"]]
+    if graph:
+        rates += [out["monitor_states_per_s"], out["recorder_states_per_s"]]
+    out["every_node_kept_up"] = bool(
+        all(within(r, RATE_HZ) for r in rates) and abs(lag) < LAG_LIMIT_PERIODS / RATE_HZ
+    )
+    if profiler:
+        out["profile"] = profile_summary(profiler, window)
+    return out
+
+
+def run_instrumented_cross_process(kind: str, window: float) -> dict:
+    """TimedSim in this process and damper_node as a subprocess, both on ``kind`` executors, 1 kHz."""
+    ns, codes, mode = f"/xinst_{kind}", {}, DEFAULT_SPIN[kind]
+    damper_cmd = {"damper": node_command("shimmy_ros.nodes.damper_node", ns, **DAMPER)}
+    with node_processes(damper_cmd, codes, kind) as procs, ros_session(kind) as (context, executor, add):
+        sim = add(TimedSim(context=context, namespace=ns, parameter_overrides=params(publish_rate=RATE_HZ)))
+        if not spin_until(executor, lambda: len(sim.cmd_wall) > 100, timeout=20.0, mode=mode):
+            raise RuntimeError("instrumented cross-process: damper not answering")
+        spin_for(executor, WARMUP_S, mode)
+        with Window({"damper": procs["damper"].pid}) as win:
+            spin_for(executor, window, mode)
+        spin_for(executor, 0.1, mode)
+        out = {
+            "method": "TimedSim in the benchmark process, damper_node as a subprocess: sim publish -> "
+            "sim receipt, both read in one process",
+            "executor": kind,
+            **win.summary(),
+            "cpu_fraction_of_one_core": {"sim_process": win.fraction(), "damper": win.fraction("damper")},
+            **sim_loop_latency(sim, win.w0, win.w1),
+        }
+    out["returncodes"] = codes
     return out
 
 
 # ---------------------------------------------------------------------------- cross-process runs
-def run_cross_process_latency(window: float) -> dict:
-    """sim_node and damper_node subprocesses at 1 kHz; a probe (EventsExecutor) sees both topics."""
-    ns = "/xproc"
+def run_cross_process_latency(kind: str, window: float) -> dict:
+    """sim_node and damper_node subprocesses on ``kind``, 1 kHz; a probe (EventsExecutor) sees both topics."""
+    ns, codes = f"/xproc_{kind}", {}
     commands = {
         "sim": node_command("shimmy_ros.nodes.sim_node", ns, publish_rate=RATE_HZ),
         "damper": node_command("shimmy_ros.nodes.damper_node", ns, **DAMPER),
     }
-    with node_processes(commands) as procs, ros_session("events") as (context, executor, add):
+    with node_processes(commands, codes, kind) as procs, ros_session("events") as (context, executor, add):
         probe = add(Node("latency_probe", context=context))
         state_at, cmd_at = {}, {}
+
+        def on_state(msg):
+            state_at.setdefault(stamp_ns(msg.header.stamp), time.time_ns())
+
+        def on_command(msg):
+            cmd_at.setdefault(stamp_ns(msg.header.stamp), time.time_ns())
+
+        probe.create_subscription(JointState, f"{ns}/caster/state", on_state, QoSProfile(depth=1000))
         probe.create_subscription(
-            JointState,
-            f"{ns}/caster/state",
-            lambda m: state_at.setdefault(stamp_ns(m.header.stamp), time.time_ns()),
-            QoSProfile(depth=1000),
-        )
-        probe.create_subscription(
-            WrenchStamped,
-            f"{ns}/damper/torque_command",
-            lambda m: cmd_at.setdefault(stamp_ns(m.header.stamp), time.time_ns()),
-            QoSProfile(depth=1000),
+            WrenchStamped, f"{ns}/damper/torque_command", on_command, QoSProfile(depth=1000)
         )
         if not spin_until(executor, lambda: len(cmd_at) > 100, timeout=30.0):
             raise RuntimeError("cross-process: damper not answering")
         spin_for(executor, WARMUP_S)
-        cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-        w0 = time.time_ns()
-        spin_for(executor, window)
-        w1 = time.time_ns()
-        cpu1 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
+        with Window({n: p.pid for n, p in procs.items()}) as win:
+            spin_for(executor, window)
         spin_for(executor, 0.1)
-        keys = [k for k, t in state_at.items() if w0 <= t < w1]
+        keys = [k for k, t in state_at.items() if win.w0 <= t < win.w1]
         matched = np.array([k for k in keys if k in cmd_at], dtype=np.int64)
         cmd = np.array([cmd_at[k] for k in matched], dtype=np.int64)
         state = np.array([state_at[k] for k in matched], dtype=np.int64)
-        wall = (w1 - w0) / 1e9
         out = {
             "method": "state stamp (sim time = wall time of the instant the period was due, rtf 1) -> "
             "arrival at the probe of the command carrying that stamp; includes the sim's timer "
-            "lateness, its integration and publish, sim->damper transport, the damper callback and "
-            "publish, damper->probe transport and the probe's own dispatch (EventsExecutor), but not "
+            "lateness, its integration and publish, sim->damper transport, the damper's queueing, callback "
+            "and publish, damper->probe transport and the probe's own dispatch (EventsExecutor), but not "
             "the sim's dispatch of the command",
-            "window_s": round(wall, 3),
-            "states_at_probe_per_s": round(len(keys) / wall, 2),
+            "executor_of_the_nodes": kind,
+            **win.summary(),
+            "states_at_probe_per_s": round(len(keys) / win.wall, 2),
             "answered_fraction": round(matched.size / len(keys), 5) if keys else None,
             "stamp_to_command_at_probe": stats_ms(cmd - matched),
             "stamp_to_state_at_probe": stats_ms(state - matched),
             "state_at_probe_to_command_at_probe": stats_ms(cmd - state),
-            "cpu_fraction_of_one_core_with_probe": {n: round((cpu1[n] - cpu0[n]) / wall, 4) for n in procs},
+            "cpu_fraction_of_one_core_with_probe": {n: win.fraction(n) for n in procs},
+            "probe_cpu_fraction": win.fraction(),
         }
-    out["returncodes"] = node_processes.returncodes
+    out["returncodes"] = codes
     return out
 
 
-def run_cpu_per_node(rate: float, window: float) -> dict:
-    """CPU of sim_node and damper_node subprocesses running together at ``rate`` [Hz]."""
-    ns = f"/cpu{int(rate)}"
+def run_cpu_per_node(kind: str, rate: float, window: float) -> dict:
+    """CPU of sim_node and damper_node subprocesses (on ``kind``) running together at ``rate`` [Hz]."""
+    ns, codes = f"/cpu{int(rate)}_{kind}", {}
     commands = {
         "sim": node_command("shimmy_ros.nodes.sim_node", ns, publish_rate=rate),
         "damper": node_command("shimmy_ros.nodes.damper_node", ns, **DAMPER),
     }
-    with node_processes(commands) as procs, ros_session("events") as (context, executor, add):
+    with node_processes(commands, codes, kind) as procs, ros_session("events") as (context, executor, add):
         probe = add(Node("cpu_probe", context=context))
-        diag = DiagnosticsProbe(probe, [f"{ns}/shimmy_sim", f"{ns}/shimmy_damper"])
+        sim_name, damper_name = f"{ns}/shimmy_sim", f"{ns}/shimmy_damper"
+        diag = DiagnosticsProbe(probe, [sim_name, damper_name])
         seen = []
         sub = probe.create_subscription(WrenchStamped, f"{ns}/damper/torque_command", seen.append, 10)
         if not spin_until(executor, lambda: len(seen) > 20, timeout=30.0):
             raise RuntimeError(f"cpu {rate} Hz: damper not answering")
         probe.destroy_subscription(sub)  # only /diagnostics (1 Hz) is watched during the window
         spin_for(executor, WARMUP_S)
-        cpu0 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-        w0 = time.time_ns()
-        spin_for(executor, window)
-        w1 = time.time_ns()
-        cpu1 = {n: cpu_seconds(p.pid) for n, p in procs.items()}
-        wall = (w1 - w0) / 1e9
+        with Window({n: p.pid for n, p in procs.items()}) as win:
+            spin_for(executor, window)
+        lags = diag.lags(sim_name, win.w0, win.w1)
         out = {
             "publish_rate_hz": rate,
-            "window_s": round(wall, 3),
-            "cpu_fraction_of_one_core": {n: round((cpu1[n] - cpu0[n]) / wall, 4) for n in procs},
-            "sim_periods_per_s": diag.rate(f"{ns}/shimmy_sim", "periods", w0, w1),
-            "damper_commands_per_s": diag.rate(f"{ns}/shimmy_damper", "commands_sent", w0, w1),
-            "sim_max_lag_s": diag.max_lag(f"{ns}/shimmy_sim", w0, w1),
+            "executor": kind,
+            **win.summary(),
+            "cpu_fraction_of_one_core": {n: win.fraction(n) for n in procs},
+            "sim_periods_per_s": diag.rate(sim_name, "periods", win.w0, win.w1),
+            "damper_commands_per_s": diag.rate(damper_name, "commands_sent", win.w0, win.w1),
+            "sim_max_lag_s": max(lags) if lags else None,
+            "sim_late_timer_calls": diag.delta(sim_name, "late_callbacks", win.w0, win.w1),
         }
-    out["returncodes"] = node_processes.returncodes
+    out["returncodes"] = codes
     return out
 
 
-def run_graph_process(window: float) -> dict:
-    """``python -m shimmy_ros.nodes.graph`` at 1 kHz: CPU, states counted by a probe, lag_s."""
-    ns = "/gproc"
-    cmd = node_command("shimmy_ros.nodes.graph", ns, publish_rate=RATE_HZ)
-    with node_processes({"graph": cmd}) as procs, ros_session("events") as (context, executor, add):
+def run_graph_process(kind: str, window: float) -> dict:
+    """``python -m shimmy_ros.nodes.graph`` on ``kind`` at 1 kHz: CPU, states at a probe, lag_s, counters."""
+    ns, codes = f"/gproc_{kind}", {}
+    cmd = node_command("shimmy_ros.nodes.graph", ns, publish_rate=RATE_HZ, **DAMPER)
+    with (
+        node_processes({"graph": cmd}, codes, kind) as procs,
+        ros_session("events") as (context, executor, add),
+    ):
         probe = add(Node("graph_probe", context=context))
-        diag = DiagnosticsProbe(probe, [f"{ns}/shimmy_sim", f"{ns}/shimmy_monitor", f"{ns}/shimmy_damper"])
-        arrivals, stamps = [], []
+        names = {k: f"{ns}/shimmy_{k}" for k in ("sim", "monitor", "damper")}
+        diag = DiagnosticsProbe(probe, list(names.values()))
+        arrivals, stamps, cmd_at = [], [], {}
 
         def on_state(msg):
             arrivals.append(time.time_ns())
             stamps.append(stamp_ns(msg.header.stamp))
 
+        def on_command(msg):
+            cmd_at.setdefault(stamp_ns(msg.header.stamp), time.time_ns())
+
         probe.create_subscription(JointState, f"{ns}/caster/state", on_state, QoSProfile(depth=1000))
+        probe.create_subscription(
+            WrenchStamped, f"{ns}/damper/torque_command", on_command, QoSProfile(depth=1000)
+        )
         if not spin_until(executor, lambda: len(arrivals) > 100, timeout=30.0):
             raise RuntimeError("graph process: no states")
         spin_for(executor, WARMUP_S)
-        pid = procs["graph"].pid
-        cpu0, w0 = cpu_seconds(pid), time.time_ns()
-        spin_for(executor, window)
-        cpu1, w1 = cpu_seconds(pid), time.time_ns()
-        wall = (w1 - w0) / 1e9
-        arr = np.array(arrivals, dtype=np.int64)
-        st = np.array(stamps, dtype=np.int64)
-        inside = (arr >= w0) & (arr < w1)
-        expected = RATE_HZ * wall
+        with Window({"graph": procs["graph"].pid}) as win:
+            spin_for(executor, window)
+        arr, st = np.array(arrivals, dtype=np.int64), np.array(stamps, dtype=np.int64)
+        inside = (arr >= win.w0) & (arr < win.w1)
+        expected = RATE_HZ * win.wall
         count = int(inside.sum())
-        lag = diag.max_lag(f"{ns}/shimmy_sim", w0, w1)
-        lags = [float(s[2]["lag_s"]) for s in diag.in_window(f"{ns}/shimmy_sim", w0, w1)]
-        period_ns = round(1e9 / RATE_HZ)
-        sim_in_window = diag.in_window(f"{ns}/shimmy_sim", w0, w1)
+        lags = diag.lags(names["sim"], win.w0, win.w1)
+        spin_for(executor, 0.1)
+        answered = np.array([k for k in st[inside] if k in cmd_at], dtype=np.int64)
         out = {
-            "command": " ".join(["python"] + cmd[1:]),
-            "window_s": round(wall, 3),
-            "cpu_fraction_of_one_core": round((cpu1 - cpu0) / wall, 4),
+            "command": f"SHIMMY_ROS_EXECUTOR={kind} " + " ".join(["python", *cmd[1:]]),
+            **win.summary(),
+            "cpu_fraction_of_one_core": win.fraction("graph"),
+            "probe_cpu_fraction": win.fraction(),
             "states_received_by_probe": count,
             "states_expected": round(expected),
             "count_error_fraction": round(count / expected - 1, 5),
-            "missing_stamps_in_window": int(np.sum(np.diff(st[inside]) // period_ns - 1))
+            "missing_stamps_in_window": int(np.sum(np.diff(st[inside]) // round(1e9 / RATE_HZ) - 1))
             if count > 1
             else None,
             "sim_lag_s_values": lags,
-            "sim_max_lag_s": lag,
-            "late_timer_calls_in_window": (
-                int(sim_in_window[-1][2]["late_callbacks"]) - int(sim_in_window[0][2]["late_callbacks"])
-                if len(sim_in_window) > 1
-                else None
+            "sim_max_lag_s": max(lags) if lags else None,
+            "sim_late_timer_calls": diag.delta(names["sim"], "late_callbacks", win.w0, win.w1),
+            "monitor_states_per_s": diag.rate(names["monitor"], "states_received", win.w0, win.w1),
+            "damper_commands_per_s": diag.rate(names["damper"], "commands_sent", win.w0, win.w1),
+            "stamp_to_command_at_probe": stats_ms(
+                np.array([cmd_at[k] for k in answered], np.int64) - answered
             ),
-            "monitor_states_per_s": diag.rate(f"{ns}/shimmy_monitor", "states_received", w0, w1),
-            "damper_commands_per_s": diag.rate(f"{ns}/shimmy_damper", "commands_sent", w0, w1),
+            "stamp_to_command_method": "state stamp -> arrival at the probe of the damper command with that "
+            "stamp (the probe subscribes to both topics, so the graph process also serves it)",
         }
-        out["sustained_1khz"] = bool(
-            abs(out["count_error_fraction"]) <= COUNT_TOLERANCE
-            and lag is not None
-            and lag < LAG_LIMIT_PERIODS / RATE_HZ
-        )
-    out["returncodes"] = node_processes.returncodes
+    out["sim_sustained_1khz"] = bool(
+        abs(out["count_error_fraction"]) <= COUNT_TOLERANCE
+        and out["sim_max_lag_s"] is not None
+        and out["sim_max_lag_s"] < LAG_LIMIT_PERIODS / RATE_HZ
+    )
+    out["every_node_kept_up"] = bool(
+        out["sim_sustained_1khz"]
+        and within(out["monitor_states_per_s"], RATE_HZ)
+        and within(out["damper_commands_per_s"], RATE_HZ)
+    )
+    out["returncodes"] = codes
     return out
 
 
 # ---------------------------------------------------------------------------- main
+def p_ms(run: dict, q: str, key: str = "publish_to_sim_receipt"):
+    """Return percentile ``q`` ('p50'/'p99') [ms] of a latency entry."""
+    return run[key][f"{q}_ms"]
+
+
 def main() -> None:
     """Run every measurement once, print a summary and write bench/results/node_graph.json."""
     start = time.monotonic()
     load0 = os.getloadavg()
-    result: dict = {"rate_hz": RATE_HZ, "damper": DAMPER, "ros_domain_id": os.environ["ROS_DOMAIN_ID"]}
-
+    result: dict = {
+        "rate_hz": RATE_HZ,
+        "damper": DAMPER,
+        "model": "sim_node defaults (rigid_caster, takacs2005_trolley), publish_clock on",
+        "ros_domain_id": os.environ["ROS_DOMAIN_ID"],
+        "spin_modes": {k: SPIN_MODES[m] for k, m in DEFAULT_SPIN.items()},
+    }
     print("in-process sim + damper (loop latency) ...", flush=True)
-    pair = {kind: run_in_process(kind, graph=False, window=PAIR_WINDOW_S) for kind in EXECUTORS}
+    pair = {kind: run_in_process(kind, graph=False, window=SHORT_WINDOW_S) for kind in EXECUTORS}
     print("in-process graph (sim, monitor, damper, recorder) ...", flush=True)
     graph = {kind: run_in_process(kind, graph=True, window=WINDOW_S) for kind in EXECUTORS}
     print("cProfile of the in-process graph ...", flush=True)
-    profiles = {
-        kind: run_in_process(kind, graph=True, window=PROFILE_WINDOW_S, profile=True) for kind in EXECUTORS
-    }
-    print("cross-process latency (probe) ...", flush=True)
-    cross = run_cross_process_latency(WINDOW_S)
-    print("cross-process latency (instrumented sim in this process, damper subprocess) ...", flush=True)
-    cross_inst = run_instrumented_cross_process(INSTRUMENTED_WINDOW_S)
-    cpu = {}
-    for rate in CPU_RATES_HZ:
-        print(f"CPU per node at {rate:g} Hz ...", flush=True)
-        cpu[f"{int(rate)}hz"] = run_cpu_per_node(rate, WINDOW_S)
+    profiles = {k: run_in_process(k, graph=True, window=PROFILE_WINDOW_S, profile=True) for k in EXECUTORS}
+    print("cross-process latency (probe; instrumented sim here + damper subprocess) ...", flush=True)
+    cross = {kind: run_cross_process_latency(kind, WINDOW_S) for kind in EXECUTORS}
+    cross_inst = {kind: run_instrumented_cross_process(kind, SHORT_WINDOW_S) for kind in EXECUTORS}
+    print("CPU per node ...", flush=True)
+    cpu = {f"{int(rate)}hz_events": run_cpu_per_node("events", rate, WINDOW_S) for rate in CPU_RATES_HZ}
+    cpu["1000hz_single"] = run_cpu_per_node("single", RATE_HZ, WINDOW_S)
     print("whole graph process at 1 kHz ...", flush=True)
-    graph_proc = run_graph_process(WINDOW_S)
+    graph_proc = {kind: run_graph_process(kind, WINDOW_S) for kind in EXECUTORS}
 
-    def p99(run, key="publish_to_sim_receipt"):
-        return run[key].get("p99_ms")
+    def ratios(events: dict, single: dict, key: str = "publish_to_sim_receipt") -> dict:
+        return {q: ratio(events[key][f"{q}_ms"], single[key][f"{q}_ms"]) for q in ("p50", "p99")}
 
-    def p50(run, key="publish_to_sim_receipt"):
-        return run[key].get("p50_ms")
-
+    cpu_e, cpu_s = (
+        cpu["1000hz_events"]["cpu_fraction_of_one_core"],
+        cpu["1000hz_single"]["cpu_fraction_of_one_core"],
+    )
     comparison = {
         "peer": "SingleThreadedExecutor; ratios are EventsExecutor / SingleThreadedExecutor",
-        "pair_latency_p50_ratio": ratio(p50(pair["events"]), p50(pair["single"])),
-        "pair_latency_p99_ratio": ratio(p99(pair["events"]), p99(pair["single"])),
-        "graph_latency_p50_ratio": ratio(p50(graph["events"]), p50(graph["single"])),
-        "graph_latency_p99_ratio": ratio(p99(graph["events"]), p99(graph["single"])),
-        "graph_cpu_ratio": ratio(
+        "in_process_pair_latency": ratios(pair["events"], pair["single"]),
+        "in_process_graph_latency": ratios(graph["events"], graph["single"]),
+        "in_process_graph_cpu": ratio(
             graph["events"]["cpu_fraction_of_one_core"], graph["single"]["cpu_fraction_of_one_core"]
+        ),
+        "in_process_graph_damper_commands_per_s": {k: graph[k]["damper_commands_per_s"] for k in EXECUTORS},
+        "cross_process_instrumented_latency": ratios(cross_inst["events"], cross_inst["single"]),
+        "cross_process_probe_latency": ratios(cross["events"], cross["single"], "stamp_to_command_at_probe"),
+        "sim_node_cpu_1khz": ratio(cpu_e["sim"], cpu_s["sim"]),
+        "damper_node_cpu_1khz": ratio(cpu_e["damper"], cpu_s["damper"]),
+        "graph_process_cpu_1khz": ratio(
+            graph_proc["events"]["cpu_fraction_of_one_core"], graph_proc["single"]["cpu_fraction_of_one_core"]
         ),
     }
     targets = {
         "p99_loop_latency_below_2ms_in_one_process": {
-            f"{cfg}_{kind}": {"p99_ms": p99(runs[kind]), "met": bool(p99(runs[kind]) < LATENCY_TARGET_MS)}
+            f"{cfg}_{kind}": {
+                "p99_ms": runs[kind]["publish_to_sim_receipt"]["p99_ms"],
+                "answered_fraction": runs[kind]["answered_fraction"],
+                "met": bool(
+                    runs[kind]["publish_to_sim_receipt"]["p99_ms"] is not None
+                    and runs[kind]["publish_to_sim_receipt"]["p99_ms"] < LATENCY_TARGET_MS
+                ),
+            }
             for cfg, runs in (("pair", pair), ("graph", graph))
             for kind in EXECUTORS
         },
         "graph_1khz_sustained_under_one_core": {
-            "graph_process_single": {
-                "cpu_fraction": graph_proc["cpu_fraction_of_one_core"],
-                "sustained": graph_proc["sustained_1khz"],
-                "met": bool(graph_proc["sustained_1khz"] and graph_proc["cpu_fraction_of_one_core"] < 1.0),
+            **{
+                f"graph_process_{kind}": {
+                    "cpu_fraction": run["cpu_fraction_of_one_core"],
+                    "sim_sustained": run["sim_sustained_1khz"],
+                    "every_node_kept_up": run["every_node_kept_up"],
+                    "met": bool(run["every_node_kept_up"] and run["cpu_fraction_of_one_core"] < 1.0),
+                }
+                for kind, run in graph_proc.items()
             },
             **{
                 f"in_process_graph_{kind}": {
-                    "cpu_fraction": graph[kind]["cpu_fraction_of_one_core"],
-                    "states_per_s": graph[kind]["states_per_s"],
-                    "met": bool(
-                        graph[kind]["cpu_fraction_of_one_core"] < 1.0
-                        and abs(graph[kind]["states_per_s"] / RATE_HZ - 1) <= COUNT_TOLERANCE
-                        and abs(graph[kind]["sim_lag_at_end_s"]) < LAG_LIMIT_PERIODS / RATE_HZ
-                    ),
+                    "cpu_fraction": run["cpu_fraction_of_one_core"],
+                    "every_node_kept_up": run["every_node_kept_up"],
+                    "met": bool(run["every_node_kept_up"] and run["cpu_fraction_of_one_core"] < 1.0),
                 }
-                for kind in EXECUTORS
+                for kind, run in graph.items()
             },
         },
     }
@@ -610,41 +730,54 @@ def print_summary(r: dict) -> None:
     """Print the headline numbers."""
 
     def lat(d):
-        return f"p50 {d.get('p50_ms')} / p99 {d.get('p99_ms')} / max {d.get('max_ms')} ms (n {d.get('n')})"
+        return f"p50 {d['p50_ms']} / p99 {d['p99_ms']} / max {d['max_ms']} ms (n {d['n']})"
 
-    print("\nloop latency, publish -> sim receipt of the answering command:")
-    for cfg in ("in_process_pair", "in_process_graph"):
-        for kind, run in r[cfg].items():
-            print(
-                f"  {cfg:17s} {kind:6s} {lat(run['publish_to_sim_receipt'])}; to effect {lat(run['publish_to_effect'])}; answered {run['answered_fraction']}"
-            )
-    ci = r["cross_process_instrumented_sim"]
-    print(
-        f"  cross-process (sim here, damper subprocess) {lat(ci['publish_to_sim_receipt'])}; stamp->receipt {lat(ci['stamp_to_sim_receipt'])}"
-    )
-    cp = r["cross_process_probe"]
-    print(f"  cross-process probe stamp -> command at probe {lat(cp['stamp_to_command_at_probe'])}")
-    print(
-        f"    stamp -> state at probe {lat(cp['stamp_to_state_at_probe'])}; state -> command at probe {lat(cp['state_at_probe_to_command_at_probe'])}"
-    )
+    print("\nloop latency at 1 kHz, sim publish -> sim receipt of the answering command:")
+    runs = [
+        (f"in-process {cfg} {k}", run)
+        for cfg in ("pair", "graph")
+        for k, run in r[f"in_process_{cfg}"].items()
+    ]
+    runs += [(f"cross-process {k}", run) for k, run in r["cross_process_instrumented_sim"].items()]
+    for label, run in runs:
+        print(f"  {label:27s} {lat(run['publish_to_sim_receipt'])}, answered {run['answered_fraction']}")
+        print(
+            f"  {'':27s} to effect {lat(run['publish_to_effect'])}; "
+            f"others {run['other_processes_cores']} cores"
+        )
+    for kind, cp in r["cross_process_probe"].items():
+        print(
+            f"  cross-process probe, nodes on {kind}: stamp -> command {lat(cp['stamp_to_command_at_probe'])}"
+        )
+        print(f"    stamp -> state {lat(cp['stamp_to_state_at_probe'])}")
+        print(f"    state -> command {lat(cp['state_at_probe_to_command_at_probe'])}")
     print("\nCPU fraction of one core (10 s windows):")
     for key, run in r["cpu_per_node"].items():
+        c = run["cpu_fraction_of_one_core"]
         print(
-            f"  {key:7s} sim {run['cpu_fraction_of_one_core']['sim']}  damper {run['cpu_fraction_of_one_core']['damper']}  periods/s {run['sim_periods_per_s']}  commands/s {run['damper_commands_per_s']}  max lag {run['sim_max_lag_s']} s"
+            f"  {key:14s} sim {c['sim']}  damper {c['damper']}  periods/s {run['sim_periods_per_s']}  "
+            f"commands/s {run['damper_commands_per_s']}  max lag {run['sim_max_lag_s']} s  "
+            f"others {run['other_processes_cores']} cores"
         )
-    g = r["graph_process"]
-    print(
-        f"  graph process 1 kHz: cpu {g['cpu_fraction_of_one_core']}, states {g['states_received_by_probe']} / {g['states_expected']}, max lag_s {g['sim_max_lag_s']}, sustained {g['sustained_1khz']}"
-    )
+    for kind, g in r["graph_process"].items():
+        print(
+            f"  graph process {kind}: cpu {g['cpu_fraction_of_one_core']}, "
+            f"states {g['states_received_by_probe']} / {g['states_expected']}, "
+            f"max lag_s {g['sim_max_lag_s']}, monitor {g['monitor_states_per_s']}/s, "
+            f"damper {g['damper_commands_per_s']}/s, others {g['other_processes_cores']} cores"
+        )
+        print(f"    stamp -> command at probe {lat(g['stamp_to_command_at_probe'])}")
     for kind, run in r["in_process_graph"].items():
         print(
-            f"  in-process graph {kind}: cpu {run['cpu_fraction_of_one_core']}, states/s {run['states_per_s']}, lag at end {run['sim_lag_at_end_s']} s"
+            f"  in-process graph {kind}: cpu {run['cpu_fraction_of_one_core']}, "
+            f"states/s {run['states_per_s']}, monitor {run['monitor_states_per_s']}/s, "
+            f"damper {run['damper_commands_per_s']}/s, lag at end {run['sim_lag_at_end_s']} s"
         )
     print(f"\nEventsExecutor / Single: {r['executor_comparison']}")
     print(f"targets: {r['targets']}")
     for kind, prof in r["profiles"].items():
-        print(f"\ncProfile {kind} graph, top own time [ms per s of wall]:")
-        for row in prof["top_tottime"][:10]:
+        print(f"\ncProfile {kind} graph, top own time [ms of CPU per s, profiler on]:")
+        for row in prof["top_tottime"][:12]:
             print(f"  {row['tottime_ms_per_s']:8.2f} {row['calls_per_s']:7d}/s  {row['function']}")
 
 
