@@ -90,8 +90,13 @@ def _run(args: argparse.Namespace) -> int:
             out = Path(args.output)
             out.mkdir(parents=True, exist_ok=True)
             summary["output"] = str(out)
-            np.savetxt(out / "caster_angle.csv", np.column_stack([t, angle]), delimiter=",",
-                       header="t_s,caster_angle_rad", comments="")
+            np.savetxt(
+                out / "caster_angle.csv",
+                np.column_stack([t, angle]),
+                delimiter=",",
+                header="t_s,caster_angle_rad",
+                comments="",
+            )
             (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
     return result.status if math.isfinite(wall) else 1
