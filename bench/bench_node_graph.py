@@ -5,9 +5,10 @@ One run (about 3.5 min) measures, prints and writes bench/results/node_graph.jso
 
 1. Loop latency, per caster state: wall time from the sim publishing the state to the sim receiving
    the damper command stamped with that state's stamp. The sim is ``TimedSim``, a subclass of SimNode
-   (the node files are not touched) recording ``time.time_ns()`` on entry to ``_publish`` (keyed by
-   the state's stamp), on entry to ``_on_command`` (keyed by the command's stamp) and at each
-   period's torque read (when the command takes effect). In one process: sim + damper, and the
+   (the node files are not touched) recording the monotonic clock (intervals, windows) and the
+   realtime clock (compared with stamps) on entry to ``_publish`` (keyed by the state's stamp), on
+   entry to ``_on_command`` (keyed by the command's stamp) and at each period's torque read (when
+   the command takes effect). In one process: sim + damper, and the
    whole graph (sim, monitor, damper, recorder, as graph.py), on one executor. Across processes:
    (a) TimedSim here and damper_node as a subprocess, the exact publish -> receipt measure; (b)
    sim_node and damper_node as ``python -m`` subprocesses and a probe here on both topics: state
@@ -74,6 +75,7 @@ WINDOW_S = 10.0  # CPU windows and in-process graph runs
 SHORT_WINDOW_S = 5.0  # in-process sim + damper, instrumented cross-process
 PROFILE_WINDOW_S = 3.0
 WARMUP_S = 1.0
+SETTLE_S = 0.2  # spin between a window's process scan and its start
 SPIN_TIMEOUT_S = 0.05  # constant, so SingleThreadedExecutor reuses its ready-callback generator
 DAMPER = {"mode": "passive", "passive_damping": 0.005}
 LATENCY_TARGET_MS = 2.0
@@ -123,26 +125,31 @@ def within(value, expected) -> bool:
     return value is not None and abs(value / expected - 1) <= COUNT_TOLERANCE
 
 
+def now_ns() -> tuple[int, int]:
+    """Return (monotonic, realtime) [ns]: monotonic for intervals and windows, realtime against stamps."""
+    return time.monotonic_ns(), time.time_ns()
+
+
 class TimedSim(SimNode):
     """SimNode that records when each state is published and when its command arrives and applies."""
 
     def __init__(self, *args, **kwargs):
-        self.pub_wall: dict[int, int] = {}  # state stamp [ns] -> wall time of publication [ns]
-        self.cmd_wall: dict[int, int] = {}  # command stamp [ns] -> wall time of first arrival [ns]
-        self.applied_wall: list[int] = []  # wall time [ns] of each period's torque read
+        self.pub_at: dict[int, tuple[int, int]] = {}  # state stamp [ns] -> now_ns() at publication
+        self.cmd_at: dict[int, tuple[int, int]] = {}  # command stamp [ns] -> now_ns() at first arrival
+        self.applied_at: list[int] = []  # monotonic [ns] of each period's torque read
         super().__init__(*args, **kwargs)
 
     def _publish(self) -> None:
-        self.pub_wall[self.sim_stamp_ns()] = time.time_ns()
+        self.pub_at[self.sim_stamp_ns()] = now_ns()
         super()._publish()
 
     def _on_command(self, msg) -> None:
-        now = time.time_ns()
-        self.cmd_wall.setdefault(stamp_ns(msg.header.stamp), now)
+        now = now_ns()
+        self.cmd_at.setdefault(stamp_ns(msg.header.stamp), now)
         super()._on_command(msg)
 
     def _torque_for_period(self) -> float:
-        self.applied_wall.append(time.time_ns())
+        self.applied_at.append(time.monotonic_ns())
         return super()._torque_for_period()
 
 
@@ -172,34 +179,46 @@ class Window:
     because /proc/stat's tick-sampled totals were seen to under-count on this VM.)
     """
 
-    def __init__(self, pids: dict[str, int] | None = None):
+    def __init__(self, pids: dict[str, int] | None = None, settle=None):
+        """``settle()`` runs between the (slow, ~10 ms) process scan and the start of the window."""
         self.pids = pids or {}
+        self.settle = settle
 
     def __enter__(self):
+        self.s0 = time.monotonic_ns()
         self.all = all_processes_cpu()
+        if self.settle is not None:
+            self.settle()  # let the executor catch up with what arrived during the scan
         self.proc = {n: cpu_seconds(p) for n, p in self.pids.items()}
         self.cpu = time.process_time()
-        self.w0 = time.time_ns()
+        self.m0, self.r0 = now_ns()
         return self
 
     def __exit__(self, *exc):
-        self.w1 = time.time_ns()
+        self.m1, self.r1 = now_ns()
         self.cpu = time.process_time() - self.cpu
         self.proc = {n: cpu_seconds(p) - self.proc[n] for n, p in self.pids.items()}
         after = all_processes_cpu()
         mine = {os.getpid(), *self.pids.values()}
-        self.other = sum(after[p] - t for p, t in self.all.items() if p in after and p not in mine)
+        other = sum(after[p] - t for p, t in self.all.items() if p in after and p not in mine)
+        self.other_cores = other / ((time.monotonic_ns() - self.s0) / 1e9)
 
     @property
     def wall(self) -> float:
-        """Window length [s]."""
-        return (self.w1 - self.w0) / 1e9
+        """Window length [s] (monotonic clock)."""
+        return (self.m1 - self.m0) / 1e9
+
+    def inside(self, mono_ns) -> bool:
+        """Return whether a monotonic time [ns] lies in the window."""
+        return self.m0 <= mono_ns < self.m1
 
     def summary(self) -> dict:
-        """Window length and the cores used by other processes."""
+        """Window length, realtime-vs-monotonic rate and the cores used by other processes."""
         return {
             "window_s": round(self.wall, 3),
-            "other_processes_cores": round(self.other / self.wall, 3),
+            # Stamps are realtime-based: a realtime clock slewed against monotonic biases stamp -> X.
+            "realtime_minus_monotonic_ppm": round(((self.r1 - self.r0) / (self.m1 - self.m0) - 1) * 1e6, 1),
+            "other_processes_cores": round(self.other_cores, 3),
             "machine_cores": os.cpu_count(),
         }
 
@@ -306,52 +325,52 @@ class DiagnosticsProbe:
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on, 50)
 
     def _on(self, msg) -> None:
-        now = time.time_ns()
+        now = time.monotonic_ns()
         for status in msg.status:
             for name in self.samples:
                 if status.name.startswith(name + ":"):
                     values = {kv.key: kv.value for kv in status.values}
                     self.samples[name].append((now, stamp_ns(msg.header.stamp), values))
 
-    def in_window(self, name: str, w0: int, w1: int):
-        """Return the samples of ``name`` that arrived in [w0, w1] (wall ns)."""
-        return [s for s in self.samples[name] if w0 <= s[0] <= w1]
+    def in_window(self, name: str, win: Window):
+        """Return the samples of ``name`` that arrived in the window."""
+        return [s for s in self.samples[name] if win.inside(s[0])]
 
-    def rate(self, name: str, key: str, w0: int, w1: int):
+    def rate(self, name: str, key: str, win: Window):
         """Return d(key)/d(stamp) [1/s] between the first and last status in the window."""
-        s = self.in_window(name, w0, w1)
+        s = self.in_window(name, win)
         if len(s) < 2:
             return None
         return round((float(s[-1][2][key]) - float(s[0][2][key])) / ((s[-1][1] - s[0][1]) / 1e9), 2)
 
-    def delta(self, name: str, key: str, w0: int, w1: int):
+    def delta(self, name: str, key: str, win: Window):
         """Return the change of ``key`` between the first and last status in the window."""
-        s = self.in_window(name, w0, w1)
+        s = self.in_window(name, win)
         return int(float(s[-1][2][key]) - float(s[0][2][key])) if len(s) > 1 else None
 
-    def lags(self, name: str, w0: int, w1: int) -> list[float]:
+    def lags(self, name: str, win: Window) -> list[float]:
         """Return the lag_s values [s] the sim reported in the window."""
-        return [float(s[2]["lag_s"]) for s in self.in_window(name, w0, w1)]
+        return [float(s[2]["lag_s"]) for s in self.in_window(name, win)]
 
 
 # ---------------------------------------------------------------------------- latency analysis
-def sim_loop_latency(sim: TimedSim, w0: int, w1: int) -> dict:
-    """Loop latency of the states ``sim`` published in [w0, w1) (wall ns)."""
-    keys = [k for k, t in sim.pub_wall.items() if w0 <= t < w1]
-    matched = [k for k in keys if k in sim.cmd_wall]
-    applied = np.array(sim.applied_wall, dtype=np.int64)
-    pub = np.array([sim.pub_wall[k] for k in matched], dtype=np.int64)
-    arrival = np.array([sim.cmd_wall[k] for k in matched], dtype=np.int64)
+def sim_loop_latency(sim: TimedSim, win: Window) -> dict:
+    """Loop latency of the states ``sim`` published in the window."""
+    keys = [k for k, t in sim.pub_at.items() if win.inside(t[0])]
+    matched = [k for k in keys if k in sim.cmd_at]
+    applied = np.array(sim.applied_at, dtype=np.int64)
+    pub = np.array([sim.pub_at[k] for k in matched], dtype=np.int64).reshape(-1, 2)
+    arrival = np.array([sim.cmd_at[k] for k in matched], dtype=np.int64).reshape(-1, 2)
     stamps = np.array(matched, dtype=np.int64)
-    idx = np.searchsorted(applied, arrival, side="right")
+    idx = np.searchsorted(applied, arrival[:, 0], side="right")
     ok = idx < applied.size
     return {
         "states_in_window": len(keys),
         "answered_fraction": round(len(matched) / len(keys), 5) if keys else None,
-        "publish_to_sim_receipt": stats_ms(arrival - pub),
-        "publish_to_effect": stats_ms(applied[idx[ok]] - pub[ok]),
-        "stamp_to_publish": stats_ms(pub - stamps),
-        "stamp_to_sim_receipt": stats_ms(arrival - stamps),
+        "publish_to_sim_receipt": stats_ms(arrival[:, 0] - pub[:, 0]),
+        "publish_to_effect": stats_ms(applied[idx[ok]] - pub[ok, 0]),
+        "stamp_to_publish": stats_ms(pub[:, 1] - stamps),
+        "stamp_to_sim_receipt": stats_ms(arrival[:, 1] - stamps),
     }
 
 
@@ -389,24 +408,25 @@ def run_in_process(
         monitor = add(MonitorNode(context=context, namespace=ns)) if graph else None
         damper = add(DamperNode(context=context, namespace=ns, parameter_overrides=params(**DAMPER)))
         recorder = add(RecorderNode(context=context, namespace=ns)) if graph else None
-        if not spin_until(executor, lambda: len(sim.cmd_wall) > 100, timeout=15.0, mode=mode):
+        if not spin_until(executor, lambda: len(sim.cmd_at) > 100, timeout=15.0, mode=mode):
             raise RuntimeError(f"in-process {kind}: damper not answering")
         spin_for(executor, WARMUP_S, mode)
         h = sim.stepper.health
-        before = (h.late_calls, h.caught_up_periods, damper.commands_sent)
-        counts = (monitor.received, recorder.received) if graph else (0, 0)
         profiler = cProfile.Profile() if profile else None
-        with Window() as win:
+        with Window(settle=lambda: spin_for(executor, SETTLE_S, mode)) as win:
+            before = (h.late_calls, h.caught_up_periods, damper.commands_sent)
+            counts = (monitor.received, recorder.received) if graph else (0, 0)
             if profiler:
                 profiler.enable()
             spin_for(executor, window, mode)
             if profiler:
                 profiler.disable()
-        lag = sim.lag()
-        received = (monitor.received - counts[0], recorder.received - counts[1]) if graph else None
-        sent = damper.commands_sent - before[2]
+            lag = sim.lag()
+            received = (monitor.received - counts[0], recorder.received - counts[1]) if graph else None
+            sent = damper.commands_sent - before[2]
+            late = (h.late_calls - before[0], h.caught_up_periods - before[1])
         spin_for(executor, 0.1, mode)  # collect the commands answering the last states of the window
-        states = sum(1 for t in sim.pub_wall.values() if win.w0 <= t < win.w1)
+        states = sum(1 for t in sim.pub_at.values() if win.inside(t[0]))
         out = {
             "executor": kind,
             "spin_once_timeout": SPIN_MODES[mode],
@@ -418,9 +438,9 @@ def run_in_process(
             "recorder_states_per_s": round(received[1] / win.wall, 2) if graph else None,
             "damper_commands_per_s": round(sent / win.wall, 2),
             "sim_lag_at_end_s": round(lag, 6),
-            "late_timer_calls": h.late_calls - before[0],
-            "caught_up_periods": h.caught_up_periods - before[1],
-            **sim_loop_latency(sim, win.w0, win.w1),
+            "late_timer_calls": late[0],
+            "caught_up_periods": late[1],
+            **sim_loop_latency(sim, win),
         }
     rates = [out["states_per_s"], out["damper_commands_per_s"]]
     if graph:
@@ -439,10 +459,10 @@ def run_instrumented_cross_process(kind: str, window: float) -> dict:
     damper_cmd = {"damper": node_command("shimmy_ros.nodes.damper_node", ns, **DAMPER)}
     with node_processes(damper_cmd, codes, kind) as procs, ros_session(kind) as (context, executor, add):
         sim = add(TimedSim(context=context, namespace=ns, parameter_overrides=params(publish_rate=RATE_HZ)))
-        if not spin_until(executor, lambda: len(sim.cmd_wall) > 100, timeout=20.0, mode=mode):
+        if not spin_until(executor, lambda: len(sim.cmd_at) > 100, timeout=20.0, mode=mode):
             raise RuntimeError("instrumented cross-process: damper not answering")
         spin_for(executor, WARMUP_S, mode)
-        with Window({"damper": procs["damper"].pid}) as win:
+        with Window({"damper": procs["damper"].pid}, lambda: spin_for(executor, SETTLE_S, mode)) as win:
             spin_for(executor, window, mode)
         spin_for(executor, 0.1, mode)
         out = {
@@ -451,7 +471,7 @@ def run_instrumented_cross_process(kind: str, window: float) -> dict:
             "executor": kind,
             **win.summary(),
             "cpu_fraction_of_one_core": {"sim_process": win.fraction(), "damper": win.fraction("damper")},
-            **sim_loop_latency(sim, win.w0, win.w1),
+            **sim_loop_latency(sim, win),
         }
     out["returncodes"] = codes
     return out
@@ -470,10 +490,10 @@ def run_cross_process_latency(kind: str, window: float) -> dict:
         state_at, cmd_at = {}, {}
 
         def on_state(msg):
-            state_at.setdefault(stamp_ns(msg.header.stamp), time.time_ns())
+            state_at.setdefault(stamp_ns(msg.header.stamp), now_ns())
 
         def on_command(msg):
-            cmd_at.setdefault(stamp_ns(msg.header.stamp), time.time_ns())
+            cmd_at.setdefault(stamp_ns(msg.header.stamp), now_ns())
 
         probe.create_subscription(JointState, f"{ns}/caster/state", on_state, QoSProfile(depth=1000))
         probe.create_subscription(
@@ -482,13 +502,13 @@ def run_cross_process_latency(kind: str, window: float) -> dict:
         if not spin_until(executor, lambda: len(cmd_at) > 100, timeout=30.0):
             raise RuntimeError("cross-process: damper not answering")
         spin_for(executor, WARMUP_S)
-        with Window({n: p.pid for n, p in procs.items()}) as win:
+        with Window({n: p.pid for n, p in procs.items()}, lambda: spin_for(executor, SETTLE_S)) as win:
             spin_for(executor, window)
         spin_for(executor, 0.1)
-        keys = [k for k, t in state_at.items() if win.w0 <= t < win.w1]
+        keys = [k for k, t in state_at.items() if win.inside(t[0])]
         matched = np.array([k for k in keys if k in cmd_at], dtype=np.int64)
-        cmd = np.array([cmd_at[k] for k in matched], dtype=np.int64)
-        state = np.array([state_at[k] for k in matched], dtype=np.int64)
+        cmd = np.array([cmd_at[k] for k in matched], dtype=np.int64).reshape(-1, 2)
+        state = np.array([state_at[k] for k in matched], dtype=np.int64).reshape(-1, 2)
         out = {
             "method": "state stamp (sim time = wall time of the instant the period was due, rtf 1) -> "
             "arrival at the probe of the command carrying that stamp; includes the sim's timer "
@@ -499,9 +519,9 @@ def run_cross_process_latency(kind: str, window: float) -> dict:
             **win.summary(),
             "states_at_probe_per_s": round(len(keys) / win.wall, 2),
             "answered_fraction": round(matched.size / len(keys), 5) if keys else None,
-            "stamp_to_command_at_probe": stats_ms(cmd - matched),
-            "stamp_to_state_at_probe": stats_ms(state - matched),
-            "state_at_probe_to_command_at_probe": stats_ms(cmd - state),
+            "stamp_to_command_at_probe": stats_ms(cmd[:, 1] - matched),
+            "stamp_to_state_at_probe": stats_ms(state[:, 1] - matched),
+            "state_at_probe_to_command_at_probe": stats_ms(cmd[:, 0] - state[:, 0]),
             "cpu_fraction_of_one_core_with_probe": {n: win.fraction(n) for n in procs},
             "probe_cpu_fraction": win.fraction(),
         }
@@ -526,18 +546,18 @@ def run_cpu_per_node(kind: str, rate: float, window: float) -> dict:
             raise RuntimeError(f"cpu {rate} Hz: damper not answering")
         probe.destroy_subscription(sub)  # only /diagnostics (1 Hz) is watched during the window
         spin_for(executor, WARMUP_S)
-        with Window({n: p.pid for n, p in procs.items()}) as win:
+        with Window({n: p.pid for n, p in procs.items()}, lambda: spin_for(executor, SETTLE_S)) as win:
             spin_for(executor, window)
-        lags = diag.lags(sim_name, win.w0, win.w1)
+        lags = diag.lags(sim_name, win)
         out = {
             "publish_rate_hz": rate,
             "executor": kind,
             **win.summary(),
             "cpu_fraction_of_one_core": {n: win.fraction(n) for n in procs},
-            "sim_periods_per_s": diag.rate(sim_name, "periods", win.w0, win.w1),
-            "damper_commands_per_s": diag.rate(damper_name, "commands_sent", win.w0, win.w1),
+            "sim_periods_per_s": diag.rate(sim_name, "periods", win),
+            "damper_commands_per_s": diag.rate(damper_name, "commands_sent", win),
             "sim_max_lag_s": max(lags) if lags else None,
-            "sim_late_timer_calls": diag.delta(sim_name, "late_callbacks", win.w0, win.w1),
+            "sim_late_timer_calls": diag.delta(sim_name, "late_callbacks", win),
         }
     out["returncodes"] = codes
     return out
@@ -557,7 +577,7 @@ def run_graph_process(kind: str, window: float) -> dict:
         arrivals, stamps, cmd_at = [], [], {}
 
         def on_state(msg):
-            arrivals.append(time.time_ns())
+            arrivals.append(time.monotonic_ns())
             stamps.append(stamp_ns(msg.header.stamp))
 
         def on_command(msg):
@@ -570,13 +590,13 @@ def run_graph_process(kind: str, window: float) -> dict:
         if not spin_until(executor, lambda: len(arrivals) > 100, timeout=30.0):
             raise RuntimeError("graph process: no states")
         spin_for(executor, WARMUP_S)
-        with Window({"graph": procs["graph"].pid}) as win:
+        with Window({"graph": procs["graph"].pid}, lambda: spin_for(executor, SETTLE_S)) as win:
             spin_for(executor, window)
         arr, st = np.array(arrivals, dtype=np.int64), np.array(stamps, dtype=np.int64)
-        inside = (arr >= win.w0) & (arr < win.w1)
+        inside = (arr >= win.m0) & (arr < win.m1)
         expected = RATE_HZ * win.wall
         count = int(inside.sum())
-        lags = diag.lags(names["sim"], win.w0, win.w1)
+        lags = diag.lags(names["sim"], win)
         spin_for(executor, 0.1)
         answered = np.array([k for k in st[inside] if k in cmd_at], dtype=np.int64)
         out = {
@@ -592,9 +612,9 @@ def run_graph_process(kind: str, window: float) -> dict:
             else None,
             "sim_lag_s_values": lags,
             "sim_max_lag_s": max(lags) if lags else None,
-            "sim_late_timer_calls": diag.delta(names["sim"], "late_callbacks", win.w0, win.w1),
-            "monitor_states_per_s": diag.rate(names["monitor"], "states_received", win.w0, win.w1),
-            "damper_commands_per_s": diag.rate(names["damper"], "commands_sent", win.w0, win.w1),
+            "sim_late_timer_calls": diag.delta(names["sim"], "late_callbacks", win),
+            "monitor_states_per_s": diag.rate(names["monitor"], "states_received", win),
+            "damper_commands_per_s": diag.rate(names["damper"], "commands_sent", win),
             "stamp_to_command_at_probe": stats_ms(
                 np.array([cmd_at[k] for k in answered], np.int64) - answered
             ),

@@ -1,4 +1,4 @@
-"""graph: every node of the package in one process on one SingleThreadedExecutor (no launch).
+"""graph: every node of the package in one process on one executor (no launch; see runner.py).
 
 Parameters come from config/graph.yaml, then from the command line (``--ros-args -p ...``), then from
 the code that runs the graph (a scenario), each overriding the one before.

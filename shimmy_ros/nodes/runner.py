@@ -8,7 +8,9 @@ the process exits 0 without a traceback.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -18,6 +20,7 @@ from rclpy.context import Context
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 class NodeConfigError(Exception):
@@ -45,6 +48,21 @@ def make_executor(context: Context):
     return SingleThreadedExecutor(context=context)
 
 
+def _install_stop_handlers(stop: threading.Event) -> dict:
+    """Make SIGINT and SIGTERM set ``stop``; return the handlers to restore (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    return previous
+
+
+def _restore_handlers(previous: dict) -> None:
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
 @dataclass
 class RunResult:
     """Outcome of :func:`run_nodes`: exit status, the (destroyed) nodes and their qualified names."""
@@ -69,7 +87,15 @@ def run_nodes(
     attributes (counters).
     """
     context = Context()
-    rclpy.init(args=list(args) if args is not None else None, context=context)
+    # rclpy's own SIGINT handler shuts the context down under a running callback, which then
+    # fails inside spin_once now and then; here SIGINT/SIGTERM only ask the loop to stop.
+    rclpy.init(
+        args=list(args) if args is not None else None,
+        context=context,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
+    stop = threading.Event()
+    previous = _install_stop_handlers(stop)
     nodes: list[Node] = []
     executor = make_executor(context)
     status = 0
@@ -82,23 +108,18 @@ def run_nodes(
         names = [node.get_fully_qualified_name() for node in nodes]
         if on_started is not None:
             on_started(nodes)
-        if duration is None and until is None and isinstance(executor, SingleThreadedExecutor):
-            executor.spin()
-        else:
-            deadline = time.monotonic() + (duration if duration is not None else float("inf"))
-            while context.ok() and time.monotonic() < deadline and not (until is not None and until()):
-                executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+        deadline = time.monotonic() + (duration if duration is not None else float("inf"))
+        while not stop.is_set() and context.ok() and time.monotonic() < deadline:
+            if until is not None and until():
+                break
+            executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
     except (NodeConfigError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
-    except Exception:
-        # SIGINT can shut the context down while a callback is publishing; that callback's
-        # failure is part of shutting down, anything else is a real error.
-        if context.ok():
-            raise
     finally:
+        _restore_handlers(previous)
         for node in nodes:
             executor.remove_node(node)
             node.destroy_node()
