@@ -58,13 +58,16 @@ def test_sixty_seconds_at_500_hz_no_drift_no_loss_and_a_stall_is_caught_up(make_
     probe.create_timer(10.0, stall)
     start = sim._wall_origin
     assert spin_until(executor, lambda: time.monotonic() - start >= 60.0, timeout=75.0)
-    # Drift is read right after the sim's timer ran, so executor jitter is not counted as drift.
+    # Count and drift are read right after the sim's timer ran, at a known wall time, so the
+    # harness's own overshoot past 60 s is not counted against the node.
     count = sim.published
     assert spin_until(executor, lambda: sim.published > count, timeout=1.0)
-    lag, published = sim.lag(), sim.published
-    assert spin_until(executor, lambda: len(received) >= published, timeout=5.0)
+    lag, published, elapsed = sim.lag(), sim.published, time.monotonic() - start
+    assert 60.0 <= elapsed < 61.0
     assert abs(lag) < 0.005, f"simulated time off wall time by {lag * 1e3:.2f} ms"
-    assert abs(published - 30_000) <= 30, published
+    expected = elapsed / 0.002  # 30,000 at 60.000 s
+    assert abs(published - expected) <= 0.001 * 30_000, (published, expected)
+    assert spin_until(executor, lambda: len(received) >= published, timeout=5.0)
     assert len(received) == published  # nothing lost, including the burst after the stall
     stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received])
     assert np.allclose(np.diff(stamps), 0.002, atol=1e-6)  # one sample per simulated period
