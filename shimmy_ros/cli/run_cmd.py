@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
@@ -16,56 +15,14 @@ DEFAULT_SCENARIO = "brush_bistable_kick"
 
 def _run(args: argparse.Namespace) -> int:
     # Imported here so the pure-core subcommands work without a ROS installation.
-    from rclpy.parameter import Parameter
-
-    from shimmy_ros.nodes.damper_node import DamperNode
-    from shimmy_ros.nodes.graph import run_graph
-    from shimmy_ros.nodes.monitor_node import MonitorNode
-    from shimmy_ros.nodes.recorder_node import RecorderNode
-    from shimmy_ros.nodes.scenario_driver import ScenarioDriver, damper_parameters
-    from shimmy_ros.nodes.sim_node import SimNode
+    from shimmy_ros.nodes.scenario_driver import run_scenario
     from shimmy_ros.scenario import load_scenario, phase_summary
 
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.scaled(args.duration)
-    sim_params = [
-        Parameter("model", value=scenario.model),
-        Parameter("parameter_set", value=scenario.parameter_set),
-        Parameter("model_options", value=[f"{k}={v}" for k, v in scenario.options.items()] or [""]),
-        Parameter("initial_caster_angle", value=scenario.initial_caster_angle),
-    ]
-    sim_params += [Parameter(f"params.{k}", value=v) for k, v in scenario.overrides.items()]
-    first_damper = next((s for t, s in scenario.damper if t == 0.0), {})
-    nodes: dict = {}
-
-    def make(name, cls, overrides=()):
-        def factory(context):
-            nodes[name] = cls(context=context, parameter_overrides=list(overrides))
-            return nodes[name]
-
-        return factory
-
-    def make_driver(context):
-        nodes["driver"] = ScenarioDriver(context, scenario, nodes["sim"], nodes["damper"])
-        return nodes["driver"]
-
-    factories = [
-        make("sim", SimNode, sim_params),
-        make("monitor", MonitorNode),
-        make("damper", DamperNode, damper_parameters(first_damper)),
-        make("recorder", RecorderNode),
-        make_driver,
-    ]
     started = time.monotonic()
-    rtf = 1.0
-    wall_limit = scenario.duration / rtf + 30.0  # start-up and compilation slack
-    result = run_graph(
-        ["shimmy_run", *args.ros_args],
-        duration=wall_limit,
-        factories=factories,
-        until=lambda: "driver" in nodes and nodes["driver"].done,
-    )
+    result, nodes = run_scenario(scenario, args.ros_args)
     wall = time.monotonic() - started
     summary = {
         "scenario": scenario.name,
@@ -99,7 +56,7 @@ def _run(args: argparse.Namespace) -> int:
             )
             (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
-    return result.status if math.isfinite(wall) else 1
+    return result.status
 
 
 def add_parser(subparsers) -> None:

@@ -84,6 +84,8 @@ class DamperNode(Node):
             raise NodeConfigError(f"damper settings rejected: {exc}") from exc
         self.commands_sent = 0
         self.rejected_states = 0
+        self._command_msg = WrenchStamped()
+        self._command_msg.header.frame_id = "kingpin"
         qos = QoSProfile(depth=100)
         self.command_pub = self.create_publisher(WrenchStamped, "damper/torque_command", qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -126,9 +128,8 @@ class DamperNode(Node):
             self.speed = msg.twist.linear.x
 
     def _publish(self, torque: float, stamp) -> None:
-        cmd = WrenchStamped()
-        cmd.header.stamp = stamp
-        cmd.header.frame_id = "kingpin"
+        cmd = self._command_msg  # reused: building a message costs about half of this callback
+        cmd.header.stamp.sec, cmd.header.stamp.nanosec = stamp.sec, stamp.nanosec
         cmd.wrench.torque.z = float(torque)
         self.command_pub.publish(cmd)
         self.commands_sent += 1

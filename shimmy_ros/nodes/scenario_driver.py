@@ -16,7 +16,16 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from shimmy_ros.nodes.damper_node import DamperNode
+from shimmy_ros.nodes.graph import run_graph
+from shimmy_ros.nodes.monitor_node import MonitorNode
+from shimmy_ros.nodes.recorder_node import RecorderNode
+from shimmy_ros.nodes.runner import RunResult
+from shimmy_ros.nodes.sim_node import SimNode
 from shimmy_ros.scenario import Scenario
+
+# Wall-clock slack beyond the scenario's duration for start-up and kernel compilation.
+STARTUP_SLACK_S = 30.0
 
 NODE_NAME = "shimmy_scenario"
 
@@ -81,3 +90,46 @@ class ScenarioDriver(Node):
         """Return the recorded (simulated time [s], caster angle [rad]) samples."""
         data = np.array(self.samples) if self.samples else np.zeros((0, 2))
         return data[:, 0], data[:, 1]
+
+
+def run_scenario(scenario: Scenario, ros_args=()) -> tuple[RunResult, dict]:
+    """Play ``scenario`` on the in-process graph until its end; return the run and the nodes by role.
+
+    The scenario's model, parameter set, options, overrides and first damper settings override
+    config/graph.yaml and ``ros_args``.
+    """
+    sim_params = [
+        Parameter("model", value=scenario.model),
+        Parameter("parameter_set", value=scenario.parameter_set),
+        Parameter("model_options", value=[f"{k}={v}" for k, v in scenario.options.items()] or [""]),
+        Parameter("initial_caster_angle", value=scenario.initial_caster_angle),
+    ]
+    sim_params += [Parameter(f"params.{k}", value=v) for k, v in scenario.overrides.items()]
+    first_damper = next((s for t, s in scenario.damper if t == 0.0), {})
+    nodes: dict = {}
+
+    def make(name, cls, overrides=()):
+        def factory(context):
+            nodes[name] = cls(context=context, parameter_overrides=list(overrides))
+            return nodes[name]
+
+        return factory
+
+    def make_driver(context):
+        nodes["driver"] = ScenarioDriver(context, scenario, nodes["sim"], nodes["damper"])
+        return nodes["driver"]
+
+    factories = [
+        make("sim", SimNode, sim_params),
+        make("monitor", MonitorNode),
+        make("damper", DamperNode, damper_parameters(first_damper)),
+        make("recorder", RecorderNode),
+        make_driver,
+    ]
+    result = run_graph(
+        ["shimmy_run", *ros_args],
+        duration=scenario.duration + STARTUP_SLACK_S,
+        factories=factories,
+        until=lambda: "driver" in nodes and nodes["driver"].done,
+    )
+    return result, nodes
