@@ -245,9 +245,18 @@ def test_use_sim_time_node_follows_the_clock_at_five_times_real_time(make_node, 
     assert spin_until(executor, lambda: sim.stepper.sim_time >= 5.0, timeout=5.0)
     wall = time.monotonic() - start
     assert wall < 1.5, f"5 s of simulated time took {wall:.2f} s of wall time"
+    # Stop stepping so the last /clock is known; a few may still be in flight to the follower, and
+    # once delivered its clock must read exactly the sim's last stamp and never have run ahead of it.
+    executor.remove_node(sim)
     sim_ns = sim.sim_stamp_ns()
-    followed_ns = follower.get_clock().now().nanoseconds
-    assert abs(followed_ns - sim_ns) < 20e6, (followed_ns - sim_ns) / 1e6  # within 20 ms of sim time
+    seen_ns = []
+
+    def follower_at_sim_time():
+        seen_ns.append(follower.get_clock().now().nanoseconds)
+        return seen_ns[-1] == sim_ns
+
+    assert spin_until(executor, follower_at_sim_time, timeout=2.0), (sim_ns - seen_ns[-1]) / 1e6
+    assert max(seen_ns) <= sim_ns
     assert abs(sim_ns - sim.clock_origin_ns - 5.0e9) < 0.1e9
 
 
