@@ -1,5 +1,6 @@
-# Node parameters of the in-process graph (`graph`, `shimmy run`); command-line -p overrides win.
-shimmy_sim:
+# Node parameters of the in-process graph (`graph`, `shimmy run`), under any namespace (`/**/`);
+# command-line -p overrides win.
+/**/shimmy_sim:
   ros__parameters:
     model: rigid_caster
     parameter_set: takacs2005_trolley
@@ -7,7 +8,7 @@ shimmy_sim:
     real_time_factor: 1.0
     publish_clock: true
     initial_caster_angle: 0.0    # rad
-shimmy_damper:
+/**/shimmy_damper:
   ros__parameters:
     mode: "off"
     torque_limit: 10.0           # N m

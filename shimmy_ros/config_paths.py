@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from pathlib import Path
@@ -29,3 +30,8 @@ def config_dir() -> Path:
     raise FileNotFoundError(
         "cannot find shimmy_ros config/ (looked in: " + ", ".join(str(p) for p in candidates) + ")"
     )
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Return the SHA-256 of a file's bytes (a bag stores it for each config file a run used)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

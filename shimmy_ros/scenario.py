@@ -16,7 +16,7 @@ Scaling the duration scales every time in it, so a shorter run keeps the same st
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -40,25 +40,24 @@ class Scenario:
     impulses: tuple[tuple[float, float], ...] = ()
     damper: tuple[tuple[float, dict], ...] = ()
     description: str = ""
+    path: str = ""  # the file it was loaded from
 
     def scaled(self, duration: float) -> Scenario:
         """Return the scenario stretched to ``duration`` [s] (every event time scaled with it)."""
         if not (duration > 0 and math.isfinite(duration)):
             raise ValueError(f"duration must be a finite number > 0 s, got {duration}")
         k = duration / self.duration
-        return Scenario(
-            self.name,
-            duration,
-            self.model,
-            self.parameter_set,
-            self.options,
-            self.overrides,
-            self.initial_caster_angle,
-            tuple((t * k, v) for t, v in self.speed_profile),
-            tuple((t * k, d) for t, d in self.impulses),
-            tuple((t * k, s) for t, s in self.damper),
-            self.description,
+        return replace(
+            self,
+            duration=duration,
+            speed_profile=tuple((t * k, v) for t, v in self.speed_profile),
+            impulses=tuple((t * k, d) for t, d in self.impulses),
+            damper=tuple((t * k, s) for t, s in self.damper),
         )
+
+    def as_dict(self) -> dict:
+        """Return the scenario as plain data (what a bag stores to reproduce the run)."""
+        return asdict(self)
 
     def speed_at(self, t: float) -> float | None:
         """Return the towing speed [m/s] at ``t`` [s], or None without a profile."""
@@ -112,6 +111,7 @@ def load_scenario(path: str | Path) -> Scenario:
         impulses=tuple(impulses),
         damper=tuple(damper),
         description=str(data.get("description", "")).strip(),
+        path=str(path),
     )
 
 

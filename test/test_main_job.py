@@ -3,8 +3,14 @@
 import json
 import subprocess
 import sys
+from collections import Counter
 
+import numpy as np
 from conftest import node_subprocess_env
+from matplotlib.image import imread
+from mcap_ros2.reader import read_ros2_messages
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 
 def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_path):
@@ -20,9 +26,45 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert (tmp_path / "caster_angle.csv").is_file()
     assert summary["model"] == "brush_sliding" and summary["sim_time_s"] >= 10.0
-    # Every state reached the recorder: the graph keeps up at 500 Hz.
-    nodes = summary["nodes"]
-    assert nodes["/shimmy_recorder"]["received"] >= 0.99 * nodes["/shimmy_sim"]["published"]
+    # Every message published on a recorded topic is in the bag, read by two third-party readers.
+    published = {t: n for t, n in summary["published"].items() if t != "/parameter_events"}
+    assert published["/caster/state"] == summary["nodes"]["/shimmy_sim"]["published"] >= 5000
+    assert summary["recorded"] == published and summary["recorder_error"] is None
+    bag = tmp_path / "bag"
+    assert summary["bag"] == str(bag)
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        by_rosbags = Counter()
+        for conn, _, raw in reader.messages():
+            typestore.deserialize_cdr(raw, conn.msgtype)
+            by_rosbags[conn.topic] += 1
+    assert by_rosbags == published
+    mcap_files = list(bag.glob("*.mcap"))
+    assert len(mcap_files) == 1
+    by_mcap_ros2 = Counter(
+        m.channel.topic for m in read_ros2_messages(str(mcap_files[0])) if m.ros_msg is not None
+    )
+    assert by_mcap_ros2 == published
+    # The report: every figure a non-empty image, its numbers those of the bag and of the live run.
+    report = summary["report"]
+    assert report["failed"] == {} and report["skipped"] == {}
+    assert set(report["figures"]) == {
+        "caster_state",
+        "caster_spectrogram",
+        "tyre_wrench",
+        "damper_torque",
+        "diagnostics",
+        "stability_chart",
+    }
+    for path in report["figures"].values():
+        image = imread(path)
+        assert image.shape[0] > 100 and image.shape[1] > 100 and np.ptp(image) > 0, path
+    numbers = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert {t: v["count"] for t, v in numbers["topics"].items()} == published
+    peak = max(p["peak_abs_caster_angle_rad"] for p in summary["phases"])
+    assert numbers["caster"]["peak_abs_angle_rad"] == peak
+    assert numbers["run"]["model"] == "brush_sliding" and numbers["run"]["caster_length_m"] == 0.02
+    assert f"{published['/caster/state']}" in (tmp_path / "report" / "summary.md").read_text()
     quiet, small_kick, shimmy, damped = summary["phases"]  # split at the kicks and the damper switch
     assert quiet["peak_abs_caster_angle_rad"] == 0.0
     assert small_kick["peak_abs_caster_angle_rad"] < 0.05  # the small kick stays small: stable rolling

@@ -47,9 +47,16 @@ def test_sim_node_in_a_subprocess_reaches_a_subscriber_here(make_node, executor)
     assert took < SHUTDOWN_LIMIT_S
 
 
-def test_graph_sigint_ends_all_nodes_within_two_seconds(make_node, executor):
+def test_graph_sigint_ends_all_nodes_within_two_seconds(make_node, executor, tmp_path):
+    args = [
+        "--ros-args",
+        "-r",
+        "__ns:=/graph_sigint",
+        "-p",
+        f"output_dir:={tmp_path / 'bag'}",
+    ]
     proc = subprocess.Popen(
-        python_module_command("shimmy_ros.nodes.graph", "--ros-args", "-r", "__ns:=/graph_sigint"),
+        python_module_command("shimmy_ros.nodes.graph", *args),
         env=node_subprocess_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

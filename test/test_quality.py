@@ -54,7 +54,7 @@ def test_every_imported_ros_message_package_is_declared():
     assert used <= exec_deps, used - exec_deps
 
 
-CORE_PACKAGES = ("models", "integrate", "analysis", "estimation", "control", "bag")
+CORE_PACKAGES = ("models", "integrate", "analysis", "estimation", "control", "bag", "report")
 
 
 def test_core_never_imports_rclpy_or_the_node_layer():

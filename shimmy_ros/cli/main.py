@@ -11,10 +11,28 @@ import sys
 from collections.abc import Sequence
 
 from shimmy_ros import __version__
-from shimmy_ros.cli import models_cmd, run_cmd, schedule_cmd, simulate_cmd, stability_cmd
+from shimmy_ros.cli import (
+    bag_cmd,
+    models_cmd,
+    replay_cmd,
+    report_cmd,
+    run_cmd,
+    schedule_cmd,
+    simulate_cmd,
+    stability_cmd,
+)
 from shimmy_ros.models import ParameterError
 
-SUBCOMMANDS = (models_cmd, simulate_cmd, stability_cmd, schedule_cmd, run_cmd)
+SUBCOMMANDS = (
+    models_cmd,
+    simulate_cmd,
+    stability_cmd,
+    schedule_cmd,
+    run_cmd,
+    replay_cmd,
+    bag_cmd,
+    report_cmd,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

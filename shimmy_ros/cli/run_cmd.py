@@ -4,13 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-COUNTERS = ("published", "received", "commands_sent")
+COUNTERS = ("published", "received", "commands_sent", "dropped")
 DEFAULT_SCENARIO = "brush_bistable_kick"
+
+
+def default_output_dir(scenario_name: str) -> Path:
+    """Return ``runs/<scenario>-<local date-time>`` under the working directory."""
+    return Path("runs") / f"{scenario_name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -21,8 +27,13 @@ def _run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.scaled(args.duration)
+    out = Path(args.output or default_output_dir(scenario.name))
+    bag_dir = out / "bag"
+    if bag_dir.exists():
+        raise ValueError(f"{bag_dir} already exists; choose a new --output directory")
+    out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    result, nodes = run_scenario(scenario, args.ros_args)
+    result, nodes = run_scenario(scenario, args.ros_args, bag_dir=bag_dir)
     wall = time.monotonic() - started
     summary = {
         "scenario": scenario.name,
@@ -34,7 +45,7 @@ def _run(args: argparse.Namespace) -> int:
         "nodes": {},
     }
     for name, node in zip(result.names, result.nodes, strict=True):
-        summary["nodes"][name] = {k: v for k, v in vars(node).items() if k in COUNTERS}
+        summary["nodes"][name] = {k: getattr(node, k) for k in COUNTERS if hasattr(node, k)}
     if result.status == 0 and "driver" in nodes:
         driver, sim = nodes["driver"], nodes["sim"]
         t, angle = driver.recorded()
@@ -43,19 +54,35 @@ def _run(args: argparse.Namespace) -> int:
         summary["stopped_reason"] = sim.stepper.stopped_reason
         summary["events"] = driver.applied
         summary["phases"] = phase_summary(scenario, t, angle)
-        if args.output:
-            out = Path(args.output)
-            out.mkdir(parents=True, exist_ok=True)
-            summary["output"] = str(out)
-            np.savetxt(
-                out / "caster_angle.csv",
-                np.column_stack([t, angle]),
-                delimiter=",",
-                header="t_s,caster_angle_rad",
-                comments="",
-            )
-            (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        recorder = nodes["recorder"]
+        summary["published"] = dict(sorted(nodes["published"].counts.items()))
+        summary["recorded"] = dict(sorted(recorder.message_counts.items()))
+        summary["recorder_error"] = recorder.error
+        summary["output"] = str(out)
+        summary["bag"] = str(bag_dir)
+        np.savetxt(
+            out / "caster_angle.csv",
+            np.column_stack([t, angle]),
+            delimiter=",",
+            header="t_s,caster_angle_rad",
+            comments="",
+        )
+        if recorder.error is None:
+            from shimmy_ros.report import build_report
+
+            report = build_report(bag_dir, out / "report")
+            summary["report"] = {
+                "summary_md": str(report.summary_md),
+                "figures": {name: str(path) for name, path in report.figures.items()},
+                "skipped": report.skipped,
+                "failed": report.failed,
+            }
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
+    if "report" in summary:
+        print(f"bag: {summary['bag']}\nreport: {summary['report']['summary_md']}", file=sys.stderr)
+        if summary["report"]["failed"]:
+            return 1
     return result.status
 
 
@@ -70,5 +97,8 @@ def add_parser(subparsers) -> None:
         "--scenario", default=DEFAULT_SCENARIO, help="scenario file or name in config/scenarios/"
     )
     parser.add_argument("--duration", type=float, help="stretch the scenario to this many seconds")
-    parser.add_argument("--output", help="directory for the run's summary and recorded caster angle")
+    parser.add_argument(
+        "--output",
+        help="directory for the run's bag, report and summary (default runs/<scenario>-<date-time>)",
+    )
     parser.set_defaults(func=_run)

@@ -21,6 +21,20 @@ from shimmy_ros.nodes.sim_node import SimNode
 GRAPH_NODES = (SimNode, MonitorNode, DamperNode, RecorderNode)
 
 
+def graph_factories() -> list[NodeFactory]:
+    """Return factories for GRAPH_NODES; the recorder stores the sim's run configuration in its bag."""
+    made: dict[str, SimNode] = {}
+
+    def sim(context):
+        made["sim"] = SimNode(context=context)
+        return made["sim"]
+
+    def recorder(context):
+        return RecorderNode(context=context, run_config=made["sim"].run_config)
+
+    return [sim, MonitorNode, DamperNode, recorder]
+
+
 def graph_arguments(args: Sequence[str] | None) -> list[str]:
     """Return ``args`` with config/graph.yaml loaded first, so command-line parameters override it."""
     args = list(args) if args else ["graph"]
@@ -31,11 +45,14 @@ def run_graph(
     args: Sequence[str] | None = None,
     duration: float | None = None,
     on_started: Callable[[list[Node]], None] | None = None,
-    factories: Sequence[NodeFactory] = GRAPH_NODES,
-    until: Callable[[], bool] | None = None,
+    factories: Sequence[NodeFactory] | None = None,
+    **run_options,
 ) -> RunResult:
-    """Run the graph in this process; see :func:`shimmy_ros.nodes.runner.run_nodes`."""
-    return run_nodes(factories, graph_arguments(args), duration=duration, on_started=on_started, until=until)
+    """Run the graph in this process; see :func:`shimmy_ros.nodes.runner.run_nodes` for the options."""
+    factories = graph_factories() if factories is None else factories
+    return run_nodes(
+        factories, graph_arguments(args), duration=duration, on_started=on_started, **run_options
+    )
 
 
 def main() -> None:

@@ -1,33 +1,287 @@
-"""recorder_node: subscribes to the caster state; counts it until bag writing is added.
+"""recorder_node: records topics as raw CDR into a rosbag2 bag (MCAP storage) via shimmy_ros.bag.
 
-Topics: subscribes ``caster/state`` (sensor_msgs/JointState).
+Parameters (units SI):
+- ``output_dir`` (string): the bag directory to create; "" = ``rosbag2_YYYY_MM_DD-HH_MM_SS`` in the
+  working directory, as ``ros2 bag record`` names it. It must not hold a bag already.
+- ``topics`` (string[]): topics to record; relative names resolve in the node's namespace. Default:
+  everything the package publishes, ``/diagnostics`` and ``/clock`` (:data:`PACKAGE_TOPICS`).
+  Topics of the package are subscribed at start-up with their known types, so a publisher that
+  appears later is recorded from its first message; any other topic is subscribed as soon as the
+  graph shows it (``discovery_period``) with the type its publishers offer.
+- ``compression`` (zstd | lz4 | none), ``chunk_size`` [bytes], ``flush_period`` [s]: chunk policy
+  of :class:`~shimmy_ros.bag.writer.BagWriter`; the flush timer bounds what a SIGKILL can lose to
+  about ``flush_period`` of messages (``shimmy bag recover DIR`` restores the rest).
+- ``queue_depth``: history depth of every subscription (reliable unless a publisher offers best effort).
+- ``run_config`` (string, JSON object): the run configuration stored in the bag (standalone use);
+  code that starts the recorder in-process passes ``run_config=`` instead.
+
+Publishes ``/diagnostics`` once a second: the bag path, messages per topic, what is on disk and,
+as ERROR, a bag that cannot be created or written (disk full, read-only directory): the node then
+keeps running and counts what it could not record rather than taking the graph down.
+
+Log time of a message is its receive time on the node's clock (wall time; sim time with
+``use_sim_time``); publish time equals it, because the EventsExecutor the package runs on does not
+deliver rmw message info (source timestamps) to Python callbacks.
 """
 
 from __future__ import annotations
 
+import json
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped, WrenchStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 
-from shimmy_ros.nodes.runner import main_for
+from shimmy_ros import __version__
+from shimmy_ros.bag.metadata import qos_profile_dict
+from shimmy_ros.bag.writer import DEFAULT_CHUNK_SIZE, BagError, BagWriteError, BagWriter
+from shimmy_ros.nodes.ros_interop import (
+    UnknownMessageTypeError,
+    message_class,
+    qos_from_offered,
+    type_name_of,
+)
+from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
 NODE_NAME = "shimmy_recorder"
 
+# What the package publishes: topic (relative names resolve in the recorder's namespace) -> type.
+PACKAGE_TOPICS: dict[str, type] = {
+    "caster/state": JointState,
+    "caster/tyre_wrench": WrenchStamped,
+    "damper/torque_command": WrenchStamped,
+    "towing/velocity": TwistStamped,
+    "caster/kick": Float64,
+    "/diagnostics": DiagnosticArray,
+    "/clock": ClockMsg,
+}
+
+
+def default_bag_name(now: float | None = None) -> str:
+    """Return rosbag2's default bag directory name for the local time ``now``."""
+    return time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S", time.localtime(now))
+
+
+class _Recorded:
+    """One recorded topic: its subscription, type and the QoS it was subscribed with."""
+
+    def __init__(self, type_name: str, subscription, reliable: bool):
+        self.type_name = type_name
+        self.subscription = subscription
+        self.reliable = reliable
+        self.received = 0
+        self.added_to_bag = False
+
 
 class RecorderNode(Node):
-    """Count the caster states it would record."""
+    """Record the configured topics into one bag; see the module docstring."""
 
-    def __init__(self, context: Context | None = None, **kwargs):
+    def __init__(
+        self,
+        context: Context | None = None,
+        run_config: Mapping[str, Any] | Callable[[], Mapping[str, Any]] | None = None,
+        **kwargs,
+    ):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        self.received = 0
-        self.create_subscription(JointState, "caster/state", self._on_state, 100)
+        output_dir = self._declare("output_dir", "", "bag directory to create ('' = rosbag2_<date-time>)")
+        topics = self._declare("topics", list(PACKAGE_TOPICS), "topics to record")
+        self.compression = self._declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
+        self.chunk_size = self._declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size [bytes, uncompressed]")
+        flush_period = self._declare("flush_period", 1.0, "write the open chunk this often [s]; 0 = never")
+        discovery_period = self._declare("discovery_period", 0.5, "look for new topics this often [s]")
+        self.queue_depth = self._declare("queue_depth", 1000, "history depth of each subscription")
+        run_config_json = self._declare("run_config", "", "run configuration to store (JSON object)")
+        if flush_period < 0 or discovery_period <= 0 or self.queue_depth < 1:
+            raise NodeConfigError(
+                "recorder needs flush_period >= 0 s, discovery_period > 0 s and queue_depth >= 1"
+            )
+        self.topics = sorted({self.resolve_topic_name(t) for t in topics if t})
+        if not self.topics:
+            raise NodeConfigError("recorder: 'topics' is empty; nothing to record")
+        known = {self.resolve_topic_name(t): cls for t, cls in PACKAGE_TOPICS.items()}
+        self.bag_dir = Path(output_dir or default_bag_name()).absolute()
+        config = self._run_config(run_config, run_config_json)
 
-    def _on_state(self, msg: JointState) -> None:
-        self.received += 1
+        self.recorded: dict[str, _Recorded] = {}
+        self.dropped = 0  # messages received but not in the bag (bag not created or write failed)
+        self.error: str | None = None
+        self.writer: BagWriter | None = None
+        try:
+            self.writer = BagWriter(
+                self.bag_dir, compression=self.compression, chunk_size=self.chunk_size, metadata=config
+            )
+        except BagWriteError as exc:
+            self._report_error(str(exc))
+        except (BagError, ValueError) as exc:  # bad compression or chunk size, unstorable config
+            raise NodeConfigError(f"recorder: {exc}") from exc
+
+        for topic in self.topics:
+            if topic in known:
+                self._subscribe(topic, known[topic])
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # timers keep running under use_sim_time
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        if flush_period > 0:
+            self.create_timer(flush_period, self._flush, clock=steady)
+        self.create_timer(discovery_period, self._discover, clock=steady)
+        self._discover()
+
+    def _declare(self, name, default, description):
+        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+
+    def _run_config(self, given, text: str) -> dict[str, Any]:
+        config: dict[str, Any] = {}
+        if text:
+            try:
+                config = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise NodeConfigError(f"recorder: run_config is not JSON: {exc}") from exc
+            if not isinstance(config, dict):
+                raise NodeConfigError("recorder: run_config must be a JSON object")
+        if given is not None:
+            config.update(given() if callable(given) else given)
+        config.setdefault("package_version", __version__)
+        config["recorder"] = {
+            "node": self.get_fully_qualified_name(),
+            "topics": self.topics,
+            "compression": self.compression,
+            "chunk_size": self.chunk_size,
+            "queue_depth": self.queue_depth,
+        }
+        return config
+
+    # ----------------------------------------------------------------- subscriptions
+    def _offered(self, topic: str) -> list[dict[str, Any]]:
+        return [qos_profile_dict(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
+
+    def _subscribe(self, topic: str, msg_class: type) -> None:
+        offered = self._offered(topic)
+        qos = qos_from_offered(offered, self.queue_depth) if offered else QoSProfile(depth=self.queue_depth)
+        previous = self.recorded.get(topic)
+        if previous is not None:
+            self.destroy_subscription(previous.subscription)
+        sub = self.create_subscription(
+            msg_class, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True
+        )
+        entry = _Recorded(type_name_of(msg_class), sub, qos.reliability == ReliabilityPolicy.RELIABLE)
+        if previous is not None:
+            entry.received, entry.added_to_bag = previous.received, previous.added_to_bag
+        self.recorded[topic] = entry
+
+    def _discover(self) -> None:
+        """Subscribe to configured topics that appeared; re-subscribe where only best effort matches."""
+        types = dict(self.get_topic_names_and_types())
+        for topic in self.topics:
+            entry = self.recorded.get(topic)
+            if entry is None:
+                if topic not in types:
+                    continue
+                try:
+                    self._subscribe(topic, message_class(types[topic][0]))
+                except UnknownMessageTypeError as exc:
+                    self.get_logger().warning(f"not recording {topic}: {exc}", throttle_duration_sec=10.0)
+            elif entry.reliable and any(p["reliability"] != "reliable" for p in self._offered(topic)):
+                # A reliable subscription does not match a best-effort publisher.
+                self._subscribe(topic, message_class(entry.type_name))
+
+    # ----------------------------------------------------------------- writing
+    def _on_message(self, topic: str, data: bytes) -> None:
+        entry = self.recorded[topic]
+        entry.received += 1
+        writer = self.writer
+        if writer is None or writer.failed is not None:
+            self.dropped += 1
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        try:
+            if not entry.added_to_bag:
+                writer.add_topic(topic, entry.type_name, self._offered(topic) or None)
+                entry.added_to_bag = True
+            writer.write(topic, data, now_ns)
+        except BagWriteError as exc:
+            self.dropped += 1
+            self._report_error(str(exc))
+
+    def _flush(self) -> None:
+        if self.writer is not None and self.writer.failed is None and not self.writer.closed:
+            try:
+                self.writer.flush()
+            except BagWriteError as exc:
+                self._report_error(str(exc))
+
+    def _report_error(self, message: str) -> None:
+        if self.error != message:
+            self.get_logger().error(message)
+        self.error = message
+
+    @property
+    def received(self) -> int:
+        """Messages received on all recorded topics (in the bag or dropped)."""
+        return sum(entry.received for entry in self.recorded.values())
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages in the bag per topic (on disk or in the open chunk)."""
+        return dict(self.writer.message_counts) if self.writer is not None else {}
+
+    def close(self) -> None:
+        """Finalise the bag (summary, index, metadata.yaml); safe to call more than once."""
+        if self.writer is not None and not self.writer.closed:
+            try:
+                self.writer.close()
+            except BagWriteError as exc:
+                self._report_error(str(exc))
+
+    def destroy_node(self) -> None:
+        """Finalise the bag, then destroy the node."""
+        self.close()
+        super().destroy_node()
+
+    # ----------------------------------------------------------------- health
+    def health_status(self) -> DiagnosticStatus:
+        """Return the recorder's status: ERROR if the bag cannot be written, WARN if nothing arrives."""
+        counts = self.message_counts
+        flushed = self.writer.flushed_message_counts if self.writer is not None else {}
+        values = {
+            "bag": str(self.bag_dir),
+            "messages": str(sum(counts.values())),
+            "messages_on_disk": str(sum(flushed.values())),
+            "dropped": str(self.dropped),
+        }
+        values.update({f"count {t}": str(n) for t, n in sorted(counts.items())})
+        if self.error is not None:
+            level, message = DiagnosticStatus.ERROR, f"not recording: {self.error}"
+        elif not counts:
+            level, message = DiagnosticStatus.WARN, "no messages received yet"
+        else:
+            level, message = DiagnosticStatus.OK, f"recording {len(counts)} topics"
+        return DiagnosticStatus(
+            level=level,
+            name=f"{self.get_fully_qualified_name()}: recorder",
+            message=message,
+            hardware_id="shimmy_ros",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+
+    def _publish_diagnostics(self) -> None:
+        msg = DiagnosticArray(status=[self.health_status()])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
 
 
 def main() -> None:
-    """Run recorder_node until SIGINT."""
+    """Run recorder_node until SIGINT or SIGTERM; the bag is finalised on the way out."""
     main_for(RecorderNode)
 
 

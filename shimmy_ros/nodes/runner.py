@@ -78,6 +78,8 @@ def run_nodes(
     duration: float | None = None,
     on_started: Callable[[list[Node]], None] | None = None,
     until: Callable[[], bool] | None = None,
+    on_stopping: Callable[[list[Node]], Callable[[], bool] | None] | None = None,
+    drain_timeout: float = 5.0,
 ) -> RunResult:
     """Create the nodes, spin them on one executor (:func:`make_executor`), return status and nodes.
 
@@ -85,6 +87,10 @@ def run_nodes(
     job); otherwise it runs until SIGINT or an external shutdown. A NodeConfigError at start-up
     is printed and gives exit status 2. The returned nodes are destroyed but keep their Python
     attributes (counters).
+
+    ``on_stopping(nodes)`` is called once the spin ends without SIGINT; it may quiesce the nodes and
+    return a predicate, and the executor keeps spinning until it holds or ``drain_timeout`` [s] passes
+    (so the messages in flight reach their subscribers before the nodes are destroyed).
     """
     context = Context()
     # rclpy's own SIGINT handler shuts the context down under a running callback, which then
@@ -113,6 +119,10 @@ def run_nodes(
             if until is not None and until():
                 break
             executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+        drained = on_stopping(nodes) if on_stopping is not None and not stop.is_set() else None
+        drain_deadline = time.monotonic() + drain_timeout
+        while drained is not None and not drained() and context.ok() and time.monotonic() < drain_deadline:
+            executor.spin_once(timeout_sec=0.01)
     except (NodeConfigError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         status = 2

@@ -16,6 +16,7 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.nodes.damper_node import DamperNode
 from shimmy_ros.nodes.graph import run_graph
 from shimmy_ros.nodes.monitor_node import MonitorNode
@@ -92,11 +93,39 @@ class ScenarioDriver(Node):
         return data[:, 0], data[:, 1]
 
 
-def run_scenario(scenario: Scenario, ros_args=()) -> tuple[RunResult, dict]:
+class PublishCounts:
+    """Messages published per topic by a set of nodes (wraps each publisher's ``publish``)."""
+
+    def __init__(self):
+        self.counts: dict[str, int] = {}
+
+    def attach(self, nodes) -> None:
+        """Count every later ``publish`` on every publisher the ``nodes`` have now."""
+        for node in nodes:
+            for publisher in node.publishers:
+                self._wrap(publisher)
+
+    def _wrap(self, publisher) -> None:
+        topic, publish = publisher.topic_name, publisher.publish
+        self.counts.setdefault(topic, 0)
+
+        def counted(msg):
+            publish(msg)
+            self.counts[topic] += 1
+
+        publisher.publish = counted
+
+
+def run_scenario(
+    scenario: Scenario, ros_args=(), bag_dir: str | None = None, extra_run_config: dict | None = None
+) -> tuple[RunResult, dict]:
     """Play ``scenario`` on the in-process graph until its end; return the run and the nodes by role.
 
     The scenario's model, parameter set, options, overrides and first damper settings override
-    config/graph.yaml and ``ros_args``.
+    config/graph.yaml and ``ros_args``. The recorder writes the bag into ``bag_dir`` with the run
+    configuration (scenario, sim, damper, package version). At the end every node but the recorder
+    stops publishing and the graph spins until the recorder holds every message that was published;
+    ``nodes["published"]`` is the :class:`PublishCounts` of the run.
     """
     sim_params = [
         Parameter("model", value=scenario.model),
@@ -106,7 +135,8 @@ def run_scenario(scenario: Scenario, ros_args=()) -> tuple[RunResult, dict]:
     ]
     sim_params += [Parameter(f"params.{k}", value=v) for k, v in scenario.overrides.items()]
     first_damper = next((s for t, s in scenario.damper if t == 0.0), {})
-    nodes: dict = {}
+    recorder_params = [Parameter("output_dir", value=str(bag_dir))] if bag_dir else []
+    nodes: dict = {"published": PublishCounts()}
 
     def make(name, cls, overrides=()):
         def factory(context):
@@ -115,21 +145,56 @@ def run_scenario(scenario: Scenario, ros_args=()) -> tuple[RunResult, dict]:
 
         return factory
 
+    def run_config() -> dict:
+        config = nodes["sim"].run_config()
+        files = dict(config.get("config_files", {}))
+        if scenario.path:
+            files[scenario.path] = file_sha256(scenario.path)
+        config.update(
+            scenario_name=scenario.name,
+            scenario=scenario.as_dict(),
+            damper=first_damper,
+            config_files=files,
+            map_file=None,
+            map_sha256=None,
+            **(extra_run_config or {}),
+        )
+        return config
+
+    def make_recorder(context):
+        nodes["recorder"] = RecorderNode(
+            context=context, run_config=run_config, parameter_overrides=recorder_params
+        )
+        return nodes["recorder"]
+
     def make_driver(context):
         nodes["driver"] = ScenarioDriver(context, scenario, nodes["sim"], nodes["damper"])
         return nodes["driver"]
+
+    def quiesce(graph_nodes):
+        recorder = nodes["recorder"]
+        for node in graph_nodes:
+            for timer in node.timers if node is not recorder else [recorder.diagnostics_timer]:
+                timer.cancel()
+        recorded = set(recorder.topics)
+        published = nodes["published"].counts
+        return lambda: all(
+            recorder.message_counts.get(topic, 0) >= n for topic, n in published.items() if topic in recorded
+        )
 
     factories = [
         make("sim", SimNode, sim_params),
         make("monitor", MonitorNode),
         make("damper", DamperNode, damper_parameters(first_damper)),
-        make("recorder", RecorderNode),
+        make_recorder,
         make_driver,
     ]
     result = run_graph(
         ["shimmy_run", *ros_args],
         duration=scenario.duration + STARTUP_SLACK_S,
         factories=factories,
+        on_started=nodes["published"].attach,
         until=lambda: "driver" in nodes and nodes["driver"].done,
+        on_stopping=quiesce,
     )
     return result, nodes

@@ -36,8 +36,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.integrate.realtime import RealTimeStepper
 from shimmy_ros.models import ParameterError, create_model
+from shimmy_ros.models.parameter_sets import get_parameter_set
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
 NODE_NAME = "shimmy_sim"
@@ -94,8 +96,9 @@ class SimNode(Node):
         self._check_startup(self.publish_rate, time_step, self.real_time_factor, qos_depth)
         if self.wrench_decimation < 1:
             raise NodeConfigError(f"wrench_decimation must be >= 1, got {self.wrench_decimation}")
+        self.model_options = _options([o for o in options if o])
         try:
-            self.model = create_model(model_name, pset or None, None, _options([o for o in options if o]))
+            self.model = create_model(model_name, pset or None, None, self.model_options)
         except ParameterError as exc:
             raise NodeConfigError(str(exc)) from exc
         self.model_name, self.parameter_set = model_name, pset
@@ -139,6 +142,27 @@ class SimNode(Node):
         self._rebase()
         self.timer = self.create_timer(period, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+
+    def run_config(self) -> dict:
+        """Return what reproduces this sim: model, options, parameters [SI] and the files they came from."""
+        files = {}
+        if self.parameter_set:
+            path = get_parameter_set(self.parameter_set).path
+            files[path] = file_sha256(path)
+        return {
+            "model": self.model_name,
+            "parameter_set": self.parameter_set,
+            "model_options": dict(self.model_options),
+            "parameters": self.model.params,
+            "sim": {
+                "node": self.get_fully_qualified_name(),
+                "publish_rate_hz": self.publish_rate,
+                "time_step_s": self.stepper.time_step,
+                "real_time_factor": self.real_time_factor,
+                "clock_origin_ns": self.clock_origin_ns,
+            },
+            "config_files": files,
+        }
 
     # ----------------------------------------------------------------- parameters
     def _declare(self, name, default, description):

@@ -1,0 +1,351 @@
+"""Decode a recorded run (a rosbag2 MCAP bag) into numpy time series for the report.
+
+Messages are decoded with :class:`mcap_ros2.decoder.DecoderFactory` from the ``ros2msg`` schemas stored
+in the MCAP file itself, so nothing here needs ROS. Topics are found by their name relative to the
+node namespace (``caster/state`` matches ``/caster/state`` and ``/ns/caster/state``) and their type;
+when several topics match, the one with the most messages is used.
+
+Time axes. Every series has ``t_s`` = receive (log) time [s] since the bag's first message, the one
+axis all panels share. The caster state also has ``sim_t_s``: its header stamps (simulated time),
+shifted to start at the first state's ``t_s``; spectra and frequencies use it because it is free of
+receive jitter and counts simulated seconds (equal to wall seconds only at a real-time factor of 1).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import SeekingReader
+
+from shimmy_ros.bag.reader import Bag, read_bag
+
+with warnings.catch_warnings():  # mcap_ros2 warns on import about its deprecated reader example
+    warnings.simplefilter("ignore", DeprecationWarning)
+    from mcap_ros2.decoder import DecoderFactory
+
+DIAGNOSTIC_LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")
+CASTER_JOINT = "caster"
+
+# Role -> (topic name relative to the namespace, message type).
+TOPIC_ROLES = {
+    "state": ("caster/state", "sensor_msgs/msg/JointState"),
+    "tyre_wrench": ("caster/tyre_wrench", "geometry_msgs/msg/WrenchStamped"),
+    "damper_command": ("damper/torque_command", "geometry_msgs/msg/WrenchStamped"),
+    "towing_velocity": ("towing/velocity", "geometry_msgs/msg/TwistStamped"),
+    "kick": ("caster/kick", "std_msgs/msg/Float64"),
+    "diagnostics": ("diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+}
+
+
+def level_name(level: int) -> str:
+    """Return the DiagnosticStatus name of ``level`` (``OK`` .. ``STALE``, else the number)."""
+    return DIAGNOSTIC_LEVEL_NAMES[level] if 0 <= level < len(DIAGNOSTIC_LEVEL_NAMES) else str(level)
+
+
+@dataclass(frozen=True)
+class CasterState:
+    """The ``caster`` joint of ``caster/state``: angle [rad], rate [rad/s], applied yaw torque [N m]."""
+
+    t_s: np.ndarray
+    sim_t_s: np.ndarray
+    angle_rad: np.ndarray
+    rate_rad_s: np.ndarray
+    effort_nm: np.ndarray
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+        return self.t_s.size
+
+
+@dataclass(frozen=True)
+class WrenchSeries:
+    """A WrenchStamped topic: force [N] and torque [N m], each of shape (n, 3) for x, y, z."""
+
+    t_s: np.ndarray
+    force_n: np.ndarray
+    torque_nm: np.ndarray
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+        return self.t_s.size
+
+    def nonzero_fields(self) -> list[str]:
+        """Return the fields (``force.y``, ``torque.z`` ...) that are not zero in every sample."""
+        out = []
+        for part, values in (("force", self.force_n), ("torque", self.torque_nm)):
+            for i, axis in enumerate("xyz"):
+                if values.size and np.any(values[:, i] != 0.0):
+                    out.append(f"{part}.{axis}")
+        return out
+
+    def field(self, name: str) -> np.ndarray:
+        """Return one field by name, e.g. ``torque.z``."""
+        part, axis = name.split(".")
+        return (self.force_n if part == "force" else self.torque_nm)[:, "xyz".index(axis)]
+
+
+@dataclass(frozen=True)
+class ScalarSeries:
+    """A scalar time series (towing speed [m/s], kick [rad/s])."""
+
+    t_s: np.ndarray
+    value: np.ndarray
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+        return self.t_s.size
+
+
+@dataclass(frozen=True)
+class DiagnosticSeries:
+    """Levels (0 OK, 1 WARN, 2 ERROR, 3 STALE) and messages of one status name over time."""
+
+    t_s: np.ndarray
+    level: np.ndarray
+    messages: tuple[str, ...]
+
+    def __len__(self) -> int:
+        """Return the number of reports."""
+        return self.t_s.size
+
+
+@dataclass
+class RunData:
+    """Everything the report panels draw from, decoded from one bag."""
+
+    bag_dir: Path
+    start_ns: int | None
+    end_ns: int | None
+    run_config: dict[str, Any]
+    topic_types: dict[str, str]
+    topic_counts: dict[str, int]
+    topic_first_s: dict[str, float]
+    topic_last_s: dict[str, float]
+    roles: dict[str, str] = field(default_factory=dict)  # role -> topic name used
+    state: CasterState | None = None
+    state_problem: str = ""  # why ``state`` is None although the topic exists
+    tyre_wrench: WrenchSeries | None = None
+    damper_command: WrenchSeries | None = None
+    towing_speed: ScalarSeries | None = None
+    kicks: ScalarSeries | None = None
+    diagnostics: dict[str, DiagnosticSeries] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last message [s] (0 for an empty bag)."""
+        if self.start_ns is None or self.end_ns is None:
+            return 0.0
+        return (self.end_ns - self.start_ns) * 1e-9
+
+    def topic_rate_hz(self, topic: str) -> float | None:
+        """Mean rate of ``topic`` [Hz]: (count - 1) / (last - first receive time); None below 2 messages."""
+        n = self.topic_counts.get(topic, 0)
+        if n < 2:
+            return None
+        span = self.topic_last_s[topic] - self.topic_first_s[topic]
+        return (n - 1) / span if span > 0 else None
+
+    def missing(self, role: str) -> str:
+        """Return a one-line reason why the series of ``role`` is absent (for skipped panels)."""
+        if role == "state" and self.state_problem:
+            return self.state_problem
+        suffix, type_name = TOPIC_ROLES[role]
+        if role in self.roles:
+            return f"topic {self.roles[role]} has no messages"
+        return f"no {suffix} topic ({type_name}) in the bag"
+
+
+def _topic_for(role: str, topics: dict[str, str]) -> list[str]:
+    suffix, type_name = TOPIC_ROLES[role]
+    return [
+        name
+        for name, t in topics.items()
+        if t == type_name and (name.lstrip("/") == suffix or name.endswith("/" + suffix))
+    ]
+
+
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _schema_decoders(mcap_path: Path) -> dict[str, Callable[[bytes], Any]]:
+    """Return a decoder per type name, built from the schemas stored in the MCAP file."""
+    factory = DecoderFactory()
+    with open(mcap_path, "rb") as f:
+        summary = SeekingReader(f).get_summary()
+    decoders = {}
+    if summary is None:
+        return decoders
+    for channel in summary.channels.values():
+        schema = summary.schemas.get(channel.schema_id)
+        if schema is None or schema.name in decoders:
+            continue
+        decoder = factory.decoder_for(channel.message_encoding, schema)
+        if decoder is not None:
+            decoders[schema.name] = decoder
+    return decoders
+
+
+class _StateCollector:
+    def __init__(self) -> None:
+        self.t, self.stamp, self.angle, self.rate, self.effort = [], [], [], [], []
+        self.without_joint = 0
+        self._index: dict[tuple[str, ...], int | None] = {}
+
+    def add(self, t_s: float, msg: Any) -> None:
+        names = tuple(msg.name)
+        if names not in self._index:
+            self._index[names] = names.index(CASTER_JOINT) if CASTER_JOINT in names else None
+        i = self._index[names]
+        if i is None:
+            self.without_joint += 1
+            return
+
+        def pick(values: Any) -> float:
+            return float(values[i]) if len(values) > i else np.nan
+
+        self.t.append(t_s)
+        self.stamp.append(_stamp_ns(msg.header))
+        self.angle.append(pick(msg.position))
+        self.rate.append(pick(msg.velocity))
+        self.effort.append(pick(msg.effort))
+
+    def result(self) -> CasterState | None:
+        if not self.t:
+            return None
+        t = np.asarray(self.t)
+        stamp = np.asarray(self.stamp, dtype=np.int64)
+        if t.size >= 2 and stamp[0] > 0 and np.all(np.diff(stamp) >= 0) and stamp[-1] > stamp[0]:
+            sim_t = t[0] + (stamp - stamp[0]) * 1e-9
+        else:  # no usable stamps: fall back to the receive times
+            sim_t = t.copy()
+        return CasterState(t, sim_t, np.asarray(self.angle), np.asarray(self.rate), np.asarray(self.effort))
+
+
+class _WrenchCollector:
+    def __init__(self) -> None:
+        self.t, self.force, self.torque = [], [], []
+
+    def add(self, t_s: float, msg: Any) -> None:
+        w = msg.wrench
+        self.t.append(t_s)
+        self.force.append((w.force.x, w.force.y, w.force.z))
+        self.torque.append((w.torque.x, w.torque.y, w.torque.z))
+
+    def result(self) -> WrenchSeries | None:
+        if not self.t:
+            return None
+        return WrenchSeries(
+            np.asarray(self.t), np.asarray(self.force, dtype=float), np.asarray(self.torque, dtype=float)
+        )
+
+
+class _ScalarCollector:
+    def __init__(self, get: Callable[[Any], float]) -> None:
+        self.t, self.value, self._get = [], [], get
+
+    def add(self, t_s: float, msg: Any) -> None:
+        self.t.append(t_s)
+        self.value.append(float(self._get(msg)))
+
+    def result(self) -> ScalarSeries | None:
+        return ScalarSeries(np.asarray(self.t), np.asarray(self.value)) if self.t else None
+
+
+class _DiagnosticCollector:
+    def __init__(self) -> None:
+        self.by_name: dict[str, tuple[list, list, list]] = {}
+
+    def add(self, t_s: float, msg: Any) -> None:
+        for status in msg.status:
+            t, level, text = self.by_name.setdefault(str(status.name), ([], [], []))
+            raw = status.level
+            t.append(t_s)
+            level.append(raw[0] if isinstance(raw, (bytes, bytearray)) else int(raw))
+            text.append(str(status.message))
+
+    def result(self) -> dict[str, DiagnosticSeries]:
+        return {
+            name: DiagnosticSeries(np.asarray(t), np.asarray(level, dtype=int), tuple(text))
+            for name, (t, level, text) in sorted(self.by_name.items())
+        }
+
+
+def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
+    """Decode ``bag`` (a :class:`Bag` or a bag directory) into :class:`RunData`.
+
+    A missing or unfinished bag raises :class:`~shimmy_ros.bag.writer.BagError` (from
+    :func:`~shimmy_ros.bag.reader.read_bag`); a message that does not decode raises ValueError.
+    """
+    if not isinstance(bag, Bag):
+        bag = read_bag(bag)
+    types = {name: rec.type_name for name, rec in bag.topics.items()}
+    data = RunData(
+        bag_dir=bag.directory,
+        start_ns=bag.start_ns,
+        end_ns=bag.end_ns,
+        run_config=dict(bag.run_config or {}),
+        topic_types=types,
+        topic_counts=dict.fromkeys(types, 0),
+        topic_first_s={},
+        topic_last_s={},
+    )
+    collectors: dict[str, Any] = {}
+    role_of: dict[str, str] = {}
+    for role in TOPIC_ROLES:
+        matches = _topic_for(role, types)
+        if matches:
+            topic = max(matches, key=lambda name: (bag.topics[name].message_count, -len(name)))
+            data.roles[role] = topic
+            role_of[topic] = role
+    makers = {
+        "state": _StateCollector,
+        "tyre_wrench": _WrenchCollector,
+        "damper_command": _WrenchCollector,
+        "towing_velocity": lambda: _ScalarCollector(lambda m: m.twist.linear.x),
+        "kick": lambda: _ScalarCollector(lambda m: m.data),
+        "diagnostics": _DiagnosticCollector,
+    }
+    for topic, role in role_of.items():
+        collectors[topic] = makers[role]()
+    decoders = _schema_decoders(bag.mcap_path) if collectors else {}
+    origin = bag.start_ns or 0
+    for msg in bag.messages():
+        t_s = (msg.log_time_ns - origin) * 1e-9
+        data.topic_counts[msg.topic] = data.topic_counts.get(msg.topic, 0) + 1
+        data.topic_first_s.setdefault(msg.topic, t_s)
+        data.topic_last_s[msg.topic] = t_s
+        collector = collectors.get(msg.topic)
+        if collector is None:
+            continue
+        decoder = decoders.get(msg.type_name)
+        if decoder is None:
+            raise ValueError(f"bag {bag.directory}: no ros2msg schema for {msg.type_name} ({msg.topic})")
+        try:
+            decoded = decoder(msg.data)
+        except Exception as exc:  # mcap_ros2 raises several types on bad CDR
+            raise ValueError(
+                f"bag {bag.directory}: cannot decode {msg.topic} message at log time {msg.log_time_ns} ns "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
+        collector.add(t_s, decoded)
+
+    def result(role: str) -> Any:
+        topic = data.roles.get(role)
+        return collectors[topic].result() if topic else None
+
+    data.state = result("state")
+    if "state" in data.roles and data.state is None and collectors[data.roles["state"]].without_joint:
+        data.state_problem = f"topic {data.roles['state']} has no '{CASTER_JOINT}' joint"
+    data.tyre_wrench = result("tyre_wrench")
+    data.damper_command = result("damper_command")
+    data.towing_speed = result("towing_velocity")
+    data.kicks = result("kick")
+    data.diagnostics = result("diagnostics") or {}
+    return data
