@@ -17,7 +17,7 @@ import math
 import time
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 from shimmy_ros.analysis.damping_schedule import ScheduleTable
 from shimmy_ros.config_paths import config_dir
 from shimmy_ros.control.damper import DamperController, DamperSettings, TableSchedule
+from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
 NODE_NAME = "shimmy_damper"
@@ -173,18 +174,10 @@ class DamperNode(Node):
         }
         if s.mode == "scheduled":
             values["scheduled_damping_Nms_per_rad"] = f"{self.schedule.damping_at(self.speed):g}"
-        return DiagnosticStatus(
-            level=level,
-            name=f"{self.get_fully_qualified_name()}: damper",
-            message=message,
-            hardware_id="shimmy_ros",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
+        return node_status(self, "damper", level, message, values)
 
     def _publish_diagnostics(self) -> None:
-        msg = DiagnosticArray(status=[self.health_status()])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(msg)
+        publish_status(self.diag_pub, self.health_status(), self.get_clock().now().to_msg())
 
 
 def main() -> None:

@@ -6,11 +6,12 @@ Topics: subscribes ``caster/state`` (sensor_msgs/JointState); publishes ``/diagn
 
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import main_for
 
 NODE_NAME = "shimmy_monitor"
@@ -30,16 +31,14 @@ class MonitorNode(Node):
         self.received += 1
 
     def _publish_diagnostics(self) -> None:
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK if self.received else DiagnosticStatus.WARN,
-            name=f"{self.get_fully_qualified_name()}: caster state",
-            message="receiving caster state" if self.received else "no caster state received",
-            hardware_id="shimmy_ros",
-            values=[KeyValue(key="states_received", value=str(self.received))],
+        status = node_status(
+            self,
+            "caster state",
+            DiagnosticStatus.OK if self.received else DiagnosticStatus.WARN,
+            "receiving caster state" if self.received else "no caster state received",
+            {"states_received": str(self.received)},
         )
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(msg)
+        publish_status(self.diag_pub, status, self.get_clock().now().to_msg())
 
 
 def main() -> None:

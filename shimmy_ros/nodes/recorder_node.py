@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -46,6 +46,7 @@ from std_msgs.msg import Float64
 from shimmy_ros import __version__
 from shimmy_ros.bag.metadata import qos_profile_dict
 from shimmy_ros.bag.writer import DEFAULT_CHUNK_SIZE, BagError, BagWriteError, BagWriter
+from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.ros_interop import (
     UnknownMessageTypeError,
     message_class,
@@ -266,18 +267,10 @@ class RecorderNode(Node):
             level, message = DiagnosticStatus.WARN, "no messages received yet"
         else:
             level, message = DiagnosticStatus.OK, f"recording {len(counts)} topics"
-        return DiagnosticStatus(
-            level=level,
-            name=f"{self.get_fully_qualified_name()}: recorder",
-            message=message,
-            hardware_id="shimmy_ros",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
+        return node_status(self, "recorder", level, message, values)
 
     def _publish_diagnostics(self) -> None:
-        msg = DiagnosticArray(status=[self.health_status()])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(msg)
+        publish_status(self.diag_pub, self.health_status(), self.get_clock().now().to_msg())
 
 
 def main() -> None:

@@ -23,7 +23,7 @@ from array import array
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -40,6 +40,7 @@ from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.integrate.realtime import RealTimeStepper
 from shimmy_ros.models import ParameterError, create_model
 from shimmy_ros.models.parameter_sets import get_parameter_set
+from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
 NODE_NAME = "shimmy_sim"
@@ -365,18 +366,10 @@ class SimNode(Node):
             level, message = DiagnosticStatus.WARN, "; ".join(warnings)
         else:
             level, message = DiagnosticStatus.OK, "running"
-        return DiagnosticStatus(
-            level=level,
-            name=f"{self.get_fully_qualified_name()}: simulation",
-            message=message,
-            hardware_id=self.model_name,
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
+        return node_status(self, "simulation", level, message, values, hardware_id=self.model_name)
 
     def _publish_diagnostics(self) -> None:
-        msg = DiagnosticArray(status=[self.health_status()])
-        msg.header.stamp = _stamp(self.sim_stamp_ns())
-        self.diag_pub.publish(msg)
+        publish_status(self.diag_pub, self.health_status(), _stamp(self.sim_stamp_ns()))
 
 
 def main() -> None:
