@@ -166,6 +166,7 @@ def test_sigkill_then_bag_recover_keeps_all_but_the_last_flush_period(tmp_path, 
             return int(diagnostics.value(f"{ns}/shimmy_recorder", "messages_on_disk", 0))
 
         assert spin_until(executor, lambda: on_disk() >= 5000, timeout=40.0), "recorder did not record"
+        reported_on_disk = on_disk()
         recorder.send_signal(signal.SIGKILL)
         recorder.wait(timeout=10.0)
         killed_at_ns = last_state_ns[-1]  # the newest state the sim had sent when the recorder died
@@ -189,10 +190,12 @@ def test_sigkill_then_bag_recover_keeps_all_but_the_last_flush_period(tmp_path, 
     messages = read_with_rosbags(bag)
     states = messages[f"{ns}/caster/state"]
     assert_contiguous(states, 1 * MS, "recovered caster/state")
-    # What may be lost: the open chunk, i.e. the messages since the last flush, at most the
-    # flush period (1 s) of states, plus the few the recorder had not received yet at the kill.
+    # Everything the recorder reported on disk before the kill is back.
+    assert sum(len(m) for m in messages.values()) >= reported_on_disk
+    # What may be lost: the open chunk, which never spans more than 1 s of log time (chunk interval
+    # and flush period), plus what the recorder had not yet taken from its queue (0.25 s allowed).
     lost_s = (killed_at_ns - stamp_ns(states[-1])) * 1e-9
-    assert 0.0 <= lost_s <= 1.1, f"recovered states end {lost_s:.3f} s before the kill"
+    assert 0.0 <= lost_s <= 1.25, f"recovered states end {lost_s:.3f} s before the kill"
     assert read_bag(bag).topics[f"{ns}/caster/state"].message_count == len(states)
 
 
