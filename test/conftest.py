@@ -8,6 +8,8 @@ is private to this test run and logs go to a temporary directory.
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import sys
 import tempfile
 import threading
@@ -103,3 +105,30 @@ def node_subprocess_env() -> dict[str, str]:
 def python_module_command(module: str, *args: str) -> list[str]:
     """Command line that runs ``python -m module args`` with this test's interpreter."""
     return [sys.executable, "-m", module, *args]
+
+
+def start_node_process(module: str, *args: str) -> subprocess.Popen:
+    """Start ``python -m module args`` with this run's isolation settings; stdout and stderr piped (text)."""
+    return subprocess.Popen(
+        python_module_command(module, *args),
+        env=node_subprocess_env(),
+        cwd=REPO_ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def stop_process(
+    proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 20.0
+) -> tuple[int, str, float]:
+    """Send ``sig``; return (exit status, stderr, seconds until the process ended); fail if it hangs."""
+    start = time.monotonic()
+    proc.send_signal(sig)
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+        pytest.fail(f"process did not end within {timeout} s of signal {sig}; stderr:\n{err}")
+    return proc.returncode, err, time.monotonic() - start

@@ -1,38 +1,16 @@
 """Nodes in subprocesses: cross-process messages, and SIGINT ends them cleanly and quickly."""
 
-import signal
 import subprocess
-import time
 
-import pytest
-from conftest import node_subprocess_env, python_module_command, spin_until
+from conftest import node_subprocess_env, python_module_command, spin_until, start_node_process, stop_process
 from sensor_msgs.msg import JointState
 
 SHUTDOWN_LIMIT_S = 2.0
 
 
-def _stop_with_sigint(proc: subprocess.Popen) -> tuple[int, str, float]:
-    """Send SIGINT; return (exit status, stderr, seconds until the process ended)."""
-    start = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=10.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        _, err = proc.communicate()
-        pytest.fail(f"process did not end within 10 s of SIGINT; stderr:\n{err}")
-    return proc.returncode, err, time.monotonic() - start
-
-
 def test_sim_node_in_a_subprocess_reaches_a_subscriber_here(make_node, executor):
     ns = "/two_process"
-    proc = subprocess.Popen(
-        python_module_command("shimmy_ros.nodes.sim_node", "--ros-args", "-r", f"__ns:={ns}"),
-        env=node_subprocess_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = start_node_process("shimmy_ros.nodes.sim_node", "--ros-args", "-r", f"__ns:={ns}")
     try:
         probe = make_node("probe")
         received = []
@@ -41,7 +19,7 @@ def test_sim_node_in_a_subprocess_reaches_a_subscriber_here(make_node, executor)
         stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received]
         assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False)), "stamps not increasing"
     finally:
-        status, err, took = _stop_with_sigint(proc)
+        status, err, took = stop_process(proc)
     assert status == 0, err
     assert "Traceback" not in err, err
     assert took < SHUTDOWN_LIMIT_S
@@ -55,13 +33,7 @@ def test_graph_sigint_ends_all_nodes_within_two_seconds(make_node, executor, tmp
         "-p",
         f"output_dir:={tmp_path / 'bag'}",
     ]
-    proc = subprocess.Popen(
-        python_module_command("shimmy_ros.nodes.graph", *args),
-        env=node_subprocess_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = start_node_process("shimmy_ros.nodes.graph", *args)
     try:
         probe = make_node("probe")
         expected = {"shimmy_sim", "shimmy_monitor", "shimmy_damper", "shimmy_recorder"}
@@ -72,7 +44,7 @@ def test_graph_sigint_ends_all_nodes_within_two_seconds(make_node, executor, tmp
 
         assert spin_until(executor, all_up, timeout=15.0), "graph nodes not discovered"
     finally:
-        status, err, took = _stop_with_sigint(proc)
+        status, err, took = stop_process(proc)
     assert status == 0, err
     assert "Traceback" not in err, err
     assert took < SHUTDOWN_LIMIT_S, f"graph took {took:.2f} s to stop"

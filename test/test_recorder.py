@@ -8,8 +8,14 @@ import sys
 from collections import Counter
 
 import numpy as np
-import pytest
-from conftest import REPO_ROOT, node_subprocess_env, python_module_command, spin_until
+from conftest import (
+    REPO_ROOT,
+    node_subprocess_env,
+    python_module_command,
+    spin_until,
+    start_node_process,
+    stop_process,
+)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rclpy.parameter import Parameter
@@ -74,29 +80,12 @@ class DiagnosticsProbe:
         return next((s for n, s in self.latest.items() if name_part in n), None)
 
 
-def _stop(proc: subprocess.Popen, sig=signal.SIGINT) -> tuple[int, str]:
-    proc.send_signal(sig)
-    try:
-        _, err = proc.communicate(timeout=20.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        _, err = proc.communicate()
-        pytest.fail(f"process did not end after {sig!r}; stderr:\n{err}")
-    return proc.returncode, err
-
-
 def test_graph_records_sixty_seconds_at_1khz_without_loss(tmp_path, make_node, executor):
     bag = tmp_path / "bag"
     ns = "/lossless"
     args = ["--ros-args", "-r", f"__ns:={ns}", "-p", "publish_rate:=1000.0"]
     args += ["-p", f"output_dir:={bag}"]
-    proc = subprocess.Popen(
-        python_module_command("shimmy_ros.nodes.graph", *args),
-        env=node_subprocess_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    proc = start_node_process("shimmy_ros.nodes.graph", *args)
     try:
         diagnostics = DiagnosticsProbe(make_node("probe"))
 
@@ -106,7 +95,7 @@ def test_graph_records_sixty_seconds_at_1khz_without_loss(tmp_path, make_node, e
         assert spin_until(executor, lambda: sim_time() > 0.0, timeout=30.0), "graph did not start"
         assert spin_until(executor, lambda: sim_time() >= 60.0, timeout=90.0), f"sim at {sim_time()} s"
     finally:
-        status, err = _stop(proc)
+        status, err, _ = stop_process(proc)
     assert status == 0, err
     assert "Traceback" not in err, err
 
@@ -139,21 +128,11 @@ def test_sigkill_then_bag_recover_keeps_all_but_the_last_flush_period(tmp_path, 
     ns = "/killed"
     bag = tmp_path / "bag"
     env = node_subprocess_env()
-    sim = subprocess.Popen(
-        python_module_command(
-            "shimmy_ros.nodes.sim_node", "--ros-args", "-r", f"__ns:={ns}", "-p", "publish_rate:=1000.0"
-        ),
-        env=env,
-        stderr=subprocess.PIPE,
-        text=True,
+    sim = start_node_process(
+        "shimmy_ros.nodes.sim_node", "--ros-args", "-r", f"__ns:={ns}", "-p", "publish_rate:=1000.0"
     )
     rec_args = ["--ros-args", "-r", f"__ns:={ns}", "-p", f"output_dir:={bag}", "-p", "flush_period:=1.0"]
-    recorder = subprocess.Popen(
-        python_module_command("shimmy_ros.nodes.recorder_node", *rec_args),
-        env=env,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    recorder = start_node_process("shimmy_ros.nodes.recorder_node", *rec_args)
     try:
         probe = make_node("probe")
         diagnostics = DiagnosticsProbe(probe)
@@ -173,7 +152,7 @@ def test_sigkill_then_bag_recover_keeps_all_but_the_last_flush_period(tmp_path, 
     finally:
         if recorder.poll() is None:
             recorder.kill()
-        _stop(sim)
+        stop_process(sim)
         recorder.communicate()
     assert recorder.returncode == -signal.SIGKILL
     assert not (bag / "metadata.yaml").exists()  # the writer died before finishing the bag
@@ -264,7 +243,7 @@ def test_full_disk_is_an_error_on_diagnostics_and_the_recorder_stays_up(tmp_path
         assert int(diagnostics.value(f"{ns}/shimmy_recorder", "dropped")) > 0
         on_disk = int(diagnostics.value(f"{ns}/shimmy_recorder", "messages_on_disk"))
     finally:
-        code, err = _stop(recorder)
+        code, err, _ = stop_process(recorder)
     assert code == 0, err
     assert "Traceback" not in err, err
     assert bag.joinpath("bag_0.mcap").stat().st_size <= 150_000
@@ -338,13 +317,8 @@ def test_replay_of_a_live_run_delivers_the_live_messages_in_order(tmp_path, make
     ns = "/live"
     bag = tmp_path / "bag"
     topics = (f"{ns}/caster/state", f"{ns}/caster/tyre_wrench", f"{ns}/damper/torque_command")
-    graph = subprocess.Popen(
-        python_module_command(
-            "shimmy_ros.nodes.graph", "--ros-args", "-r", f"__ns:={ns}", "-p", f"output_dir:={bag}"
-        ),
-        env=node_subprocess_env(),
-        stderr=subprocess.PIPE,
-        text=True,
+    graph = start_node_process(
+        "shimmy_ros.nodes.graph", "--ros-args", "-r", f"__ns:={ns}", "-p", f"output_dir:={bag}"
     )
     probe = make_node("probe")
     received: dict[str, list[bytes]] = {t: [] for t in topics}
@@ -361,7 +335,7 @@ def test_replay_of_a_live_run_delivers_the_live_messages_in_order(tmp_path, make
 
         assert spin_until(executor, lambda: sim_time() >= 3.0, timeout=40.0)
     finally:
-        status, err = _stop(graph)
+        status, err, _ = stop_process(graph)
     assert status == 0, err
     # Take what is still queued from the live run before the replay starts.
     counts = None
