@@ -54,6 +54,11 @@ class Bag:
         """Messages in the bag."""
         return sum(t.message_count for t in self.topics.values())
 
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last message's log time [s] (0 for an empty bag)."""
+        return 0.0 if self.start_ns is None or self.end_ns is None else (self.end_ns - self.start_ns) * 1e-9
+
     def messages(
         self,
         topics: Iterable[str] | None = None,

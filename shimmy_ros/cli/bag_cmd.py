@@ -60,7 +60,6 @@ def _recover(args: argparse.Namespace) -> int:
 
 
 def _info_dict(bag) -> dict[str, Any]:
-    duration = (bag.end_ns - bag.start_ns) / 1e9 if bag.start_ns is not None else 0.0
     return {
         "directory": str(bag.directory),
         "file": str(bag.mcap_path),
@@ -70,7 +69,7 @@ def _info_dict(bag) -> dict[str, Any]:
         "end_ns": bag.end_ns,
         "start": _iso(bag.start_ns),
         "end": _iso(bag.end_ns),
-        "duration_s": duration,
+        "duration_s": bag.duration_s,
         "topics": {
             name: {
                 "type": t.type_name,

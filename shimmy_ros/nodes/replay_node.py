@@ -22,8 +22,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterable, Iterator, Mapping
-from typing import Any
+from collections.abc import Iterable, Iterator
 
 from builtin_interfaces.msg import Time
 from rclpy.clock import Clock, ClockType
@@ -72,24 +71,6 @@ def select_topics(bag: Bag, topics: Iterable[str] | None) -> list[str]:
     return chosen
 
 
-def offered_profile(profiles: list[Mapping[str, Any]]) -> dict[str, Any]:
-    """One profile standing for the recorded publishers' offers: the only one, or the strongest.
-
-    With several recorded publishers a reliable (transient-local) offer is made if any of them made
-    one: such a publisher still matches every subscription the weaker offers matched.
-    """
-    if not profiles:
-        return {}
-    merged = dict(profiles[0])
-    if len(profiles) > 1:
-        if any(p.get("reliability") == "reliable" for p in profiles):
-            merged["reliability"] = "reliable"
-        if any(p.get("durability") == "transient_local" for p in profiles):
-            merged["durability"] = "transient_local"
-        merged["depth"] = max(int(p.get("depth", 0) or 0) for p in profiles)
-    return merged
-
-
 def _time_msg(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
@@ -131,7 +112,7 @@ class ReplayNode(Node):
             topic: self.create_publisher(
                 classes[topic],
                 topic,
-                qos_like_offered(offered_profile(self.bag.topics[topic].offered_qos_profiles), MIN_DEPTH),
+                qos_like_offered(self.bag.topics[topic].offered_qos_profiles, MIN_DEPTH),
             )
             for topic in self.topics
         }

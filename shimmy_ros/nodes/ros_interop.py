@@ -61,10 +61,22 @@ def qos_from_offered(profiles: Iterable[Mapping[str, Any]], depth: int) -> QoSPr
     )
 
 
-def qos_like_offered(profile: Mapping[str, Any], min_depth: int) -> QoSProfile:
-    """Return the QoS a replaying publisher offers: the recorded profile, depth at least ``min_depth``."""
-    qos = qos_from_offered([profile], depth=max(int(profile.get("depth", 0) or 0), min_depth))
-    lifespan = _duration_ns(profile.get("lifespan"))
+def qos_like_offered(profiles: Iterable[Mapping[str, Any]], min_depth: int) -> QoSProfile:
+    """Return the QoS a replaying publisher offers for the recorded offers, depth at least ``min_depth``.
+
+    The strongest of them: reliable (transient-local) if any recorded publisher offered it, since such
+    an offer still matches every subscription the weaker ones matched; lifespan of the first.
+    """
+    profiles = list(profiles)
+    reliable = not profiles or any(p.get("reliability", "reliable") == "reliable" for p in profiles)
+    latched = any(p.get("durability") == "transient_local" for p in profiles)
+    qos = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max([min_depth, *(int(p.get("depth", 0) or 0) for p in profiles)]),
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+    lifespan = _duration_ns(profiles[0].get("lifespan")) if profiles else 0
     if lifespan and lifespan < 2**63 - 1:
         qos.lifespan = Duration(nanoseconds=lifespan)
     return qos

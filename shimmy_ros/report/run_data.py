@@ -122,6 +122,7 @@ class RunData:
     bag_dir: Path
     start_ns: int | None
     end_ns: int | None
+    duration_s: float  # first to last message [s]
     run_config: dict[str, Any]
     topic_types: dict[str, str]
     topic_counts: dict[str, int]
@@ -135,13 +136,6 @@ class RunData:
     towing_speed: ScalarSeries | None = None
     kicks: ScalarSeries | None = None
     diagnostics: dict[str, DiagnosticSeries] = field(default_factory=dict)
-
-    @property
-    def duration_s(self) -> float:
-        """Time from the first to the last message [s] (0 for an empty bag)."""
-        if self.start_ns is None or self.end_ns is None:
-            return 0.0
-        return (self.end_ns - self.start_ns) * 1e-9
 
     def topic_rate_hz(self, topic: str) -> float | None:
         """Mean rate of ``topic`` [Hz]: (count - 1) / (last - first receive time); None below 2 messages."""
@@ -290,9 +284,10 @@ def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
         bag_dir=bag.directory,
         start_ns=bag.start_ns,
         end_ns=bag.end_ns,
+        duration_s=bag.duration_s,
         run_config=dict(bag.run_config or {}),
         topic_types=types,
-        topic_counts=dict.fromkeys(types, 0),
+        topic_counts={name: rec.message_count for name, rec in bag.topics.items()},
         topic_first_s={},
         topic_last_s={},
     )
@@ -318,7 +313,6 @@ def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
     origin = bag.start_ns or 0
     for msg in bag.messages():
         t_s = (msg.log_time_ns - origin) * 1e-9
-        data.topic_counts[msg.topic] = data.topic_counts.get(msg.topic, 0) + 1
         data.topic_first_s.setdefault(msg.topic, t_s)
         data.topic_last_s[msg.topic] = t_s
         collector = collectors.get(msg.topic)
