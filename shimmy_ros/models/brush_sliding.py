@@ -194,9 +194,13 @@ class BrushSliding(DelayedTyre):
         wb0, wb1 = w * bound, w * xn * bound
         self._tb0 = np.flip(np.cumsum(np.flip(wb0, -1), -1), -1) - wb0
         self._tb1 = np.flip(np.cumsum(np.flip(wb1, -1), -1), -1) - wb1
+        # Exact integrals of B and x B from the rear edge -a to each node, in factored form: the
+        # expanded a^2 (x + a) - (x^3 + a^3)/3 cancels to a machine-dependent 1e-21 at x = -a
+        # (numpy's SIMD and scalar pow round differently), which seeded shimmy from straight rolling.
         a1 = a[..., None]
-        self._pb0 = nb[..., None] * (a1**2 * (xn + a1) - (xn**3 + a1**3) / 3.0)
-        self._pb1 = nb[..., None] * (a1**2 * (xn**2 - a1**2) / 2.0 - (xn**4 - a1**4) / 4.0)
+        behind, ahead = xn + a1, a1 - xn  # both exactly 0 at their edge
+        self._pb0 = nb[..., None] * behind * behind * (a1 + ahead) / 3.0
+        self._pb1 = -nb[..., None] * (behind * ahead) * (behind * ahead) / 4.0
         self._xn = xn
         h = a * 2.0 / self.patch.n
         self._h_phys = self._sc(h)
