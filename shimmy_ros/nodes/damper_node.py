@@ -19,16 +19,16 @@ from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
 from shimmy_ros.analysis.damping_schedule import ScheduleTable
 from shimmy_ros.config_paths import config_dir
 from shimmy_ros.control.damper import DamperController, DamperSettings, TableSchedule
+from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
@@ -59,7 +59,7 @@ def load_schedule(path_text: str) -> TableSchedule | None:
     return TableSchedule(table.speeds, table.dampings)
 
 
-class DamperNode(Node):
+class DamperNode(ShimmyNode):
     """Answer every caster state with a limited yaw torque; fall back to 0 when the state stops."""
 
     def __init__(self, context: Context | None = None, **kwargs):
@@ -67,17 +67,10 @@ class DamperNode(Node):
         values = {}
         for name, default, text in SETTING_PARAMETERS:
             # YAML reads an unquoted `mode:=off` as the boolean false: accept it as 'off'.
-            descriptor = ParameterDescriptor(description=text, dynamic_typing=name == "mode")
-            values[name] = self.declare_parameter(name, default, descriptor).value
+            values[name] = self.declare(name, default, text, dynamic_typing=name == "mode")
         values["mode"] = _mode_name(values["mode"])
-        schedule_file = self.declare_parameter(
-            "schedule_file", "", ParameterDescriptor(description="damping schedule YAML (config/damping/)")
-        ).value
-        self.speed = float(
-            self.declare_parameter(
-                "towing_speed", 1.0, ParameterDescriptor(description="speed for the schedule [m/s]")
-            ).value
-        )
+        schedule_file = self.declare("schedule_file", "", "damping schedule YAML (config/damping/)")
+        self.speed = float(self.declare("towing_speed", 1.0, "speed for the schedule [m/s]"))
         try:
             self.schedule = load_schedule(schedule_file)
             self.controller = DamperController(DamperSettings(**values), self.schedule)
@@ -97,6 +90,11 @@ class DamperNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.01, self._on_watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.get_logger().info(
+            f"damper mode {values['mode']}, torque limit {values['torque_limit']:g} N m; answering "
+            f"{self.resolve_topic_name('caster/state')} on {self.resolve_topic_name('damper/torque_command')}"
+            + (f", schedule {schedule_file}" if schedule_file else "")
+        )
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         settings = dict(vars(self.controller.settings))
@@ -157,10 +155,13 @@ class DamperNode(Node):
         """Return the damper's DiagnosticStatus (WARN while the state is stale or saturated)."""
         c = self.controller
         s = c.settings
+        warnings = self.graph_warnings()
         if c.stale:
-            level, message = DiagnosticStatus.WARN, "caster state stale: commanding 0 N m"
+            warnings.insert(0, "caster state stale: commanding 0 N m")
         elif c.saturated:
-            level, message = DiagnosticStatus.WARN, "torque saturated"
+            warnings.insert(0, "torque saturated")
+        if warnings:
+            level, message = DiagnosticStatus.WARN, "; ".join(warnings)
         else:
             level, message = DiagnosticStatus.OK, f"mode {s.mode}"
         values = {

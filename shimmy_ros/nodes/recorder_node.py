@@ -12,6 +12,10 @@ Parameters (units SI):
   of :class:`~shimmy_ros.bag.writer.BagWriter`; the flush timer bounds what a SIGKILL can lose to
   about ``flush_period`` of messages (``shimmy bag recover DIR`` restores the rest).
 - ``queue_depth``: history depth of every subscription (reliable unless a publisher offers best effort).
+- ``topic_wait_timeout`` [s]: a topic named in an explicitly given ``topics`` list that has neither a
+  publisher nor a message this long after start-up is reported by name as WARN (a misspelt name
+  records nothing without any error otherwise); with the default list, unseen topics (the optional
+  inputs a run without a scenario lacks) are only listed in the diagnostics values.
 - ``run_config`` (string, JSON object): the run configuration stored in the bag (standalone use);
   code that starts the recorder in-process passes ``run_config=`` instead.
 
@@ -34,10 +38,8 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -46,6 +48,7 @@ from std_msgs.msg import Float64
 from shimmy_ros import __version__
 from shimmy_ros.bag.metadata import qos_profile_dict
 from shimmy_ros.bag.writer import DEFAULT_CHUNK_SIZE, BagError, BagWriteError, BagWriter
+from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.ros_interop import (
     UnknownMessageTypeError,
@@ -85,7 +88,7 @@ class _Recorded:
         self.added_to_bag = False
 
 
-class RecorderNode(Node):
+class RecorderNode(ShimmyNode):
     """Record the configured topics into one bag; see the module docstring."""
 
     def __init__(
@@ -95,19 +98,24 @@ class RecorderNode(Node):
         **kwargs,
     ):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        output_dir = self._declare("output_dir", "", "bag directory to create ('' = rosbag2_<date-time>)")
-        topics = self._declare("topics", list(PACKAGE_TOPICS), "topics to record")
-        self.compression = self._declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
-        self.chunk_size = self._declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size [bytes, uncompressed]")
-        flush_period = self._declare("flush_period", 1.0, "write the open chunk this often [s]; 0 = never")
-        discovery_period = self._declare("discovery_period", 0.5, "look for new topics this often [s]")
-        self.queue_depth = self._declare("queue_depth", 1000, "history depth of each subscription")
-        run_config_json = self._declare("run_config", "", "run configuration to store (JSON object)")
-        if flush_period < 0 or discovery_period <= 0 or self.queue_depth < 1:
+        output_dir = self.declare("output_dir", "", "bag directory to create ('' = rosbag2_<date-time>)")
+        topics = self.declare("topics", list(PACKAGE_TOPICS), "topics to record")
+        self.compression = self.declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
+        self.chunk_size = self.declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size [bytes, uncompressed]")
+        flush_period = self.declare("flush_period", 1.0, "write the open chunk this often [s]; 0 = never")
+        discovery_period = self.declare("discovery_period", 0.5, "look for new topics this often [s]")
+        self.queue_depth = self.declare("queue_depth", 1000, "history depth of each subscription")
+        run_config_json = self.declare("run_config", "", "run configuration to store (JSON object)")
+        self.topic_wait_timeout = self.declare(
+            "topic_wait_timeout", 5.0, "report configured topics not seen after this long [s]"
+        )
+        if flush_period < 0 or discovery_period <= 0 or self.queue_depth < 1 or self.topic_wait_timeout < 0:
             raise NodeConfigError(
-                "recorder needs flush_period >= 0 s, discovery_period > 0 s and queue_depth >= 1"
+                "recorder needs flush_period >= 0 s, discovery_period > 0 s, queue_depth >= 1 "
+                "and topic_wait_timeout >= 0 s"
             )
         self.topics = sorted({self.resolve_topic_name(t) for t in topics if t})
+        self.topics_given = list(topics) != list(PACKAGE_TOPICS)
         if not self.topics:
             raise NodeConfigError("recorder: 'topics' is empty; nothing to record")
         known = {self.resolve_topic_name(t): cls for t, cls in PACKAGE_TOPICS.items()}
@@ -131,15 +139,18 @@ class RecorderNode(Node):
             if topic in known:
                 self._subscribe(topic, known[topic])
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # timers keep running under use_sim_time
+        self._steady = steady
+        self._started_ns = steady.now().nanoseconds
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         if flush_period > 0:
             self.create_timer(flush_period, self._flush, clock=steady)
         self.create_timer(discovery_period, self._discover, clock=steady)
         self._discover()
-
-    def _declare(self, name, default, description):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
+        self.get_logger().info(
+            f"recording {len(self.topics)} topics ({', '.join(self.topics)}) into {self.bag_dir} "
+            f"({self.compression})"
+        )
 
     def _run_config(self, given, text: str) -> dict[str, Any]:
         config: dict[str, Any] = {}
@@ -261,13 +272,29 @@ class RecorderNode(Node):
             "dropped": str(self.dropped),
         }
         values.update({f"count {t}": str(n) for t, n in sorted(counts.items())})
+        unseen = self.topics_not_seen()
+        values["topics_not_seen"] = ", ".join(unseen)
+        warnings = self.graph_warnings()
+        waited = (self._steady.now().nanoseconds - self._started_ns) * 1e-9
+        if unseen and self.topics_given and waited >= self.topic_wait_timeout:
+            warnings.insert(
+                0, f"configured topics not seen after {self.topic_wait_timeout:g} s: {', '.join(unseen)}"
+            )
+        if not counts:
+            warnings.insert(0, "no messages received yet")
+        summary = f"recording {len(counts)} of {len(self.topics)} configured topics"
         if self.error is not None:
             level, message = DiagnosticStatus.ERROR, f"not recording: {self.error}"
-        elif not counts:
-            level, message = DiagnosticStatus.WARN, "no messages received yet"
+        elif warnings:
+            level, message = DiagnosticStatus.WARN, f"{summary}; " + "; ".join(warnings)
         else:
-            level, message = DiagnosticStatus.OK, f"recording {len(counts)} topics"
+            level, message = DiagnosticStatus.OK, summary
         return node_status(self, "recorder", level, message, values)
+
+    def topics_not_seen(self) -> list[str]:
+        """Return the configured topics with no message received and no publisher in the graph."""
+        received = {topic for topic, entry in self.recorded.items() if entry.received}
+        return [t for t in self.topics if t not in received and not self.count_publishers(t)]
 
     def _publish_diagnostics(self) -> None:
         publish_status(self.diag_pub, self.health_status(), self.get_clock().now().to_msg())

@@ -134,6 +134,9 @@ def run_scenario(
         Parameter("initial_caster_angle", value=scenario.initial_caster_angle),
     ]
     sim_params += [Parameter(f"params.{k}", value=v) for k, v in scenario.overrides.items()]
+    start_speed = scenario.speed_at(0.0)
+    if start_speed is not None:  # the sim steps before the driver's first speed message arrives
+        sim_params.append(Parameter("params.towing_speed", value=start_speed))
     first_damper = next((s for t, s in scenario.damper if t == 0.0), {})
     recorder_params = [Parameter("output_dir", value=str(bag_dir))] if bag_dir else []
     nodes: dict = {"published": PublishCounts()}

@@ -25,10 +25,9 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -40,6 +39,7 @@ from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.integrate.realtime import RealTimeStepper
 from shimmy_ros.models import ParameterError, create_model
 from shimmy_ros.models.parameter_sets import get_parameter_set
+from shimmy_ros.nodes.base import ShimmyNode, fully_qualified
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
@@ -72,38 +72,34 @@ def _options(entries: list[str]) -> dict[str, str]:
     return out
 
 
-class SimNode(Node):
+class SimNode(ShimmyNode):
     """Step one model in real time (or faster) and publish its state, wrench, clock and health."""
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        model_name = self._declare("model", "rigid_caster", "model name (shimmy models)")
-        pset = self._declare("parameter_set", "takacs2005_trolley", "parameter set in config/models")
-        options = self._declare("model_options", [""], "model variants NAME=VALUE, e.g. contact_law=coulomb")
-        self.publish_rate = self._declare("publish_rate", 500.0, "state publication rate [Hz]")
-        time_step = self._declare("time_step", 0.0, "integration step [s]; 0 = the model's default")
-        self.real_time_factor = self._declare("real_time_factor", 1.0, "sim/wall speed; 0 = fast as possible")
-        self.publish_clock = self._declare("publish_clock", True, "publish /clock (simulated time)")
-        qos_depth = self._declare("qos_depth", 100, "history depth of the published topics")
-        initial_angle = self._declare("initial_caster_angle", 0.0, "caster angle at start and reset [rad]")
-        self.noise_std = self._declare("torque_noise_std", 0.0, "white yaw-torque noise per period [N m]")
-        noise_seed = self._declare("noise_seed", 0, "seed of the torque noise")
-        self.command_timeout = self._declare(
+        model_name = self.declare("model", "rigid_caster", "model name (shimmy models)")
+        pset = self.declare("parameter_set", "takacs2005_trolley", "parameter set in config/models")
+        options = self.declare("model_options", [""], "model variants NAME=VALUE, e.g. contact_law=coulomb")
+        self.publish_rate = self.declare("publish_rate", 500.0, "state publication rate [Hz]")
+        time_step = self.declare("time_step", 0.0, "integration step [s]; 0 = the model's default")
+        self.real_time_factor = self.declare("real_time_factor", 1.0, "sim/wall speed; 0 = fast as possible")
+        self.publish_clock = self.declare("publish_clock", True, "publish /clock (simulated time)")
+        qos_depth = self.declare("qos_depth", 100, "history depth of the published topics")
+        initial_angle = self.declare("initial_caster_angle", 0.0, "caster angle at start and reset [rad]")
+        self.noise_std = self.declare("torque_noise_std", 0.0, "white yaw-torque noise per period [N m]")
+        noise_seed = self.declare("noise_seed", 0, "seed of the torque noise")
+        self.command_timeout = self.declare(
             "command_timeout", 0.5, "damper torque falls back to 0 when no command came for this long [s]"
         )
-        self.wrench_decimation = self._declare(
+        self.wrench_decimation = self.declare(
             "wrench_decimation", 5, "publish caster/tyre_wrench every N-th state (its outputs are costly)"
         )
         self._check_startup(self.publish_rate, time_step, self.real_time_factor, qos_depth)
         if self.wrench_decimation < 1:
             raise NodeConfigError(f"wrench_decimation must be >= 1, got {self.wrench_decimation}")
         self.model_options = _options([o for o in options if o])
-        try:
-            self.model = create_model(model_name, pset or None, None, self.model_options)
-        except ParameterError as exc:
-            raise NodeConfigError(str(exc)) from exc
         self.model_name, self.parameter_set = model_name, pset
-        self._declare_model_parameters()
+        self.model = self._startup_model()
 
         period = 1.0 / self.publish_rate
         dt = time_step if time_step > 0 else self.model.default_time_step
@@ -116,6 +112,10 @@ class SimNode(Node):
             for name, pos, vel in self.model.joints
         ]
         self._build_messages()
+        # Compile the model's kernel before any publisher exists (a few seconds on a first start with
+        # numba's cache cold), so the node does not show in the graph long before it publishes.
+        self.get_logger().info(f"preparing {model_name} ({pset or 'defaults'}): compiling the model")
+        self.model.advance(self.stepper.state, self.stepper.time_step, 1)
         self.rejected_commands = 0
         self.rejected_speeds = 0
         self.rejected_kicks = 0
@@ -136,13 +136,20 @@ class SimNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        # Compile the model's kernel now (about a second with numba), not in the first timer callback.
-        self.model.advance(self.stepper.state, self.stepper.time_step, 1)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.clock_origin_ns = time.time_ns()
         self._rebase()
         self.timer = self.create_timer(period, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        published = ["caster/state", "caster/tyre_wrench"] + (["/clock"] if self.publish_clock else [])
+        inputs = ["towing/velocity", "damper/torque_command", "caster/kick"]
+        self.get_logger().info(
+            f"stepping {model_name} ({pset or 'defaults'}) at {self.publish_rate:g} Hz, step "
+            f"{self.stepper.time_step * 1e3:g} ms, real-time factor {self.real_time_factor:g}, towing speed "
+            f"{float(self.model.p['towing_speed']):g} m/s; publishing "
+            f"{', '.join(self.resolve_topic_name(t) for t in published)}; listening to "
+            f"{', '.join(self.resolve_topic_name(t) for t in inputs)} (none needed to run)"
+        )
 
     def run_config(self) -> dict:
         """Return what reproduces this sim: model, options, parameters [SI] and the files they came from."""
@@ -166,9 +173,6 @@ class SimNode(Node):
         }
 
     # ----------------------------------------------------------------- parameters
-    def _declare(self, name, default, description):
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description)).value
-
     @staticmethod
     def _check_startup(rate, time_step, rtf, depth) -> None:
         if not (rate > 0 and math.isfinite(rate)):
@@ -191,17 +195,42 @@ class SimNode(Node):
             for field, name in self.model.wrench_outputs.items()
         ]
 
-    def _declare_model_parameters(self) -> None:
-        """Expose every model parameter as ``params.<name>`` (SI units, range in the descriptor)."""
-        for spec in self.model.parameters:
-            descriptor = ParameterDescriptor(
-                description=f"{spec.description} [{spec.unit}], allowed {spec.range_text()}"
-            )
+    def _startup_model(self):
+        """Build the model from its set, then the ``params.<name>`` given at start-up, validated by the model.
+
+        Every model parameter is declared as ``params.<name>`` (SI units, range in the descriptor) with
+        the set's value as default; what the command line, a params file or ``parameter_overrides``
+        gave instead is what the model is built with, so the physics, the diagnostics and the run
+        configuration all use it. A value the model refuses ends the node (NodeConfigError).
+        """
+        try:
+            from_set = create_model(self.model_name, self.parameter_set or None, None, self.model_options)
+        except ParameterError as exc:
+            raise NodeConfigError(str(exc)) from exc
+        given = {}
+        for spec in from_set.parameters:
+            extra = {}
             if math.isfinite(spec.low) and math.isfinite(spec.high):
-                descriptor.floating_point_range = [
-                    FloatingPointRange(from_value=spec.low, to_value=spec.high, step=0.0)
-                ]
-            self.declare_parameter(f"params.{spec.name}", float(self.model.p[spec.name]), descriptor)
+                extra["floating_point_range"] = [FloatingPointRange(from_value=spec.low, to_value=spec.high)]
+            default = float(from_set.p[spec.name])
+            description = f"{spec.description} [{spec.unit}], allowed {spec.range_text()}"
+            value = self.declare(f"params.{spec.name}", default, description, **extra)
+            if value != default:
+                given[spec.name] = value
+        # rclpy drops overrides of undeclared names silently; a misspelt model parameter must not.
+        known = {f"params.{spec.name}" for spec in from_set.parameters}
+        unknown = sorted(n for n in self._parameter_overrides if n.startswith("params.") and n not in known)
+        if unknown:
+            raise NodeConfigError(
+                f"{self.model_name} has no parameter {', '.join(unknown)}; its parameters: "
+                + ", ".join(sorted(known))
+            )
+        if not given:
+            return from_set
+        try:
+            return create_model(self.model_name, self.parameter_set or None, given, self.model_options)
+        except ParameterError as exc:
+            raise NodeConfigError(f"start-up model parameter refused: {exc}") from exc
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         changes, rtf = {}, None
@@ -354,6 +383,7 @@ class SimNode(Node):
             for name in self.model.diagnostic_outputs:
                 values[name] = f"{float(out[name]):g}"
             warnings += self.model.assumption_warnings(out)
+        warnings += self.graph_warnings()
         if self.lag() > 5 * st.period:
             warnings.append(f"behind real time by {self.lag():.3f} s")
         rejected = (self.rejected_commands, self.rejected_speeds, self.rejected_kicks)
@@ -370,6 +400,21 @@ class SimNode(Node):
 
     def _publish_diagnostics(self) -> None:
         publish_status(self.diag_pub, self.health_status(), _stamp(self.sim_stamp_ns()))
+
+    def extra_graph_warnings(self) -> list[str]:
+        """Warn when another node publishes /clock too: nodes on sim time would see time jump back."""
+        if not self.publish_clock:
+            return []
+        me = (self.get_name(), self.get_namespace())
+        entries = [(i.node_name, i.node_namespace) for i in self.get_publishers_info_by_topic("/clock")]
+        others = [fully_qualified(*e) for e in entries if e != me]
+        others += [fully_qualified(*me)] * max(0, entries.count(me) - 1)  # a namesake publishing too
+        if not others:
+            return []
+        return [
+            f"/clock is also published by {', '.join(sorted(others))}: run one clock source and set "
+            "publish_clock:=false on the other sims"
+        ]
 
 
 def main() -> None:
