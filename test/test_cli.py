@@ -1,13 +1,15 @@
-"""The `shimmy` command line: help, version, models, simulate, stability, bad input."""
+"""The `shimmy` command line: help, version, models, simulate, stability, bad input, closed pipes."""
 
+import fcntl
 import json
+import os
 import subprocess
 import sys
 
 import pytest
 
 from shimmy_ros import __version__
-from shimmy_ros.cli.main import main
+from shimmy_ros.cli.main import EXIT_BROKEN_PIPE, main
 from shimmy_ros.models import model_names
 
 
@@ -42,6 +44,15 @@ def test_bad_parameter_is_a_one_line_error_naming_it():
     proc = run_cli("stability", "rigid_caster", "--speed", "1.0", "--set", "caster_length=-1")
     assert proc.returncode == 2
     assert "caster_length" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "value, expected", [("nan", "must be finite, got nan;"), ("-0.5", "'caster_length' = -0.5 m is outside")]
+)
+def test_bad_parameter_value_is_printed_as_a_plain_number(value, expected):
+    proc = run_cli("stability", "rigid_caster", "--speed", "1.0", "--set", f"caster_length={value}")
+    assert proc.returncode == 2 and expected in proc.stderr, proc.stderr
+    assert "array(" not in proc.stderr and "np.float64" not in proc.stderr
 
 
 def test_unknown_model_error_lists_known_models():
@@ -135,3 +146,47 @@ def test_wheelset_rumbling_works_through_the_cli():
     # Driven by the fifth-harmonic out-of-roundness: the wheel vibrates at 5 x 24.99 Hz.
     assert sim["oscillation_state"] == "wheel_displacement_left"
     assert sim["amplitude"] > 0 and abs(sim["frequency_hz"] - 5 * 24.99) < 1.0
+
+
+def _cli_into_pipe(args, reader_closes_after_one_line: bool) -> tuple[str, subprocess.Popen, str]:
+    """Run the CLI with stdout into a pipe whose reader goes away; return (line read, process, stderr).
+
+    The pipe holds one page (4 KiB), so a longer output blocks the writer until the reader has read
+    a line and closed its end: the write that follows then meets the closed pipe every time, not only
+    when the reader happens to be faster. Without ``reader_closes_after_one_line`` the read end is
+    closed before the command starts, so even a short output (``--help``) meets a closed pipe.
+    """
+    r, w = os.pipe()
+    fcntl.fcntl(w, fcntl.F_SETPIPE_SZ, 4096)
+    if not reader_closes_after_one_line:
+        os.close(r)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shimmy_ros.cli.main", *args], stdout=w, stderr=subprocess.PIPE, text=True
+    )
+    os.close(w)
+    line = ""
+    if reader_closes_after_one_line:
+        with os.fdopen(r, "r") as reader:
+            line = reader.readline()
+    _, stderr = proc.communicate(timeout=120)
+    return line, proc, stderr
+
+
+@pytest.mark.parametrize("args", [["models", "--json"], ["models"]])
+def test_a_reader_that_goes_away_after_one_line_ends_the_command_quietly(args):
+    line, proc, stderr = _cli_into_pipe(args, reader_closes_after_one_line=True)
+    assert line.startswith("{" if "--json" in args else f"{model_names()[0]}: ")
+    assert "Traceback" not in stderr and "BrokenPipeError" not in stderr and "Exception ignored" not in stderr
+    assert stderr == ""
+    assert proc.returncode == EXIT_BROKEN_PIPE == 141
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["models"], ["stability", "rigid_caster", "--speed", "1", "--json"], ["--help"], ["--version"]],
+)
+def test_output_into_an_already_closed_pipe_is_quiet(args):
+    _, proc, stderr = _cli_into_pipe(args, reader_closes_after_one_line=False)
+    assert stderr == "", stderr
+    # argparse ignores write errors of --help/--version itself, so those end with its status 0.
+    assert proc.returncode in ((0, EXIT_BROKEN_PIPE) if args[0].startswith("--") else (EXIT_BROKEN_PIPE,))

@@ -77,7 +77,7 @@ def stamp(msg, ns: int) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
-def write_brush_bag(bag_dir) -> dict[str, int]:
+def write_brush_bag(bag_dir, run_config=BRUSH_CONFIG) -> dict[str, int]:
     """Write every topic the report reads (and /clock); return the messages written per topic."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from geometry_msgs.msg import TwistStamped, WrenchStamped
@@ -141,7 +141,7 @@ def write_brush_bag(bag_dir) -> dict[str, int]:
     for t_kick, kick in KICKS:
         events.append((T0 + int(t_kick * 1e9) + LATENCY_NS, "/caster/kick", Float64(data=kick)))
     events.sort(key=lambda e: e[0])
-    with BagWriter(bag_dir, metadata=BRUSH_CONFIG) as writer:
+    with BagWriter(bag_dir, metadata=run_config) as writer:
         for topic, type_name in types.items():
             writer.add_topic(topic, type_name)
         for log_ns, topic, msg in events:
@@ -324,6 +324,30 @@ def test_trolley_chart_boundary_at_the_critical_caster_length_and_skipped_panels
     exact = max_real_single("rigid_caster", "takacs2005_trolley", 5.0, 0.05)
     assert exact < 0 and chart.points_stable.all()
     assert chart.points_max_real_1_s == pytest.approx(np.full(chart.points_stable.size, exact), abs=1e-9)
+
+
+def test_towing_speed_at_start_is_the_runs_first_speed_not_the_parameter_set_default(tmp_path):
+    # The sim's stored parameter is the set's default; the scenario then commands 0.13 m/s at once.
+    config = {**BRUSH_CONFIG, "parameters": {**BRUSH_CONFIG["parameters"], "towing_speed": 0.35}}
+    write_brush_bag(tmp_path / "bag", run_config=config)
+    result = build_report(tmp_path / "bag", tmp_path / "report", panels=())
+    run = result.summary["run"]
+    assert run["towing_speed_mps"] == pytest.approx(0.13)
+    assert run["towing_speed_source"] == "first /towing/velocity message"
+    assert json.loads(result.summary_json.read_text())["run"]["towing_speed_mps"] == pytest.approx(0.13)
+    md = result.summary_md.read_text()
+    assert "towing speed at start: 0.13 m/s (first /towing/velocity message)" in md
+    assert "0.35" not in md
+    # No speed topic in the bag: the parameter stored in the run configuration is the start speed.
+    write_state_only_bag(tmp_path / "state_only", RIGID_CONFIG)
+    result = build_report(tmp_path / "state_only", tmp_path / "report2", panels=())
+    assert result.summary["run"]["towing_speed_mps"] == pytest.approx(5.0)  # RIGID_CONFIG's parameter
+    assert "towing speed at start: 5 m/s (run configuration parameter)" in result.summary_md.read_text()
+    # Neither: no number is made up.
+    write_state_only_bag(tmp_path / "bare", {"scenario_name": "bare"})
+    result = build_report(tmp_path / "bare", tmp_path / "report3", panels=())
+    assert result.summary["run"]["towing_speed_mps"] is None
+    assert "towing speed at start: — m/s," in result.summary_md.read_text()
 
 
 class BrokenPanel(Panel):

@@ -7,6 +7,7 @@ Subcommand modules define ``add_parser(subparsers)`` which registers the subcomm
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -22,6 +23,11 @@ from shimmy_ros.cli import (
     stability_cmd,
 )
 from shimmy_ros.models import ParameterError
+
+# Exit status when stdout's reader goes away (``shimmy models | head``): 141 = 128 + SIGPIPE (13), the
+# status a shell reports for a Unix tool that SIGPIPE ended, so ``set -o pipefail`` scripts see the
+# same for ``shimmy`` as for ``cat``. Nothing is printed: the reader asked for no more output.
+EXIT_BROKEN_PIPE = 141
 
 SUBCOMMANDS = (
     models_cmd,
@@ -48,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _dispatch(argv: Sequence[str] | None) -> int:
     """Parse ``argv`` and run the subcommand; bad input gives a one-line error and status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
     # ROS arguments (--ros-args ... ) go to rclpy untouched, as for any ROS executable.
@@ -64,6 +70,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ParameterError, ValueError, FileNotFoundError) as exc:
         print(f"shimmy {args.command}: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _stdout_to_devnull() -> None:
+    """Point stdout's file descriptor at os.devnull: the interpreter's final flush then cannot raise."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (replaced in-process, e.g. by pytest)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+    finally:
+        os.close(devnull)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the subcommand; bad input gives a one-line error and status 2.
+
+    If the reader of stdout goes away (a closed pipe), the command ends quietly with
+    :data:`EXIT_BROKEN_PIPE` (the recipe of the Python docs, "Note on SIGPIPE" in the signal module).
+    """
+    try:
+        try:
+            status = _dispatch(argv)
+        except SystemExit:  # argparse's --help, --version and usage errors: flush what they printed
+            sys.stdout.flush()
+            raise
+        # What is still buffered goes out here, where a closed pipe is caught, not at interpreter exit.
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _stdout_to_devnull()
+        return EXIT_BROKEN_PIPE
+    return status
 
 
 if __name__ == "__main__":

@@ -34,6 +34,28 @@ class ModelValidityError(RuntimeError):
     """The state left the domain where the model's equations hold (e.g. a 90 degree singularity)."""
 
 
+def _first(value: np.ndarray, bad: np.ndarray, unit: str = "") -> str:
+    """Return the first element of ``value`` where ``bad`` holds as plain text (``nan``, ``0.3 m``).
+
+    For an ensemble the element's index follows (``-1 m at ensemble index 2``).
+    """
+    where = np.argwhere(bad)[0] if value.ndim else ()
+    text = f"{float(value[tuple(where)]):g}" + (f" {unit}" if unit else "")
+    if value.ndim:
+        index = ", ".join(str(int(i)) for i in where)
+        text += f" at ensemble index {index if value.ndim == 1 else f'({index})'}"
+    return text
+
+
+def _shown(raw: object) -> str:
+    """Return a value that is not a number as text, without numpy reprs (``np.str_('x')``)."""
+    if isinstance(raw, str):
+        return repr(str(raw))
+    if isinstance(raw, np.ndarray | np.generic):
+        return repr(raw.tolist())
+    return repr(raw)
+
+
 @dataclass(frozen=True)
 class Parameter:
     """One named model parameter with its SI unit, default and allowed range.
@@ -58,18 +80,22 @@ class Parameter:
         return f"{left}{self.low:g}, {self.high:g}{right}"
 
     def check(self, value: np.ndarray) -> None:
-        """Raise ParameterError unless every element of ``value`` is finite and in range."""
-        if not np.all(np.isfinite(value)):
+        """Raise ParameterError unless every element of ``value`` is finite and in range.
+
+        The message names the (first) offending value as a plain number (``nan``, ``-1``), and for an
+        ensemble also its index, never a numpy repr such as ``array(nan)``.
+        """
+        bad = ~np.isfinite(value)
+        if np.any(bad):
             raise ParameterError(
-                f"parameter '{self.name}' must be finite, got {value!r}; "
+                f"parameter '{self.name}' must be finite, got {_first(value, bad)}; "
                 f"allowed range {self.range_text()} {self.unit}"
             )
         too_low = value <= self.low if self.low_open else value < self.low
         too_high = value >= self.high if self.high_open else value > self.high
         if np.any(too_low) or np.any(too_high):
-            bad = value[too_low | too_high] if value.ndim else value
             raise ParameterError(
-                f"parameter '{self.name}' = {np.ravel(bad)[0]:g} {self.unit} is outside "
+                f"parameter '{self.name}' = {_first(value, too_low | too_high, self.unit)} is outside "
                 f"the allowed range {self.range_text()} {self.unit}"
             )
 
@@ -150,7 +176,7 @@ class Model:
             except (TypeError, ValueError) as exc:
                 raise ParameterError(
                     f"parameter '{spec.name}' must be a number in {spec.range_text()} "
-                    f"{spec.unit}, got {raw!r}"
+                    f"{spec.unit}, got {_shown(raw)}"
                 ) from exc
             spec.check(value)
             arrays[spec.name] = value

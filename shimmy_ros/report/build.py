@@ -68,13 +68,15 @@ def summarize(run: RunData) -> dict[str, Any]:
     """Return the summary numbers of ``run`` (without the panel list)."""
     cfg = run.run_config
     params = cfg.get("parameters") or {}
+    start_speed, start_speed_source = run.start_towing_speed()
     summary: dict[str, Any] = {
         "run": {
             "scenario_name": cfg.get("scenario_name"),
             "model": cfg.get("model"),
             "parameter_set": cfg.get("parameter_set"),
             "package_version": cfg.get("package_version"),
-            "towing_speed_mps": _num(params.get("towing_speed")),
+            "towing_speed_mps": _num(start_speed),  # at the start of the run
+            "towing_speed_source": start_speed_source or None,
             "caster_length_m": _num(params.get("caster_length")),
         },
         "bag": {
@@ -150,8 +152,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         "",
         f"- scenario: {_fmt(run['scenario_name'])}",
         f"- model: {_fmt(run['model'])}, parameter set: {_fmt(run['parameter_set'])}",
-        f"- towing speed at start: {_fmt(run['towing_speed_mps'])} m/s, caster length: "
-        f"{_fmt(run['caster_length_m'])} m",
+        f"- towing speed at start: {_fmt(run['towing_speed_mps'])} m/s"
+        + (f" ({run['towing_speed_source']})" if run.get("towing_speed_source") else "")
+        + f", caster length: {_fmt(run['caster_length_m'])} m",
         f"- shimmy_ros version: {_fmt(run['package_version'])}",
         "",
         "## Bag",

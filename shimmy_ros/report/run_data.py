@@ -145,6 +145,23 @@ class RunData:
         span = self.topic_last_s[topic] - self.topic_first_s[topic]
         return (n - 1) / span if span > 0 else None
 
+    def start_towing_speed(self) -> tuple[float | None, str]:
+        """Return the towing speed [m/s] the run started with and where it comes from.
+
+        The first finite ``towing/velocity`` message if the bag has one (a scenario commands its
+        speed right after start-up, and the sim runs at that speed), else the sim's ``towing_speed``
+        parameter stored in the run configuration; (None, "") if neither is there.
+        """
+        if self.towing_speed is not None:
+            finite = self.towing_speed.value[np.isfinite(self.towing_speed.value)]
+            if finite.size:
+                return float(finite[0]), f"first {self.roles['towing_velocity']} message"
+        value = (self.run_config.get("parameters") or {}).get("towing_speed")
+        try:
+            return (float(value), "run configuration parameter") if value is not None else (None, "")
+        except (TypeError, ValueError):
+            return None, ""
+
     def missing(self, role: str) -> str:
         """Return a one-line reason why the series of ``role`` is absent (for skipped panels)."""
         if role == "state" and self.state_problem:
