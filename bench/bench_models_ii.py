@@ -47,7 +47,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from peer_compare import best_time, ivp, matching_tolerance, write_result  # noqa: E402
 
-import shimmy_ros  # noqa: E402
 from shimmy_ros.analysis.delay_roots import (  # noqa: E402
     chebyshev_differentiation_matrix,
     chebyshev_points,
@@ -487,7 +486,6 @@ def main() -> int:
     path = write_result(
         "models_ii",
         {
-            "package_path": str(Path(shimmy_ros.__file__).resolve().parent),
             "benchmark_wall_s": total,
             "cpu_count": os.cpu_count(),
             "load_average_1min_start_end": [load_start[0], load_end[0]],

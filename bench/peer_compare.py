@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import platform
+import subprocess
 import time
 from pathlib import Path
 
@@ -53,12 +54,33 @@ def matching_tolerance(model, x0, t_eval, reference, target_error, index, method
     return rtol, err
 
 
+def git_commit() -> str | None:
+    """Return the commit (``git rev-parse HEAD``) of the repository holding bench/, or None without git."""
+    try:
+        proc = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=RESULTS.parent, capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    commit = proc.stdout.strip()
+    return commit if proc.returncode == 0 and commit else None
+
+
 def write_result(name: str, result: dict) -> Path:
-    """Write ``result`` with machine facts to bench/results/<name>.json and return the path."""
+    """Write ``result`` with machine facts to bench/results/<name>.json and return the path.
+
+    Every result records which code ran: the package version and the git commit (None outside a git
+    checkout; a run from a working tree with uncommitted changes still names its HEAD), never a path
+    of this machine.
+    """
+    import shimmy_ros  # the copy the benchmark imported (source tree or installed)
+
     RESULTS.mkdir(parents=True, exist_ok=True)
     result = {
         "benchmark": name,
         "machine": {"python": platform.python_version(), "processor": platform.machine()},
+        "package_version": shimmy_ros.__version__,
+        "git_commit": git_commit(),
         **result,
     }
     path = RESULTS / f"{name}.json"

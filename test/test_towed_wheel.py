@@ -1,4 +1,4 @@
-"""Towed wheel with dry friction (towed_wheel_nonsmooth_slip_roll.txt) against the paper's results."""
+"""Towed wheel with dry friction (antali_towed) against the paper's results."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Wheelset rumbling model against ice_rumbling_flexible_wheelset.txt (eigenvalues, spectrum, Figs 9-10)."""
+"""Wheelset rumbling model against ice_rumbling (eigenvalues, spectrum, Figs 9-10)."""
 
 import numpy as np
 import pytest

@@ -1,7 +1,7 @@
 name: beregi_table1
 model: [delayed_tyre, brush_sliding]
 source:
-  paper: brush_tyre_delay_nonsmooth_bifurcation.txt
+  paper: beregi2019brush
   where: "Table 1 (tyre, wheel and caster parameters); eqs (6), (7), (52); Figs 6-8"
 notes: >
   Table 1 of the brush tyre paper: m = 5.236 kg, J_C = 0.164 kg m^2, l_C/l = 1, a = 0.04 m,

@@ -1,11 +1,10 @@
 name: creep_brush_table1
 model: creep_tyre
 source:
-  paper: wheel_shimmy_delayed_tyre_models_review.txt
+  paper: wheelshimmy_review
   where: >
-    model: review section 3 (creep force models, Fig. 3); values derived from Table 1 of
-    brush_tyre_delay_nonsmooth_bifurcation.txt (m, J_C, l_C/l, a, k, F_z, mu) and its eq (6)
-    (parabolic pressure)
+    model: review section 3 (creep force models, Fig. 3); values derived from beregi2019brush, Table 1
+    (m, J_C, l_C/l, a, k, F_z, mu) and its eq (6) (parabolic pressure)
 notes: >
   The review gives the creep-force equations but no parameter table, so this set is derived from the brush
   tyre paper's Table 1 (m = 5.236 kg, J_C = 0.164 kg m^2, l_C/l = 1, a = 0.04 m, k = 240000 N/m^2,

@@ -1,7 +1,7 @@
 name: ice_soft_track
 model: wheelset_rumbling
 source:
-  paper: ice_rumbling_flexible_wheelset.txt
+  paper: ice_rumbling
   where: "sec. 3, Fig 9 (soft track: the mainly vertical modes close together near 70 Hz) and Fig 10 curve 1; wheelset as in ice_stiff_track"
 notes: >
   Same wheelset, primary suspension, contact and rail as ice_stiff_track (see its notes for the

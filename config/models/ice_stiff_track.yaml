@@ -1,7 +1,7 @@
 name: ice_stiff_track
 model: wheelset_rumbling
 source:
-  paper: ice_rumbling_flexible_wheelset.txt
+  paper: ice_rumbling
   where: "sec. 3, Figs 7-8 (lambda_4 = -44.7 + 630.5j, lambda_5 = -62.8 + 719.0j 1/s, new stiff DB track), Fig 10 (h = 20 um cos(n phi) on wheel 1), sec. 2 (P = 60 kN, R = 0.46 m, v = 72.22 m/s, sleepers 0.6 m)"
 notes: >
   The paper gives only the two eigenvalues, P ~ 60 kN, R = 0.46 m, v = 260 km/h and the sleeper

@@ -1,7 +1,7 @@
 name: takacs2005_trolley
 model: rigid_caster
 source:
-  paper: takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt
+  paper: takacs2005thesis
   where: "eq (113), ch. 4.1.4 (shopping-trolley wheel); speed of Figs 29-31, 37-53; l_cr of eq (87)"
 notes: >
   Masses, inertias, radius, caster CG distance and king-pin stiffness are eq (113) as printed (the

@@ -1,7 +1,7 @@
 name: takacs2005_tyre
 model: delayed_tyre
 source:
-  paper: takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt
+  paper: takacs2005thesis
   where: "ch. 3.2.4 (parameters of the simulation of Fig 11), eqs (9), (26)-(30), Table 2"
 notes: >
   The thesis' parameter line (section 3.2.4) is garbled in the extraction; it reads

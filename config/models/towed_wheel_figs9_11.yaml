@@ -1,6 +1,6 @@
 name: towed_wheel_figs9_11
 model: towed_wheel
-source: {paper: towed_wheel_nonsmooth_slip_roll.txt, where: "Sect. 6.2, text before Figs 9-11"}
+source: {paper: antali_towed, where: "Sect. 6.2, text before Figs 9-11"}
 notes: >
   All seven values are printed in the text of Sect. 6.2 ("L = 0.4 m, N = 18.75 N, m_x = 0.5 kg,
   m_y = 1.458 kg, mu = 0.8, c_x = c_y = 100 Ns/m, v = 10 m/s"), read directly, no conversion. The paper

@@ -49,8 +49,8 @@ The linearisation about straight rolling is that of the delayed tyre (sliding en
 order only: brush paper section 4.3), so :meth:`characteristic_roots` is inherited.
 
 Sign conventions and units as in :mod:`shimmy_ros.models.delayed_tyre`.
-Sources: /work/shared/seeds/brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (6), (31)-(37),
-Table 1 (F_z = 51.3651 N, mu = 0.6).
+Sources (keys of REFERENCES.md): beregi2019brush, eqs (2)-(12), (6), (31)-(37), Table 1
+(F_z = 51.3651 N, mu = 0.6).
 """
 
 from __future__ import annotations
@@ -135,9 +135,7 @@ class BrushSliding(DelayedTyre):
     summary: ClassVar[str] = (
         "caster on a brush tyre with delay and partial sliding (non-smooth, parabolic pressure)"
     )
-    source: ClassVar[str] = (
-        "brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (6), (31)-(37), (52), Table 1"
-    )
+    source: ClassVar[str] = "beregi2019brush, eqs (2)-(12), (6), (31)-(37), (52), Table 1"
     parameters: ClassVar[tuple[Parameter, ...]] = tuple(
         [
             _BRUSH_DEFAULTS.get(spec.name, spec)

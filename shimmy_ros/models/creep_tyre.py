@@ -1,6 +1,6 @@
 """Towed caster on a pneumatic tyre: Pacejka creep-force model with a relaxation length.
 
-Model of section 3 of the review ``wheel_shimmy_delayed_tyre_models_review.txt`` (creep force
+Model of section 3 of the review wheelshimmy_review (REFERENCES.md; creep force
 models): the king pin is rigid and towed at the constant speed v, the caster of length l yaws
 by psi, and the tyre's lateral deflection q0 at the leading edge L of the contact patch (half
 length a) relaxes over the relaxation length sigma (von Schlippe / Pacejka straight-tangent
@@ -11,7 +11,7 @@ king-pin torque added:
     q0'       = v sin(psi) + (l - a) psi' - (v / sigma) q0 cos(psi)
 
 J_A = J_C + m l^2 is the yaw inertia about the king pin (centre of mass at the wheel centre, as
-in Table 1 of ``brush_tyre_delay_nonsmooth_bifurcation.txt``). The steady-state tyre
+in beregi2019brush, Table 1). The steady-state tyre
 characteristics are functions of the deformation slip alpha = q0 / sigma (the slope of the
 straight tangent at L, tan of the deformation angle):
 
@@ -107,7 +107,7 @@ class CreepTyre(Model):
 
     name = "creep_tyre"
     summary = "caster on a tyre with relaxation length and saturating creep force (review sec. 3)"
-    source = "wheel_shimmy_delayed_tyre_models_review.txt: section 3 (creep force models), Fig. 3"
+    source = "wheelshimmy_review, section 3 (creep force models), Fig. 3"
     parameters = (
         Parameter(
             "caster_length", "m", 0.1, 0.0, _INF, low_open=True, description="l, king pin to wheel centre"

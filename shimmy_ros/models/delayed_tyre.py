@@ -57,8 +57,8 @@ psi0 = 0.05 rad) has amplitude 0.0851673 / 0.0851677 rad and frequency 5.18930 H
 
 Sign conventions: psi > 0 turns the caster counter-clockwise seen from above; q > 0 points to the
 caster's left; yaw_torque > 0 acts in the psi direction. Units SI.
-Sources: /work/shared/seeds/brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (52), Table 1;
-/work/shared/seeds/takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt ch. 3 eqs (8), (9), (27)-(35).
+Sources (keys of REFERENCES.md): beregi2019brush, eqs (2)-(12), (52), Table 1; takacs2005thesis,
+ch. 3, eqs (8), (9), (27)-(35).
 """
 
 from __future__ import annotations
@@ -226,8 +226,7 @@ class DelayedTyre(Model):
         "caster on an elastic tyre: transport PDE of the contact-line deformation (distributed delay)"
     )
     source: ClassVar[str] = (
-        "brush_tyre_delay_nonsmooth_bifurcation.txt eqs (2)-(12), (52), Table 1; "
-        "takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt ch. 3 eqs (8), (9), (35)"
+        "beregi2019brush, eqs (2)-(12), (52), Table 1; takacs2005thesis, ch. 3, eqs (8), (9), (35)"
     )
     parameters: ClassVar[tuple[Parameter, ...]] = (
         Parameter("caster_length", "m", 0.1, -1.0, 10.0, description="king pin to wheel centre, l"),

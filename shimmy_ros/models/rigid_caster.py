@@ -1,7 +1,7 @@
 """Rigid wheel on a caster whose king pin sits on a lateral spring and damper (shopping trolley).
 
 Single-contact-point shimmy model of Takács' thesis, ch. 4
-(``takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt``): a rigid wheel (mass m_w, spin
+(takacs2005thesis in REFERENCES.md): a rigid wheel (mass m_w, spin
 inertia theta_wy, yaw inertia theta_wz, radius R) on a caster (mass m_c at l_c behind the king
 pin, yaw inertia theta_cz) of length l. The king pin A is towed at the constant speed v and
 moves laterally by q against a spring s (eq. 64) and a damper k (eq. 124). The wheel rolls
@@ -126,9 +126,7 @@ class RigidCaster(Model):
 
     name = "rigid_caster"
     summary = "rigid wheel with rolling constraint, elastic king pin (shopping trolley), thesis ch. 4"
-    source = (
-        "takacs2005_thesis_elastic_and_rigid_wheel_shimmy.txt: ch. 4, eqs (46)-(47), (62), (113), (127)-(133)"
-    )
+    source = "takacs2005thesis, ch. 4, eqs (46)-(47), (62), (113), (127)-(133)"
     parameters = (
         Parameter(
             "caster_length", "m", 0.05, 0.0, _INF, low_open=True, description="l, king pin to wheel centre"

@@ -1,6 +1,6 @@
 """Towed wheel with dry friction: slipping-rolling transitions of a rigid caster (Antali & Stepan).
 
-Source: /work/shared/seeds/towed_wheel_nonsmooth_slip_roll.txt ("On the nonsmooth dynamics of towed
+Source: antali_towed (REFERENCES.md: "On the nonsmooth dynamics of towed
 wheels"). A wheel on a caster of length L trails a king pin A that is towed straight at the constant speed
 v. The state is the caster angle psi and the slip velocities (u_x, u_y) of the contact point, the 3-D
 system (25):
@@ -647,7 +647,7 @@ class TowedWheel(Model):
 
     name = "towed_wheel"
     summary = "towed wheel with dry friction: slipping-rolling transitions (Coulomb set-valued or creep law)"
-    source = "towed_wheel_nonsmooth_slip_roll.txt, system (25) with (15)-(17), (18), (21)"
+    source = "antali_towed, system (25) with (15)-(17), (18), (21)"
     parameters = (
         Parameter(
             "caster_length",

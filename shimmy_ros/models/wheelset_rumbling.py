@@ -1,6 +1,6 @@
 """Rumbling of a railway wheelset: two vertical wheelset-track modes forced by out-of-round wheels.
 
-Reduced-order linear model of the paper ice_rumbling_flexible_wheelset.txt ("Rumbling in high speed
+Reduced-order linear model of the paper ice_rumbling (REFERENCES.md: "Rumbling in high speed
 passenger trains", ICE of DB). The paper couples a flexible wheelset (Timoshenko axle, Kirchhoff
 discs, rims) to two Timoshenko rails on a Winkler foundation (k_rw, b_rw) through linearised Hertz
 springs (eq (2.28)) and Kalker creep (2.26). Rumbling comes from two *mainly vertical* modes, wheels
@@ -180,7 +180,7 @@ class WheelsetRumbling(Model):
 
     name = "wheelset_rumbling"
     summary = "railway wheelset on flexible track: 100 Hz rumbling from out-of-round wheels (ICE)"
-    source = "ice_rumbling_flexible_wheelset.txt, eqs (2.27)-(2.28), Figs 6-10; reduced-order model"
+    source = "ice_rumbling, eqs (2.27)-(2.28), Figs 6-10; reduced-order model"
     parameters = (
         Parameter("towing_speed", "m/s", 72.22, 0.0, 150.0, description="vehicle speed v"),
         Parameter("wheel_radius", "m", 0.46, 0.1, 1.0, description="rolling radius R of the wheels"),
