@@ -47,13 +47,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from peer_compare import best_time, ivp, matching_tolerance, write_result  # noqa: E402
 
-from shimmy_ros.analysis.delay_roots import (  # noqa: E402
+from shimmy_ros.integrate.realtime import RealTimeStepper  # noqa: E402
+from shimmy_ros.models import create_model  # noqa: E402
+from shimmy_ros.numerics.delay_roots import (  # noqa: E402
     chebyshev_differentiation_matrix,
     chebyshev_points,
     clenshaw_curtis_weights,
 )
-from shimmy_ros.integrate.realtime import RealTimeStepper  # noqa: E402
-from shimmy_ros.models import create_model  # noqa: E402
 
 try:
     from jitcdde import jitcdde, t, y

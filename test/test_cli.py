@@ -190,3 +190,20 @@ def test_output_into_an_already_closed_pipe_is_quiet(args):
     assert stderr == "", stderr
     # argparse ignores write errors of --help/--version itself, so those end with its status 0.
     assert proc.returncode in ((0, EXIT_BROKEN_PIPE) if args[0].startswith("--") else (EXIT_BROKEN_PIPE,))
+
+
+def test_an_initial_state_outside_the_model_is_refused_with_the_reason():
+    # Past the rigid caster's 90 deg singularity the run could only stop at once: refuse it.
+    run = run_cli(
+        "simulate", "rigid_caster", "--params", "takacs2005_trolley", "--speed", "1", "--duration", "1",
+        "--initial", "caster_angle=1.6", "--json",
+    )  # fmt: skip
+    assert run.returncode == 2 and run.stdout == ""
+    assert "shimmy simulate: error: initial state (caster_angle = 1.6)" in run.stderr
+    assert "singularity" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_a_bag_error_of_a_bag_subcommand_names_the_subcommand(tmp_path):
+    run = run_cli("bag", "info", str(tmp_path))
+    assert run.returncode == 2
+    assert run.stderr.startswith("shimmy bag info: error:") and "Traceback" not in run.stderr

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.special import lambertw
 
-from shimmy_ros.analysis.delay_roots import (
+from shimmy_ros.models import create_model
+from shimmy_ros.numerics.delay_roots import (
     chebyshev_differentiation_matrix,
     chebyshev_points,
     clenshaw_curtis_weights,
@@ -12,7 +13,6 @@ from shimmy_ros.analysis.delay_roots import (
     rightmost_roots,
     sort_rightmost_last_axis,
 )
-from shimmy_ros.models import create_model
 
 
 def test_chebyshev_tools_are_exact_for_polynomials():

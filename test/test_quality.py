@@ -72,3 +72,107 @@ def test_ros_wheels_stay_out_of_install_requires():
     text = (REPO_ROOT / "setup.py").read_text()
     block = text[text.index("install_requires") : text.index("]", text.index("install_requires"))]
     assert "ros-" not in block and "rclpy" not in block
+
+
+def test_every_error_the_package_defines_is_a_shimmy_error():
+    # One family: the CLI and the node runner catch ShimmyError once. Node-layer exceptions that
+    # must subclass an rclpy exception (so rclpy's services handle them) are the only exception.
+    import importlib
+    import inspect
+    import pkgutil
+
+    import shimmy_ros
+    from shimmy_ros.errors import ShimmyError
+
+    rclpy_based = {"UndeclaredParameterError"}
+    outside = []
+    for info in pkgutil.walk_packages(shimmy_ros.__path__, "shimmy_ros."):
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            if inspect.isclass(obj) and issubclass(obj, Exception) and obj.__module__ == info.name:
+                if not issubclass(obj, ShimmyError) and name not in rclpy_based:
+                    outside.append(f"{info.name}.{name}")
+    assert not outside, f"errors outside the ShimmyError family: {outside}"
+
+
+# The import direction, lowest layer first: a module may import its own layer or a lower one.
+# Within a layer the packages must not import each other in a cycle, and no module graph has one.
+LAYERS = (
+    ("(top)", "errors", "config_paths", "numerics"),
+    ("integrate",),
+    ("models",),
+    ("analysis", "maps", "estimation", "control", "bag", "report", "scenario"),
+    ("nodes", "cli"),
+)
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Return module -> the shimmy_ros modules it imports (every import, lazy and TYPE_CHECKING ones too)."""
+    import ast
+
+    graph: dict[str, set[str]] = {}
+    for path in (REPO_ROOT / "shimmy_ros").rglob("*.py"):
+        parts = list(path.relative_to(REPO_ROOT).with_suffix("").parts)
+        is_init = parts[-1] == "__init__"
+        module = ".".join(parts[:-1] if is_init else parts)
+        package = module.split(".") if is_init else module.split(".")[:-1]
+        targets = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = package[: len(package) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else []))
+                targets.add(target)
+            elif isinstance(node, ast.Import):
+                targets |= {alias.name for alias in node.names}
+        graph[module] = {t for t in targets if t == "shimmy_ros" or t.startswith("shimmy_ros.")}
+    return graph
+
+
+def _unit(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "(top)"
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """Return one cycle of ``graph`` as a list of nodes, or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt) :] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return None
+
+
+def test_imports_run_one_way_through_the_layers():
+    layer = {unit: i for i, units in enumerate(LAYERS) for unit in units}
+    graph = _import_graph()
+    unknown = sorted({_unit(m) for m in graph} - set(layer))
+    assert not unknown, f"packages without a layer in LAYERS: {unknown}"
+    upward = sorted(
+        f"{a} -> {b}" for a, targets in graph.items() for b in targets if layer[_unit(b)] > layer[_unit(a)]
+    )
+    assert not upward, (
+        "imports against the direction "
+        + " > ".join("/".join(u) for u in LAYERS[::-1])
+        + (":\n" + "\n".join(upward))
+    )
+    packages: dict[str, set[str]] = {}
+    for a, targets in graph.items():
+        packages.setdefault(_unit(a), set()).update(_unit(b) for b in targets if _unit(b) != _unit(a))
+    assert _cycle(packages) is None, f"packages import each other: {_cycle(packages)}"
+    # Modules: a package's __init__ importing its own modules is the package face, not a cycle.
+    modules = {a: {b for b in bs if not (a.startswith(b + ".") or b == a)} for a, bs in graph.items()}
+    assert _cycle(modules) is None, f"modules import each other: {_cycle(modules)}"

@@ -183,10 +183,13 @@ def normal_form(
     # rear sliding zone adds g = +c H |H| (it removes the over-deformed rear bristles, whose
     # lever (x - l) < 0 makes their torque oppose H). Averaging over one period gives delta.
     delta = (8 / (3 * math.pi)) * c * abs(v_rear) * (v_rear / d_lam).real
+    # |delta| at most this: delta below round-off of it is 'neutral' (the line l = a, Fig 6)
+    delta_scale = (8 / (3 * math.pi)) * abs(c) * abs(v_rear) * abs(v_rear / d_lam)
     dlam_dv = -d_v / d_lam
     mu_prime = dlam_dv.real
     return {
         "delta": float(delta),
+        "delta_scale": float(delta_scale),
         "mu_prime": float(mu_prime),
         "slope": float(-mu_prime / delta),
         "dlambda_dv": complex(dlam_dv),

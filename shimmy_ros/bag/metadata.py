@@ -26,6 +26,8 @@ from typing import Any
 
 import yaml
 
+from shimmy_ros.errors import BagError
+
 METADATA_FILE = "metadata.yaml"
 ROSBAG2_VERSION = 9
 ROS_DISTRO = "jazzy"
@@ -60,7 +62,7 @@ _DEFAULT_QOS = {
 }
 
 
-class BagMetadataError(ValueError):
+class BagMetadataError(BagError, ValueError):
     """A QoS profile or run configuration cannot be stored in a bag."""
 
 

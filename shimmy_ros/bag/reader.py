@@ -17,6 +17,8 @@ from typing import Any, NamedTuple
 
 from mcap.reader import SeekingReader
 
+from shimmy_ros.errors import BagError
+
 from .metadata import (
     RUN_CONFIG_RECORD,
     TopicRecord,
@@ -25,7 +27,6 @@ from .metadata import (
     topic_record_from_channel,
 )
 from .recover import find_mcap_file
-from .writer import BagError
 
 
 class BagMessage(NamedTuple):

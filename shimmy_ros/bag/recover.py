@@ -49,6 +49,9 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
 
+from shimmy_ros.errors import BagError
+
+from .layout import DEFAULT_CHUNK_SIZE, LIBRARY, MCAP_PROFILE, mcap_file_name
 from .metadata import (
     bag_metadata,
     dump_metadata,
@@ -56,7 +59,6 @@ from .metadata import (
     topic_record_from_channel,
     write_metadata_file,
 )
-from .writer import DEFAULT_CHUNK_SIZE, LIBRARY, MCAP_PROFILE, BagError, mcap_file_name
 
 
 @dataclass

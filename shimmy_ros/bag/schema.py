@@ -18,6 +18,8 @@ import re
 import sys
 from pathlib import Path
 
+from shimmy_ros.errors import BagError
+
 SEPARATOR = "=" * 80
 SCHEMA_ENCODING = "ros2msg"
 
@@ -27,7 +29,7 @@ _PRIMITIVES = frozenset(
 _TYPE_NAME = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(?:msg/)?([A-Za-z][A-Za-z0-9_]*)$")
 
 
-class SchemaNotFoundError(LookupError):
+class SchemaNotFoundError(BagError, LookupError):
     """The ``.msg`` definition of a type (or of one of its nested types) was not found."""
 
 

@@ -43,6 +43,9 @@ from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
+from shimmy_ros.errors import BagError, BagWriteError
+
+from .layout import DEFAULT_CHUNK_SIZE, LIBRARY, MCAP_PROFILE, mcap_file_name
 from .metadata import (
     RUN_CONFIG_RECORD,
     BagMetadataError,
@@ -54,40 +57,12 @@ from .metadata import (
     qos_to_yaml_string,
     write_metadata_file,
 )
+from .recover import recover_bag
 from .schema import SCHEMA_ENCODING, full_type_name, message_definition, type_description_hash
 
-MCAP_PROFILE = "ros2"
-LIBRARY = "shimmy_ros.bag"
-DEFAULT_CHUNK_SIZE = 768 * 1024  # rosbag2's MCAP default chunk size
 DEFAULT_CHUNK_INTERVAL_S = 1.0
 _MESSAGE_RECORD_OVERHEAD = 31  # opcode 1 + length 8 + channel 2 + sequence 4 + log time 8 + publish time 8
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-
-
-class BagError(Exception):
-    """A bag cannot be written, read or recovered."""
-
-
-class BagWriteError(BagError, OSError):
-    """Writing the bag failed; ``messages_on_disk`` and ``messages_lost`` say what it cost."""
-
-    def __init__(
-        self, message: str, *, err: int | None = None, messages_on_disk: int = 0, messages_lost: int = 0
-    ):
-        """Keep the errno of the cause (if any) and the message counts for diagnostics."""
-        super().__init__(message)
-        self.errno = err
-        self.messages_on_disk = messages_on_disk
-        self.messages_lost = messages_lost
-
-    def __str__(self) -> str:
-        """Return the message (OSError would format it from errno)."""
-        return str(self.args[0])
-
-
-def mcap_file_name(directory: str | os.PathLike[str]) -> str:
-    """Name rosbag2 gives the first storage file of a bag directory: ``<dirname>_0.mcap``."""
-    return f"{Path(directory).resolve().name}_0.mcap"
 
 
 class _DirectFile:
@@ -434,8 +409,6 @@ class BagWriter:
             ) from exc
 
     def _close_after_error(self) -> None:
-        from .recover import recover_bag  # recover imports this module
-
         self._stream.close()
         error = self._error
         assert error is not None

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from datetime import UTC, datetime
 from typing import Any
 
@@ -19,19 +18,10 @@ def _iso(ns: int | None) -> str:
     return f"{stamp}.{ns % 1_000_000_000:09d}Z"
 
 
-def _error(command: str, exc: Exception) -> int:
-    print(f"shimmy bag {command}: error: {exc}", file=sys.stderr)
-    return 2
-
-
 def _recover(args: argparse.Namespace) -> int:
     from shimmy_ros.bag.recover import recover_bag
-    from shimmy_ros.bag.writer import BagError
 
-    try:
-        report = recover_bag(args.directory, keep_original=args.keep_original)
-    except (BagError, OSError) as exc:
-        return _error("recover", exc)
+    report = recover_bag(args.directory, keep_original=args.keep_original)
     summary = {
         "directory": str(report.directory),
         "file": str(report.mcap_path),
@@ -84,12 +74,8 @@ def _info_dict(bag) -> dict[str, Any]:
 
 def _info(args: argparse.Namespace) -> int:
     from shimmy_ros.bag.reader import read_bag
-    from shimmy_ros.bag.writer import BagError
 
-    try:
-        info = _info_dict(read_bag(args.directory))
-    except (BagError, OSError) as exc:
-        return _error("info", exc)
+    info = _info_dict(read_bag(args.directory))
     if args.json:
         print(json.dumps(info, indent=2))
         return 0

@@ -22,7 +22,7 @@ from shimmy_ros.cli import (
     simulate_cmd,
     stability_cmd,
 )
-from shimmy_ros.models import ParameterError
+from shimmy_ros.errors import ShimmyError
 
 # Exit status when stdout's reader goes away (``shimmy models | head``): 141 = 128 + SIGPIPE (13), the
 # status a shell reports for a Unix tool that SIGPIPE ended, so ``set -o pipefail`` scripts see the
@@ -67,8 +67,12 @@ def _dispatch(argv: Sequence[str] | None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except (ParameterError, ValueError, FileNotFoundError) as exc:
-        print(f"shimmy {args.command}: error: {exc}", file=sys.stderr)
+    except BrokenPipeError:
+        raise  # the reader went away: main() ends quietly
+    except (ShimmyError, ValueError, OSError) as exc:
+        # One place for every subcommand: the package's errors, bad values argparse let through, files.
+        command = " ".join(filter(None, [args.command, getattr(args, "bag_command", None)]))
+        print(f"shimmy {command}: error: {exc}", file=sys.stderr)
         return 2
 
 

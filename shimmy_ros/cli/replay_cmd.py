@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 
 # Discovery of a subscriber that is already up took 0.07-2.6 s on the test machines; the replay
@@ -15,16 +14,11 @@ DEFAULT_WAIT_FOR_SUBSCRIBERS_S = 3.0
 def _run(args: argparse.Namespace) -> int:
     # Imported here so `shimmy --help` and the pure-core subcommands work without a ROS installation.
     from shimmy_ros.bag.reader import read_bag
-    from shimmy_ros.bag.writer import BagError
     from shimmy_ros.nodes.replay_node import ReplayNode, check_options, select_topics
     from shimmy_ros.nodes.runner import run_nodes
 
     check_options(args.rate, args.clock_rate, args.wait_for_subscribers, args.start_offset)
-    try:
-        bag = read_bag(args.bag)
-    except BagError as exc:
-        print(f"shimmy replay: error: {exc}", file=sys.stderr)
-        return 2
+    bag = read_bag(args.bag)
     select_topics(bag, args.topics)  # an unknown topic fails here, before ROS starts
     nodes: list[ReplayNode] = []
 

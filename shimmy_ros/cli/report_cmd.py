@@ -7,15 +7,10 @@ import json
 import sys
 
 from shimmy_ros.bag.reader import read_bag
-from shimmy_ros.bag.writer import BagError
 
 
 def _run(args: argparse.Namespace) -> int:
-    try:
-        bag = read_bag(args.bag)
-    except BagError as exc:
-        print(f"shimmy report: error: {exc}", file=sys.stderr)
-        return 2
+    bag = read_bag(args.bag)
     from shimmy_ros.report import build_report  # matplotlib and scipy load only once the bag is good
 
     result = build_report(bag, args.out, dpi=args.dpi)

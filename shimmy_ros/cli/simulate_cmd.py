@@ -49,7 +49,7 @@ def _run(args: argparse.Namespace) -> int:
     model = model_from_args(args)
     if not args.duration > 0:
         raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-    x0 = model.initial_state(**dict(args.initial))
+    x0 = model.checked_initial_state(**dict(args.initial))
     dt = args.dt if args.dt is not None else model.default_time_step
     record_every = max(1, int(round(args.record_interval / dt))) if args.record_interval else 1
     traj, extras = model.simulate_run(x0, args.duration, dt=dt, record_every=record_every)

@@ -1,16 +1,16 @@
 """Compiled fixed-step RK4 for one system, from the same elementwise kernel the numpy path uses.
 
 A model's kernel is a plain function ``kernel(x, p, u) -> tuple`` of elementwise arithmetic on
-``x[i]`` (states) and ``p[j]`` (kernel parameters). Called with numpy rows it advances whole
-ensembles; compiled here by numba it steps a single system in ~0.1 us per RK4 step instead of
-~100 us of numpy call overhead, which is what makes real-time stepping at kHz rates cheap.
-Without numba installed everything still works through the numpy path, only slower.
+``x[i]`` (states) and ``p[j]`` (kernel parameters): called with numpy rows it advances whole
+ensembles, compiled by numba it steps a single system without numpy's per-call overhead. The RK4
+arithmetic itself (:func:`rk4_stage`, :func:`rk4_combine`) is written once here and shared by both
+paths. Without numba everything runs through numpy, only slower.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import cache
+from functools import cache, partial
 
 import numpy as np
 
@@ -22,11 +22,78 @@ except ImportError:  # pragma: no cover - exercised only where numba is absent
 HAVE_NUMBA = numba is not None
 
 
-def jitable(fn: Callable) -> Callable:
-    """Mark a plain function as callable from compiled kernels (it still runs as Python on arrays)."""
+def jitable(fn: Callable | None = None, *, inline: bool = False) -> Callable:
+    """Mark a plain function as callable from compiled kernels; it still runs as Python on arrays.
+
+    Use as ``@jitable`` or ``@jitable(inline=True)``.
+
+    Parameters
+    ----------
+    fn : callable
+        Elementwise arithmetic (``select`` and ``anywhere`` instead of branches on arrays).
+    inline : bool
+        Let numba inline the function into each compiled caller before typing, so that what it
+        calls (e.g. a kernel passed as an argument) is compiled as if written in the caller.
+
+    Returns
+    -------
+    callable
+        ``fn`` itself, registered with numba when numba is installed.
+    """
+    if fn is None:
+        return partial(jitable, inline=inline)
     if numba is None:
         return fn
+    if inline:
+        return numba.extending.register_jitable(inline="always")(fn)
     return numba.extending.register_jitable(fn)
+
+
+# The classical RK4 arithmetic, written once: the numpy rk4_step, compiled_rk4 and the towed wheel's
+# steppers all call these two, so every path forms the same sums in the same order and the numpy and
+# compiled paths give bit-identical numbers. Elementwise: floats when compiled, arrays in numpy.
+
+
+@jitable
+def rk4_stage(x, h, k):
+    """Return ``x + h k``, the point at which an RK4 stage evaluates the right-hand side.
+
+    Parameters
+    ----------
+    x : float or ndarray
+        State (entry) at the start of the step.
+    h : float or ndarray
+        ``dt/2`` for the second and third stage, ``dt`` for the fourth (broadcasts with ``x``).
+    k : float or ndarray
+        Slope of the previous stage.
+
+    Returns
+    -------
+    float or ndarray
+        The stage point.
+    """
+    return x + h * k
+
+
+@jitable
+def rk4_combine(x, dt, k1, k2, k3, k4):
+    """Return the classical RK4 update ``x + dt/6 (k1 + 2 k2 + 2 k3 + k4)``.
+
+    Parameters
+    ----------
+    x : float or ndarray
+        State (entry) at the start of the step.
+    dt : float or ndarray
+        Step [s] (broadcasts with ``x``).
+    k1, k2, k3, k4 : float or ndarray
+        Slopes of the four stages.
+
+    Returns
+    -------
+    float or ndarray
+        The state after the step.
+    """
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def select(cond, a, b):
@@ -34,6 +101,18 @@ def select(cond, a, b):
 
     Both ``a`` and ``b`` are evaluated; unlike arithmetic blending an inf or NaN in the unselected
     branch does not leak into the result.
+
+    Parameters
+    ----------
+    cond : bool or ndarray of bool
+        Where to take ``a``.
+    a, b : float or ndarray
+        The two branches (broadcast with ``cond``).
+
+    Returns
+    -------
+    float or ndarray
+        ``a`` where ``cond``, ``b`` elsewhere.
     """
     return np.where(cond, a, b)
 
@@ -42,6 +121,16 @@ def anywhere(cond) -> bool:
     """Return True if ``cond`` holds for any element (compiled: the scalar itself).
 
     Lets a kernel skip terms that are absent for a whole ensemble (e.g. no member has a spring).
+
+    Parameters
+    ----------
+    cond : bool or ndarray of bool
+        Condition per member.
+
+    Returns
+    -------
+    bool
+        Whether any member meets ``cond``.
     """
     if isinstance(cond, np.ndarray):
         return bool(cond.any())
@@ -75,7 +164,21 @@ if numba is not None:
 def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
     """Return ``steps(x, p, u, dt, n) -> x_new``: n RK4 steps of ``kernel``, compiled; None without numba.
 
-    Compiled once per kernel and cached for the process (about a second of numba work).
+    Compiled once per kernel and kept for the process (about a second of numba work); not cached on
+    disk, so an edit to a kernel anywhere takes effect in the next process.
+
+    Parameters
+    ----------
+    kernel : callable
+        Elementwise ``kernel(x, p, u) -> tuple`` of the ``n_states`` derivatives.
+    n_states : int
+        Length of the state vector.
+
+    Returns
+    -------
+    callable or None
+        ``steps(x, p, u, dt, n)`` returning a new state array after ``n`` steps of ``dt`` [s] at the
+        constant input ``u``; None without numba.
     """
     if numba is None:
         return None
@@ -90,18 +193,18 @@ def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
             r = f(y, p, u)
             for i in range(n_states):
                 k[0, i] = r[i]
-                tmp[i] = y[i] + 0.5 * dt * r[i]
+                tmp[i] = rk4_stage(y[i], 0.5 * dt, r[i])
             r = f(tmp, p, u)
             for i in range(n_states):
                 k[1, i] = r[i]
-                tmp[i] = y[i] + 0.5 * dt * r[i]
+                tmp[i] = rk4_stage(y[i], 0.5 * dt, r[i])
             r = f(tmp, p, u)
             for i in range(n_states):
                 k[2, i] = r[i]
-                tmp[i] = y[i] + dt * r[i]
+                tmp[i] = rk4_stage(y[i], dt, r[i])
             r = f(tmp, p, u)
             for i in range(n_states):
-                y[i] += (dt / 6.0) * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + r[i])
+                y[i] = rk4_combine(y[i], dt, k[0, i], k[1, i], k[2, i], r[i])
         return y
 
     return steps
@@ -137,7 +240,26 @@ def _linear_steps_compiled():
 
 
 def linear_steps(P: np.ndarray, G: np.ndarray, x: np.ndarray, u: float, n: int) -> np.ndarray:
-    """Return x after ``n`` steps of x <- P x + G u (a linear model's exact step), compiled if possible."""
+    """Return x after ``n`` steps of x <- P x + G u (a linear model's exact step), compiled if possible.
+
+    Parameters
+    ----------
+    P : ndarray, shape (m, m)
+        Step matrix.
+    G : ndarray, shape (m,)
+        Input column.
+    x : ndarray, shape (m,)
+        Start state.
+    u : float
+        Constant input.
+    n : int
+        Number of steps.
+
+    Returns
+    -------
+    ndarray, shape (m,)
+        The state after ``n`` steps.
+    """
     P = np.ascontiguousarray(P, dtype=float)
     G = np.ascontiguousarray(G, dtype=float)
     return _linear_steps_compiled()(P, G, np.asarray(x, dtype=float), float(u), int(n))

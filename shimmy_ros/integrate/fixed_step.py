@@ -9,21 +9,58 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from shimmy_ros.models.base import Model
+from shimmy_ros.integrate.compiled import rk4_combine, rk4_stage
 
 
-def rk4_step(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dt: float) -> np.ndarray:
-    """Advance ``x`` by one classical fourth-order Runge-Kutta step of ``dt`` for dx/dt = f(x)."""
-    k1 = f(x)
-    k2 = f(x + 0.5 * dt * k1)
-    k3 = f(x + 0.5 * dt * k2)
-    k4 = f(x + dt * k3)
-    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+class SteppedModel(Protocol):
+    """What :func:`simulate` needs of a model (:class:`shimmy_ros.models.base.Model` has it).
+
+    A protocol rather than an import of Model: the integrators sit below the models.
+    """
+
+    default_time_step: float
+
+    def advance(self, x: np.ndarray, dt: float, n_steps: int, yaw_torque: float | np.ndarray = 0.0):
+        """Return the state after ``n_steps`` fixed steps of ``dt`` [s]."""
+
+    def validity(self, x: np.ndarray) -> tuple[bool, str]:
+        """Return (valid, reason) for the state ``x``."""
+
+
+def rk4_step(
+    f: Callable[[np.ndarray], np.ndarray],
+    x: np.ndarray,
+    dt: float | np.ndarray,
+    k1: np.ndarray | None = None,
+) -> np.ndarray:
+    """Advance ``x`` by one classical fourth-order Runge-Kutta step of ``dt`` for dx/dt = f(x).
+
+    Parameters
+    ----------
+    f : callable
+        Right-hand side, ``f(x) -> dx/dt`` of the shape of ``x``.
+    x : ndarray
+        State at the start of the step.
+    dt : float or ndarray
+        Step [s]; an array broadcasts with ``x`` (e.g. one step per ensemble member, shape (M, 1)).
+    k1 : ndarray, optional
+        ``f(x)`` if the caller has it already (it is then not evaluated again).
+
+    Returns
+    -------
+    ndarray
+        The state after the step.
+    """
+    if k1 is None:
+        k1 = f(x)
+    k2 = f(rk4_stage(x, 0.5 * dt, k1))
+    k3 = f(rk4_stage(x, 0.5 * dt, k2))
+    k4 = f(rk4_stage(x, dt, k3))
+    return rk4_combine(x, dt, k1, k2, k3, k4)
 
 
 @dataclass
@@ -36,7 +73,7 @@ class Trajectory:
 
 
 def simulate(
-    model: Model,
+    model: SteppedModel,
     x0: np.ndarray,
     duration: float,
     dt: float | None = None,
@@ -47,6 +84,26 @@ def simulate(
 
     Every ``record_every``-th state is kept. The run stops early (and says why) if the
     model reports the state invalid, e.g. at a 90 degree singularity.
+
+    Parameters
+    ----------
+    model : Model
+        The model (anything with ``default_time_step``, ``advance`` and ``validity``).
+    x0 : ndarray
+        Full start state, shape (...ensemble, state_size).
+    duration : float
+        Simulated time [s], >= 0.
+    dt : float, optional
+        Step [s], > 0; default ``model.default_time_step``.
+    record_every : int
+        Keep every this many steps' state.
+    yaw_torque : float or ndarray
+        Constant king-pin torque [N m].
+
+    Returns
+    -------
+    Trajectory
+        Times and recorded states (the start state first) and why the run stopped early, if it did.
     """
     dt = model.default_time_step if dt is None else float(dt)
     if not dt > 0:

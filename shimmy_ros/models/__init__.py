@@ -8,7 +8,8 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping
 
-from shimmy_ros.models.base import Model, ModelValidityError, Parameter, ParameterError, Signal
+from shimmy_ros.errors import ModelValidityError, ParameterError
+from shimmy_ros.models.base import Model, Parameter, Signal
 from shimmy_ros.models.parameter_sets import get_parameter_set, parameter_sets, parameters_for
 
 # Model name -> "module:Class"; imported on first use so a CLI call loads only its model.

@@ -22,16 +22,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from shimmy_ros.errors import ModelValidityError, ParameterError
 from shimmy_ros.integrate.compiled import compiled_rk4
 from shimmy_ros.integrate.fixed_step import Trajectory, rk4_step, simulate
-
-
-class ParameterError(ValueError):
-    """A model parameter is unknown, missing, non-finite or outside its physical range."""
-
-
-class ModelValidityError(RuntimeError):
-    """The state left the domain where the model's equations hold (e.g. a 90 degree singularity)."""
 
 
 def _first(value: np.ndarray, bad: np.ndarray, unit: str = "") -> str:
@@ -143,6 +136,11 @@ class Model:
     outputs: ClassVar[tuple[Signal, ...]] = ()
     internal_state_size: ClassVar[int] = 0
     integrator_order: ClassVar[int] = 4
+    # True where characteristic_roots() takes an ensemble of parameter points at once (charts, maps).
+    roots_take_ensembles: ClassVar[bool] = False
+    # How shimmy_ros.analysis.criticality finds a Hopf point's criticality: "lyapunov" (smooth ODE,
+    # first Lyapunov coefficient from rhs), "nonsmooth_normal_form" (brush tyre), "" (unknown).
+    hopf_criticality: ClassVar[str] = ""
     # Constructor keywords selecting a variant (e.g. a contact law): name -> allowed values, default first.
     options: ClassVar[dict[str, tuple[str, ...]]] = {}
     # Optional elementwise kernel f(x, p, u) -> tuple of dx_i/dt (shimmy_ros/integrate/compiled.py),
@@ -245,6 +243,19 @@ class Model:
         x = np.zeros(self.ensemble_shape + (self.state_size,))
         for name, value in public.items():
             x[..., self.state_index(name)] = value
+        return x
+
+    def checked_initial_state(self, **public: float) -> np.ndarray:
+        """Return :meth:`initial_state`, raising ModelValidityError where the model's equations do not hold.
+
+        For start states a user gives (``--initial``, ``initial_caster_angle``): a run that could only
+        stop at once (e.g. past the rigid caster's 90 deg singularity) is refused with the reason.
+        """
+        x = self.initial_state(**public)
+        ok, reason = self.validity(x)
+        if not ok:
+            given = ", ".join(f"{k} = {float(v):g}" for k, v in public.items()) or "straight rolling"
+            raise ModelValidityError(f"initial state ({given}) is outside where {self.name} holds: {reason}")
         return x
 
     def public_state(self, x: np.ndarray) -> np.ndarray:

@@ -17,7 +17,8 @@ Discretisation
 --------------
 The deformation is non-smooth where bristles start to slide, so the patch uses a uniform grid
 with upwind-biased differences (third order: two upstream and one downstream node) instead of
-Chebyshev collocation, and trapezoidal force integrals, with two non-smooth repairs:
+Chebyshev collocation, and trapezoidal force integrals (the ``upwind`` and ``upwind2`` grids of
+:mod:`shimmy_ros.models.delayed_tyre.patch`), with two non-smooth repairs:
 
 * a node whose downstream neighbour sits at the friction limit differentiates with the fully
   upwind second-order stencil, so no sticking node reads across the kink of a sliding zone
@@ -132,6 +133,7 @@ class BrushSliding(DelayedTyre):
     """Delayed brush tyre with parabolic pressure and Coulomb sliding of the bristles anywhere."""
 
     name: ClassVar[str] = "brush_sliding"
+    hopf_criticality: ClassVar[str] = "nonsmooth_normal_form"
     summary: ClassVar[str] = (
         "caster on a brush tyre with delay and partial sliding (non-smooth, parabolic pressure)"
     )

@@ -106,6 +106,8 @@ class CreepTyre(Model):
     """Caster with a relaxing tyre and Magic-Formula force and moment (review section 3)."""
 
     name = "creep_tyre"
+    hopf_criticality: ClassVar[str] = "lyapunov"
+    roots_take_ensembles: ClassVar[bool] = True
     summary = "caster on a tyre with relaxation length and saturating creep force (review sec. 3)"
     source = "wheelshimmy_review, section 3 (creep force models), Fig. 3"
     parameters = (

@@ -125,6 +125,8 @@ class RigidCaster(Model):
     """Rigid wheel, rolling constraint, king pin on a lateral spring and damper (thesis ch. 4)."""
 
     name = "rigid_caster"
+    hopf_criticality: ClassVar[str] = "lyapunov"
+    roots_take_ensembles: ClassVar[bool] = True
     summary = "rigid wheel with rolling constraint, elastic king pin (shopping trolley), thesis ch. 4"
     source = "takacs2005thesis, ch. 4, eqs (46)-(47), (62), (113), (127)-(133)"
     parameters = (

@@ -179,6 +179,7 @@ class WheelsetRumbling(Model):
     """Two vertical wheelset-track modes (in phase, anti-phase) forced by wheel out-of-roundness."""
 
     name = "wheelset_rumbling"
+    roots_take_ensembles: ClassVar[bool] = True
     summary = "railway wheelset on flexible track: 100 Hz rumbling from out-of-round wheels (ICE)"
     source = "ice_rumbling, eqs (2.27)-(2.28), Figs 6-10; reduced-order model"
     parameters = (

@@ -14,9 +14,10 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from shimmy_ros.bag.schema import full_type_name, split_type_name
+from shimmy_ros.errors import ShimmyError
 
 
-class UnknownMessageTypeError(LookupError):
+class UnknownMessageTypeError(ShimmyError, LookupError):
     """A message type whose Python module is not installed."""
 
 

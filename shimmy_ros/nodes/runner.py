@@ -22,8 +22,10 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from shimmy_ros.errors import ShimmyError
 
-class NodeConfigError(Exception):
+
+class NodeConfigError(ShimmyError):
     """A node cannot start with the parameters it was given (e.g. an unknown model)."""
 
 
@@ -123,7 +125,7 @@ def run_nodes(
         drain_deadline = time.monotonic() + drain_timeout
         while drained is not None and not drained() and context.ok() and time.monotonic() < drain_deadline:
             executor.spin_once(timeout_sec=0.01)
-    except (NodeConfigError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+    except (ShimmyError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         status = 2
     except ExternalShutdownException:

@@ -37,6 +37,7 @@ from std_srvs.srv import Trigger
 
 from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.integrate.realtime import RealTimeStepper
+from shimmy_ros.integrate.settings import RUN_TIME_SETTINGS, SimSettings
 from shimmy_ros.models import ParameterError, create_model
 from shimmy_ros.models.parameter_sets import get_parameter_set
 from shimmy_ros.nodes.base import ShimmyNode, fully_qualified
@@ -47,15 +48,6 @@ NODE_NAME = "shimmy_sim"
 # In as-fast-as-possible mode one timer callback integrates at most this many periods, so the
 # executor keeps serving the other callbacks.
 FAST_PERIODS_PER_CALL = 50
-STARTUP_ONLY = (
-    "model",
-    "parameter_set",
-    "model_options",
-    "publish_rate",
-    "time_step",
-    "qos_depth",
-    "wrench_decimation",
-)
 
 
 def _stamp(ns: int) -> Time:
@@ -80,33 +72,19 @@ class SimNode(ShimmyNode):
         model_name = self.declare("model", "rigid_caster", "model name (shimmy models)")
         pset = self.declare("parameter_set", "takacs2005_trolley", "parameter set in config/models")
         options = self.declare("model_options", [""], "model variants NAME=VALUE, e.g. contact_law=coulomb")
-        self.publish_rate = self.declare("publish_rate", 500.0, "state publication rate [Hz]")
-        time_step = self.declare("time_step", 0.0, "integration step [s]; 0 = the model's default")
-        self.real_time_factor = self.declare("real_time_factor", 1.0, "sim/wall speed; 0 = fast as possible")
-        self.publish_clock = self.declare("publish_clock", True, "publish /clock (simulated time)")
-        qos_depth = self.declare("qos_depth", 100, "history depth of the published topics")
-        initial_angle = self.declare("initial_caster_angle", 0.0, "caster angle at start and reset [rad]")
-        self.noise_std = self.declare("torque_noise_std", 0.0, "white yaw-torque noise per period [N m]")
-        noise_seed = self.declare("noise_seed", 0, "seed of the torque noise")
-        self.command_timeout = self.declare(
-            "command_timeout", 0.5, "damper torque falls back to 0 when no command came for this long [s]"
-        )
-        self.wrench_decimation = self.declare(
-            "wrench_decimation", 5, "publish caster/tyre_wrench every N-th state (its outputs are costly)"
-        )
-        self._check_startup(self.publish_rate, time_step, self.real_time_factor, qos_depth)
-        if self.wrench_decimation < 1:
-            raise NodeConfigError(f"wrench_decimation must be >= 1, got {self.wrench_decimation}")
+        given = {name: self.declare(name, *spec) for name, spec in SimSettings.descriptions().items()}
+        self.settings = SimSettings(**given)  # ParameterError ends the node with the reason
         self.model_options = _options([o for o in options if o])
         self.model_name, self.parameter_set = model_name, pset
         self.model = self._startup_model()
 
-        period = 1.0 / self.publish_rate
-        dt = time_step if time_step > 0 else self.model.default_time_step
-        steps = max(1, round(period / dt))
-        initial = {"caster_angle": initial_angle} if "caster_angle" in self.model.state_names() else {}
-        self.stepper = RealTimeStepper(self.model, period / steps, steps, initial)
-        self._rng = np.random.default_rng(noise_seed)
+        settings = self.settings
+        time_step, steps = settings.stepping(self.model.default_time_step)
+        angle = settings.initial_caster_angle
+        initial = {"caster_angle": angle} if "caster_angle" in self.model.state_names() else {}
+        self.model.checked_initial_state(**initial)  # refuse a start outside the model's validity
+        self.stepper = RealTimeStepper(self.model, time_step, steps, initial)
+        self._rng = np.random.default_rng(settings.noise_seed)
         self._joint_idx = [
             (name, self.model.state_index(pos), None if vel is None else self.model.state_index(vel))
             for name, pos, vel in self.model.joints
@@ -124,10 +102,10 @@ class SimNode(ShimmyNode):
         self._last_command_wall: float | None = None
         self._rejected_reported = (0, 0, 0)
 
-        qos = QoSProfile(depth=qos_depth)
+        qos = QoSProfile(depth=settings.qos_depth)
         self.state_pub = self.create_publisher(JointState, "caster/state", qos)
         self.wrench_pub = self.create_publisher(WrenchStamped, "caster/tyre_wrench", qos)
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos) if self.publish_clock else None
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos) if settings.publish_clock else None
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # Depth 1: only the newest command matters; a queue of old ones would add latency to the loop.
         self.create_subscription(WrenchStamped, "damper/torque_command", self._on_command, 1)
@@ -139,14 +117,14 @@ class SimNode(ShimmyNode):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.clock_origin_ns = time.time_ns()
         self._rebase()
-        self.timer = self.create_timer(period, self._on_timer)
+        self.timer = self.create_timer(self.stepper.period, self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
-        published = ["caster/state", "caster/tyre_wrench"] + (["/clock"] if self.publish_clock else [])
+        published = ["caster/state", "caster/tyre_wrench"] + (["/clock"] if settings.publish_clock else [])
         inputs = ["towing/velocity", "damper/torque_command", "caster/kick"]
         self.get_logger().info(
-            f"stepping {model_name} ({pset or 'defaults'}) at {self.publish_rate:g} Hz, step "
-            f"{self.stepper.time_step * 1e3:g} ms, real-time factor {self.real_time_factor:g}, towing speed "
-            f"{float(self.model.p['towing_speed']):g} m/s; publishing "
+            f"stepping {model_name} ({pset or 'defaults'}) at {settings.publish_rate:g} Hz, step "
+            f"{self.stepper.time_step * 1e3:g} ms, real-time factor {settings.real_time_factor:g}, "
+            f"towing speed {float(self.model.p['towing_speed']):g} m/s; publishing "
             f"{', '.join(self.resolve_topic_name(t) for t in published)}; listening to "
             f"{', '.join(self.resolve_topic_name(t) for t in inputs)} (none needed to run)"
         )
@@ -164,26 +142,15 @@ class SimNode(ShimmyNode):
             "parameters": self.model.params,
             "sim": {
                 "node": self.get_fully_qualified_name(),
-                "publish_rate_hz": self.publish_rate,
+                "publish_rate_hz": self.settings.publish_rate,
                 "time_step_s": self.stepper.time_step,
-                "real_time_factor": self.real_time_factor,
+                "real_time_factor": self.settings.real_time_factor,
                 "clock_origin_ns": self.clock_origin_ns,
             },
             "config_files": files,
         }
 
     # ----------------------------------------------------------------- parameters
-    @staticmethod
-    def _check_startup(rate, time_step, rtf, depth) -> None:
-        if not (rate > 0 and math.isfinite(rate)):
-            raise NodeConfigError(f"publish_rate must be a finite number > 0 Hz, got {rate}")
-        if not (time_step >= 0 and math.isfinite(time_step)):
-            raise NodeConfigError(f"time_step must be >= 0 s (0 = model default), got {time_step}")
-        if not (rtf >= 0 and math.isfinite(rtf)):
-            raise NodeConfigError(f"real_time_factor must be >= 0 (0 = as fast as possible), got {rtf}")
-        if depth < 1:
-            raise NodeConfigError(f"qos_depth must be >= 1, got {depth}")
-
     def _build_messages(self) -> None:
         """Create the published messages once; each period only their numbers change."""
         self._state_msg = JointState(name=[j[0] for j in self._joint_idx])
@@ -233,32 +200,25 @@ class SimNode(ShimmyNode):
             raise NodeConfigError(f"start-up model parameter refused: {exc}") from exc
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        changes, rtf = {}, None
+        model_changes, setting_changes = {}, {}
         for p in params:
-            if p.name in STARTUP_ONLY:
-                return SetParametersResult(successful=False, reason=f"'{p.name}' is set at start-up only")
             if p.name.startswith("params."):
-                changes[p.name[len("params.") :]] = p.value
-            elif p.name == "real_time_factor":
-                rtf = p.value
-                if not (isinstance(rtf, float) and rtf >= 0 and math.isfinite(rtf)):
-                    return SetParametersResult(successful=False, reason="real_time_factor must be >= 0")
-            elif p.name == "torque_noise_std" and not (p.value >= 0 and math.isfinite(p.value)):
-                return SetParametersResult(successful=False, reason="torque_noise_std must be >= 0 N m")
-        if changes:
-            try:
-                self.model = self.model.with_params(**changes)
-            except (ParameterError, TypeError, ValueError) as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-            self.stepper.set_model(self.model)
-        for p in params:
-            if p.name == "torque_noise_std":
-                self.noise_std = p.value
-            elif p.name == "command_timeout":
-                self.command_timeout = p.value
-        if rtf is not None:
+                model_changes[p.name[len("params.") :]] = p.value
+            elif p.name in RUN_TIME_SETTINGS:
+                setting_changes[p.name] = p.value
+            else:
+                return SetParametersResult(successful=False, reason=f"'{p.name}' is set at start-up only")
+        try:  # validate everything before changing anything
+            model = self.model.with_params(**model_changes) if model_changes else self.model
+            settings = self.settings.with_changes(**setting_changes)
+        except (ParameterError, TypeError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if model is not self.model:
+            self.model = model
+            self.stepper.set_model(model)
+        if settings.real_time_factor != self.settings.real_time_factor:
             self._rebase()
-            self.real_time_factor = rtf
+        self.settings = settings
         return SetParametersResult(successful=True)
 
     # ----------------------------------------------------------------- inputs
@@ -305,19 +265,19 @@ class SimNode(ShimmyNode):
 
     def wall_target(self) -> float:
         """Return the simulated time [s] the wall clock asks for now."""
-        return self._sim_origin + (time.monotonic() - self._wall_origin) * self.real_time_factor
+        return self._sim_origin + (time.monotonic() - self._wall_origin) * self.settings.real_time_factor
 
     def _torque_for_period(self) -> float:
         last = self._last_command_wall
-        stale = last is None or time.monotonic() - last > self.command_timeout
+        stale = last is None or time.monotonic() - last > self.settings.command_timeout
         torque = 0.0 if stale else self._command_torque
-        if self.noise_std > 0:
-            torque += float(self._rng.normal(0.0, self.noise_std))
+        if self.settings.torque_noise_std > 0:
+            torque += float(self._rng.normal(0.0, self.settings.torque_noise_std))
         self.stepper.yaw_torque = torque
         return torque
 
     def _on_timer(self) -> None:
-        if self.real_time_factor > 0:
+        if self.settings.real_time_factor > 0:
             target = self.wall_target()
         else:
             target = self.stepper.sim_time + FAST_PERIODS_PER_CALL * self.stepper.period
@@ -344,7 +304,7 @@ class SimNode(ShimmyNode):
         msg.effort = array("d", (torque if name == "caster" else 0.0 for name, _, _ in self._joint_idx))
         self.state_pub.publish(msg)
         self.published += 1
-        if self._wrench_fields and self.published % self.wrench_decimation == 0:
+        if self._wrench_fields and self.published % self.settings.wrench_decimation == 0:
             out = self.model.output_values(x, torque)
             wrench = self._wrench_msg
             wrench.header.stamp.sec, wrench.header.stamp.nanosec = sec, nanosec
@@ -355,7 +315,7 @@ class SimNode(ShimmyNode):
     # ----------------------------------------------------------------- health
     def lag(self) -> float:
         """Return wall-requested minus simulated time [s] (positive: behind)."""
-        return self.wall_target() - self.stepper.sim_time if self.real_time_factor > 0 else 0.0
+        return self.wall_target() - self.stepper.sim_time if self.settings.real_time_factor > 0 else 0.0
 
     def health_status(self) -> DiagnosticStatus:
         """Return the node's DiagnosticStatus (ERROR when stopped, WARN on lateness or bad input)."""
@@ -366,7 +326,7 @@ class SimNode(ShimmyNode):
             "parameter_set": self.parameter_set,
             "sim_time_s": f"{st.sim_time:.6f}",
             "lag_s": f"{self.lag():.6f}",
-            "real_time_factor": f"{self.real_time_factor:g}",
+            "real_time_factor": f"{self.settings.real_time_factor:g}",
             "periods": str(h.periods),
             "late_callbacks": str(h.late_calls),
             "caught_up_periods": str(h.caught_up_periods),
@@ -403,7 +363,7 @@ class SimNode(ShimmyNode):
 
     def extra_graph_warnings(self) -> list[str]:
         """Warn when another node publishes /clock too: nodes on sim time would see time jump back."""
-        if not self.publish_clock:
+        if not self.settings.publish_clock:
             return []
         me = (self.get_name(), self.get_namespace())
         entries = [(i.node_name, i.node_namespace) for i in self.get_publishers_info_by_topic("/clock")]

@@ -1,8 +1,7 @@
 """Rightmost characteristic roots of delay equations: Chebyshev collocation, convergence check, Newton.
 
-A linear delay equation (here: the caster with a delayed tyre, whose distributed delay is the
-transport of the tyre deformation along the contact patch) has infinitely many characteristic
-roots. Its rightmost ones are found in three steps:
+Plain numerics (numpy only, no model in it). A linear delay equation has infinitely many
+characteristic roots; its rightmost ones are found in three steps:
 
 1. The infinitesimal generator is discretised by Chebyshev collocation on N nodes (for the tyre
    models: the linearised transport PDE along the contact patch, which is the same distributed
@@ -18,6 +17,8 @@ roots. Its rightmost ones are found in three steps:
 
 Everything is vectorised over an ensemble of parameter points (leading array axes). The
 resolution loop runs over a handful of powers of two, never over ensemble members.
+Used by :mod:`shimmy_ros.models.delayed_tyre`, whose D(lambda) is J_A times beregi2019brush,
+eq. (52) (takacs2005thesis, ch. 3, eq. (35) with tyre damping).
 """
 
 from __future__ import annotations
@@ -37,12 +38,34 @@ __all__ = [
 
 
 def chebyshev_points(n: int) -> np.ndarray:
-    """Return the n + 1 Chebyshev-Gauss-Lobatto points cos(j pi / n), j = 0..n (from +1 down to -1)."""
+    """Return the n + 1 Chebyshev-Gauss-Lobatto points cos(j pi / n), j = 0..n (from +1 down to -1).
+
+    Parameters
+    ----------
+    n : int
+        Number of intervals (n >= 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n + 1,), decreasing from +1 to -1.
+    """
     return np.cos(np.pi * np.arange(n + 1) / n)
 
 
 def chebyshev_differentiation_matrix(n: int) -> np.ndarray:
-    """Return the (n+1) x (n+1) first-derivative collocation matrix on :func:`chebyshev_points` [-1, 1]."""
+    """Return the first-derivative collocation matrix on :func:`chebyshev_points` in [-1, 1].
+
+    Parameters
+    ----------
+    n : int
+        Number of intervals (n >= 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n + 1, n + 1): ``d @ f`` is df/dx at the points for the polynomial interpolant of ``f``.
+    """
     x = chebyshev_points(n)
     c = np.ones(n + 1)
     c[0] = c[-1] = 2.0
@@ -55,7 +78,18 @@ def chebyshev_differentiation_matrix(n: int) -> np.ndarray:
 
 
 def clenshaw_curtis_weights(n: int) -> np.ndarray:
-    """Return the Clenshaw-Curtis quadrature weights on :func:`chebyshev_points` for [-1, 1]."""
+    """Return the Clenshaw-Curtis quadrature weights on :func:`chebyshev_points` for [-1, 1].
+
+    Parameters
+    ----------
+    n : int
+        Number of intervals (n >= 2).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n + 1,): ``w @ f`` is the integral over [-1, 1] of the interpolant of ``f``.
+    """
     theta = np.pi * np.arange(n + 1) / n
     w = np.zeros(n + 1)
     v = np.ones(n - 1)
@@ -74,7 +108,19 @@ def clenshaw_curtis_weights(n: int) -> np.ndarray:
 
 
 def sort_rightmost_last_axis(roots: np.ndarray) -> np.ndarray:
-    """Sort along the last axis by decreasing real part, then decreasing imaginary part (NaN last)."""
+    """Sort along the last axis by decreasing real part, then decreasing imaginary part (NaN last).
+
+    Parameters
+    ----------
+    roots : array_like
+        Complex roots, any shape; sorted along the last axis. Real parts equal to 10 decimals
+        count as equal, so conjugate pairs come out positive imaginary part first.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex array of the same shape.
+    """
     roots = np.asarray(roots, dtype=complex)
     re = np.where(np.isfinite(roots.real), -np.round(roots.real, 10), np.inf)
     im = np.where(np.isfinite(roots.imag), -roots.imag, np.inf)
@@ -92,9 +138,26 @@ def newton_refine(
 
     The derivative is a central difference with a step relative to |lambda| (D is analytic, so
     this is accurate to about 1e-10 relative). A root is reported converged when the last
-    correction is below 1e-12 relative and the total move below ``step_limit`` relative (a
+    correction is below 1e-10 relative and the total move below ``step_limit`` relative (a
     root that wanders off belongs to another eigenvalue, or the start was spurious).
-    Returns (refined roots, converged mask), both of ``lam``'s shape.
+
+    Parameters
+    ----------
+    char_fn : callable
+        D(lambda), evaluated elementwise on a complex array of ``lam``'s shape.
+    lam : array_like
+        Starting points, complex; NaN entries are passed through as NaN.
+    iterations : int
+        Newton steps taken (a fixed number, so the whole array iterates together).
+    step_limit : float
+        Largest total move, relative to max(1, |lambda|), of a root still reported converged.
+
+    Returns
+    -------
+    roots : numpy.ndarray
+        Refined roots, complex, ``lam``'s shape (NaN where ``lam`` was not finite).
+    converged : numpy.ndarray
+        Boolean mask of ``lam``'s shape.
     """
     lam0 = np.asarray(lam, dtype=complex)
     finite = np.isfinite(lam0)
@@ -128,17 +191,37 @@ def rightmost_roots(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return the ``count`` rightmost converged roots and the resolution used for each ensemble point.
 
-    ``matrix_fn(n)`` returns the collocation matrices at resolution ``n`` for all ensemble points,
-    shape ``E + (m, m)``; ``char_fn(lam)`` evaluates D(lambda) for ``lam`` of shape ``E + (k,)``;
-    ``delay`` [s] (shape ``E``) is the length of the delay interval that the collocation spans.
-    ``n_start`` may be an array of shape ``E`` (the resolution each point needs to start with,
-    e.g. from the number of waves of the eigenfunctions along the patch); resolutions are powers
-    of two times 4 and each level is computed only for the points still pending. A point is
-    converged when no eigenvalue that failed the match lies right of the last root returned and
-    either ``count`` roots were accepted or the accepted set did not change with the doubling
-    (fewer roots than ``count`` exist, e.g. when the delay term vanishes). Roots are sorted
-    rightmost first; missing ones are NaN. Points not converged at ``n_max`` return what was
-    accepted there and report ``-n_max`` as their resolution.
+    Resolutions are powers of two times 4 and each level is computed only for the points still
+    pending. A point is converged when no eigenvalue that failed the match lies right of the last
+    root returned and either ``count`` roots were accepted or the accepted set did not change with
+    the doubling (fewer roots than ``count`` exist, e.g. when the delay term vanishes).
+
+    Parameters
+    ----------
+    matrix_fn : callable
+        ``matrix_fn(n)`` returns the collocation matrices at resolution ``n`` for all ensemble
+        points, shape ``E + (m, m)`` (or ``(m, m)`` for a single system).
+    char_fn : callable
+        ``char_fn(lam)`` evaluates D(lambda) for ``lam`` of shape ``E + (k,)``.
+    delay : float or numpy.ndarray
+        Length [s] of the delay interval that the collocation spans, shape ``E``.
+    count : int
+        Number of rightmost roots wanted.
+    n_start : int or numpy.ndarray
+        Resolution each point starts with, shape ``E`` (e.g. from the number of waves of the
+        eigenfunctions along the patch).
+    n_max : int
+        Highest resolution tried.
+    match_tol : float
+        Relative distance within which an eigenvalue must reappear at the doubled resolution.
+
+    Returns
+    -------
+    roots : numpy.ndarray
+        Shape ``E + (count,)``, rightmost first; missing roots are NaN. Points not converged at
+        ``n_max`` return what was accepted there.
+    resolution : numpy.ndarray
+        Integer, shape ``E``: the resolution that converged, ``-n_max`` where none did.
     """
     probe = matrix_fn(4)
     if probe.ndim == 2:  # a single system: give it a length-1 ensemble axis

@@ -1,11 +1,9 @@
-"""Towed caster with an elastic (delayed) tyre: contact-line deformation q(x, t) with memory.
+"""Towed caster with an elastic (delayed) tyre: the :class:`DelayedTyre` model.
 
-Model
------
 A rigid caster turns about a vertical king pin A that is towed straight at speed V. The tyre
 touches the ground along a contact line x in [-a, a] (x from the wheel centre, positive towards
 the king pin, which sits at x = l). Its lateral deformation q(x, t) obeys the kinematic
-constraint that contact points do not slip (brush paper eq (2), thesis eq (8)):
+constraint that contact points do not slip (beregi2019brush, eq. (2); takacs2005thesis, eq. (8)):
 
     dq/dt = V sin(psi) + (l - x) dpsi/dt + q' (V cos(psi) - q dpsi/dt),
 
@@ -27,33 +25,20 @@ F = int (k q + c_d dq/dt) dx, M = int x (k q + c_d dq/dt) dx, and the yaw equati
 Yaw inertia: ``yaw_inertia`` J_A > 0 is used as given (thesis: theta_A measured). With
 ``yaw_inertia = 0`` (the default) J_A = J_C + m (r l)^2 from ``cg_inertia`` J_C, ``mass`` m and
 ``cg_ratio`` r = l_C / l (brush paper: J_A = J_C + m l_C^2, Table 1 has l_C / l = 1), so J_A then
-changes with the caster length, as in the paper's stability chart.
+changes with the caster length, as in the paper's stability chart. The linearisation D(lambda)
+and its roots: :mod:`shimmy_ros.models.delayed_tyre.characteristic`.
 
-Linearisation and roots
------------------------
-For q = Q(x) e^(lambda t) the PDE gives Q = l - x + C exp(-lambda (a - x)/V) with
-C = V (sigma - l + a)/(sigma lambda + V) (C = a - l for sigma = 0), hence
-
-    D(lambda) = J_A lambda^2 + b_t lambda + (k + c_d lambda) [2a^3/3 + 2 a l^2 + C E(lambda)],
-    E(lambda) = (l - a)(1 - e^-z)/s + (1 - e^-z (1 + z))/s^2,  s = lambda/V, z = 2 a s,
-
-which for c_d = sigma = 0 is J_A times the brush paper's (52) (checked form in seed-notes) and for
-b_t = sigma = 0 the thesis' (35) with D = c_d alpha/(2k). :meth:`characteristic_roots` finds its
-rightmost roots by Chebyshev collocation of the linearised PDE along the patch with a resolution
-doubling check and Newton refinement on D (:mod:`shimmy_ros.analysis.delay_roots`).
-
-Simulation
-----------
-Method of lines: q is held on ``patch_nodes`` + 1 nodes along the patch (internal states, node 0
-at the leading edge x = a, the last at the rear x = -a), the x-derivative and the force integrals
-use Chebyshev collocation and Clenshaw-Curtis weights (spectral accuracy for the smooth
-deformation of this model), time stepping is classical RK4 at the caller's fixed step, split
-into equal sub-steps where the collocated transport needs it (|lambda dt| < 2.5). An ensemble
-advances in lock-step with the sub-step count of its most demanding member. Defaults, 16
-intervals and 2 ms, from the convergence study: the simulated system's own rightmost
-eigenvalues solve D to 1e-12 at 16 nodes, and a 10 s nonlinear trajectory (l = 0.1 m, V = 0.5 m/s,
-psi0 = 0.05 rad) has amplitude 0.0851673 / 0.0851677 rad and frequency 5.18930 Hz at (16, 2 ms) /
-(32, 1 ms); 8 nodes at 4 ms are still within 0.2 %. One system steps at about 80x real time.
+Simulation: method of lines. q is held on ``patch_nodes`` + 1 nodes along the patch (internal
+states, node 0 at the leading edge x = a, the last at the rear x = -a) of a Chebyshev
+:mod:`~shimmy_ros.models.delayed_tyre.patch` (collocated x-derivative, Clenshaw-Curtis force
+integrals: spectral accuracy for the smooth deformation of this model); time stepping is
+classical RK4 at the caller's fixed step, split into equal sub-steps where the collocated
+transport needs it (|lambda dt| < 2.5). An ensemble advances in lock-step with the sub-step count
+of its most demanding member. Defaults, 16 intervals and 2 ms, from the convergence study: the
+simulated system's own rightmost eigenvalues solve D to 1e-12 at 16 nodes, and a 10 s nonlinear
+trajectory (l = 0.1 m, V = 0.5 m/s, psi0 = 0.05 rad) has amplitude 0.0851673 / 0.0851677 rad and
+frequency 5.18930 Hz at (16, 2 ms) / (32, 1 ms); 8 nodes at 4 ms are still within 0.2 %. One
+system steps at about 80x real time.
 
 Sign conventions: psi > 0 turns the caster counter-clockwise seen from above; q > 0 points to the
 caster's left; yaw_torque > 0 acts in the psi direction. Units SI.
@@ -64,164 +49,25 @@ ch. 3, eqs (8), (9), (27)-(35).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from functools import cache
 from typing import ClassVar
 
 import numpy as np
 
-from shimmy_ros.analysis.delay_roots import (
-    chebyshev_differentiation_matrix,
-    chebyshev_points,
-    clenshaw_curtis_weights,
-    rightmost_roots,
-)
 from shimmy_ros.integrate.compiled import linear_steps
 from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal
+from shimmy_ros.models.delayed_tyre.characteristic import characteristic_function, collocation_matrix
+from shimmy_ros.models.delayed_tyre.patch import RK4_STABLE, contact_patch
+from shimmy_ros.models.delayed_tyre.stepping import rk4_linear_propagator, rk4_substeps, ssprk3_substeps
+from shimmy_ros.numerics.delay_roots import rightmost_roots
 
-__all__ = ["ContactPatch", "DelayedTyre", "characteristic_function", "contact_patch"]
-
-RK4_STABLE = 2.5  # |lambda dt| kept below this (RK4 reaches 2.78 on the real, 2.83 on the imaginary axis)
-
-
-# --------------------------------------------------------------------------- contact-patch grids
-@dataclass(frozen=True)
-class ContactPatch:
-    """Nodes, x-derivative and quadrature on the reference patch xi = x/a in [-1, 1].
-
-    Node 0 is the leading edge xi = +1, node n the rear edge xi = -1. ``diff`` is d/dxi,
-    ``weights`` integrate over xi. ``rho`` is the spectral radius of the transport operator
-    d/dxi restricted to the nodes behind the leading edge (the RK4 step limit is
-    RK4_STABLE a / (V rho)).
-    """
-
-    kind: str
-    n: int
-    xi: np.ndarray
-    diff: np.ndarray
-    weights: np.ndarray
-    rho: float
+__all__ = ["DelayedTyre"]
 
 
-@cache
-def contact_patch(kind: str, n: int) -> ContactPatch:
-    """Return the ``kind`` ("chebyshev", "upwind" or "upwind2") patch grid with ``n`` intervals (cached)."""
-    n = int(n)
-    if kind == "chebyshev":
-        if n < 2:
-            raise ParameterError(f"a Chebyshev patch needs at least 2 intervals, got {n}")
-        xi = chebyshev_points(n)
-        diff = chebyshev_differentiation_matrix(n)
-        weights = clenshaw_curtis_weights(n)
-    elif kind in ("upwind", "upwind2"):
-        if n < 4:
-            raise ParameterError(f"an upwind patch needs at least 4 intervals, got {n}")
-        xi = 1.0 - 2.0 * np.arange(n + 1) / n
-        diff = _upwind_matrix(xi, biased=kind == "upwind")
-        weights = np.full(n + 1, 2.0 / n)
-        weights[0] = weights[-1] = 1.0 / n
-    else:
-        raise ParameterError(f"unknown contact patch kind '{kind}' (chebyshev, upwind, upwind2)")
-    rho = float(np.max(np.abs(np.linalg.eigvals(diff[1:, 1:]))))
-    if kind != "chebyshev":
-        # The eigenvalues of the (non-normal) one-sided stencils understate the step limit: the
-        # second-order fully upwind symbol reaches |lambda| h / V = 4 (CFL 0.7 for RK4). Keep the
-        # Courant number V dt / h below 1 (RK4_STABLE / rho in units of a / V).
-        rho = max(rho, RK4_STABLE * n / 2.0)
-    for arr in (xi, diff, weights):
-        arr.setflags(write=False)
-    return ContactPatch(kind, n, xi, diff, weights, rho)
-
-
-def _fd_weights(z: float, nodes: np.ndarray) -> np.ndarray:
-    """First-derivative finite-difference weights at ``z`` on ``nodes`` (Lagrange interpolant)."""
-    m = len(nodes)
-    w = np.zeros(m)
-    for i in range(m):
-        others = [nodes[j] for j in range(m) if j != i]
-        denom = np.prod([nodes[i] - o for o in others])
-        # d/dz of prod_{j != i} (z - x_j)
-        total = 0.0
-        for k in range(m - 1):
-            total += np.prod([z - o for j, o in enumerate(others) if j != k])
-        w[i] = total / denom
-    return w
-
-
-def _upwind_matrix(xi: np.ndarray, biased: bool = True) -> np.ndarray:
-    """Upwind d/dxi for transport from the leading edge (node 0) to the rear (node n).
-
-    ``biased``: third order with two upstream and one downstream node inside, second-order fully
-    upwind at the last two nodes. Otherwise second-order fully upwind everywhere (no node ever
-    reads values downstream of it, where the brush model may clip the deformation). Node 1 uses
-    the central second-order stencil in both.
-    """
-    n = len(xi) - 1
-    d = np.zeros((n + 1, n + 1))
-    for j in range(1, n + 1):
-        if j == 1:
-            idx = [0, 1, 2]
-        elif biased and j <= n - 2:
-            idx = [j - 2, j - 1, j, j + 1]
-        else:
-            idx = [j - 2, j - 1, j]
-        d[j, idx] = _fd_weights(xi[j], xi[idx])
-    return d
-
-
-# --------------------------------------------------------------------------- characteristic function
-def _g1(z: np.ndarray) -> np.ndarray:
-    """(1 - exp(-z)) / z, with its series near z = 0."""
-    small = np.abs(z) < 1e-3
-    zs = np.where(small, 1.0, z)
-    exact = -np.expm1(-zs) / zs
-    series = 1.0 - z / 2.0 + z * z / 6.0 - z**3 / 24.0
-    return np.where(small, series, exact)
-
-
-def _g2(z: np.ndarray) -> np.ndarray:
-    """(1 - exp(-z)(1 + z)) / z^2, with its series near z = 0."""
-    small = np.abs(z) < 1e-2
-    zs = np.where(small, 1.0, z)
-    exact = (-np.expm1(-zs) - zs * np.exp(-zs)) / (zs * zs)
-    series = 0.5 - z / 3.0 + z * z / 8.0 - z**3 / 30.0 + z**4 / 144.0
-    return np.where(small, series, exact)
-
-
-def characteristic_function(
-    lam,
-    *,
-    caster_length,
-    contact_half_length,
-    tyre_stiffness,
-    yaw_inertia,
-    towing_speed,
-    yaw_damping=0.0,
-    tyre_damping=0.0,
-    relaxation_length=0.0,
-):
-    """Return D(lambda) of straight rolling (J_A times brush paper (52); thesis (35) with damping).
-
-    D(lambda) = J_A lambda^2 + b_t lambda + (k + c_d lambda)[2a^3/3 + 2 a l^2 + C E(lambda)] with
-    C = V (sigma - l + a)/(sigma lambda + V) and E = (l - a) 2a g1(z) + 4 a^2 g2(z), z = 2 a lambda / V,
-    g1 = (1 - e^-z)/z, g2 = (1 - e^-z (1 + z))/z^2. All arguments broadcast (SI units).
-    """
-    lam = np.asarray(lam, dtype=complex)
-    l, a, k = caster_length, contact_half_length, tyre_stiffness
-    v, sigma = towing_speed, relaxation_length
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        z = 2.0 * a * lam / v
-        e = (l - a) * 2.0 * a * _g1(z) + 4.0 * a * a * _g2(z)
-        c = v * (sigma - l + a) / (sigma * lam + v)
-        g = 2.0 * a**3 / 3.0 + 2.0 * a * l * l + c * e
-        return yaw_inertia * lam * lam + yaw_damping * lam + (k + tyre_damping * lam) * g
-
-
-# --------------------------------------------------------------------------- the model
 class DelayedTyre(Model):
     """Caster with an elastic tyre whose contact-line deformation has memory (delay 2a/V)."""
 
     name: ClassVar[str] = "delayed_tyre"
+    roots_take_ensembles: ClassVar[bool] = True
     summary: ClassVar[str] = (
         "caster on an elastic tyre: transport PDE of the contact-line deformation (distributed delay)"
     )
@@ -546,27 +392,11 @@ class DelayedTyre(Model):
         """
         if self.scheme == "ssprk3":
             return self._step_ssprk3(x, dt, yaw_torque)
-        n = self.substeps(dt)
-        h = dt / n
-        hh = 0.5 * h
-        h6 = h / 6.0
         psi, om, q = self._split(x)
-        yaw = self._yaw(yaw_torque)
-        rates = self._rates
-        for _ in range(n):
-            d1p, d1o, d1q = rates(psi, om, q, yaw)
-            d2p, d2o, d2q = rates(psi + hh * d1p, om + hh * d1o, q + hh * d1q, yaw)
-            d3p, d3o, d3q = rates(psi + hh * d2p, om + hh * d2o, q + hh * d2q, yaw)
-            d4p, d4o, d4q = rates(psi + h * d3p, om + h * d3o, q + h * d3q, yaw)
-            psi = psi + h6 * (d1p + 2.0 * (d2p + d3p) + d4p)
-            om = om + h6 * (d1o + 2.0 * (d2o + d3o) + d4o)
-            d2q += d3q
-            d2q *= 2.0
-            d2q += d1q
-            d2q += d4q
-            d2q *= h6
-            q = self._project(q + d2q)
-        return self._join(psi, om, q)
+        stepped = rk4_substeps(
+            self._rates, self._project, psi, om, q, self._yaw(yaw_torque), dt, self.substeps(dt)
+        )
+        return self._join(*stepped)
 
     def _uses_linear_propagator(self) -> bool:
         # Only the plain linear model: brush_sliding projects onto its friction limits after each step.
@@ -590,19 +420,7 @@ class DelayedTyre(Model):
             zero = self.rhs(np.zeros(size))
             M = np.column_stack([self.rhs(np.eye(size)[j]) - zero for j in range(size)])
             b = self.rhs(np.zeros(size), 1.0) - zero
-            n = self.substeps(dt)
-            hM = (dt / n) * M
-            eye = np.eye(size)
-            powers = [eye]
-            for k in range(1, 5):
-                powers.append(powers[-1] @ hM / k)  # (hM)^k / k!
-            R = sum(powers)
-            S = sum(powers[k] / (k + 1) for k in range(4))
-            g = (dt / n) * (S @ b)
-            P, G = eye, np.zeros(size)
-            for _ in range(n):
-                P, G = R @ P, R @ G + g
-            cache[dt] = (P, G)
+            cache[dt] = rk4_linear_propagator(M, b, dt, self.substeps(dt))
         return cache[dt]
 
     def advance(
@@ -616,32 +434,11 @@ class DelayedTyre(Model):
 
     def _step_ssprk3(self, x: np.ndarray, dt: float, yaw_torque) -> np.ndarray:
         """Three-stage strong-stability-preserving RK3 (Shu-Osher), projecting after every stage."""
-        n = self.substeps(dt)
-        h = dt / n
         psi, om, q = self._split(x)
-        yaw = self._yaw(yaw_torque)
-        rates = self._rates
-        project = self._project
-        for _ in range(n):
-            d1p, d1o, d1q = rates(psi, om, q, yaw)
-            p1, o1 = psi + h * d1p, om + h * d1o
-            d1q *= h
-            q1 = project(d1q.__iadd__(q))
-            d2p, d2o, d2q = rates(p1, o1, q1, yaw)
-            p2 = 0.75 * psi + 0.25 * (p1 + h * d2p)
-            o2 = 0.75 * om + 0.25 * (o1 + h * d2o)
-            d2q *= h
-            d2q += q1
-            d2q *= 0.25
-            q2 = project(d2q.__iadd__(0.75 * q))
-            d3p, d3o, d3q = rates(p2, o2, q2, yaw)
-            psi = psi / 3.0 + (2.0 / 3.0) * (p2 + h * d3p)
-            om = om / 3.0 + (2.0 / 3.0) * (o2 + h * d3o)
-            d3q *= h
-            d3q += q2
-            d3q *= 2.0 / 3.0
-            q = project(d3q.__iadd__(q / 3.0))
-        return self._join(psi, om, q)
+        stepped = ssprk3_substeps(
+            self._rates, self._project, psi, om, q, self._yaw(yaw_torque), dt, self.substeps(dt)
+        )
+        return self._join(*stepped)
 
     def mode_state(
         self, amplitude: float | np.ndarray, root: complex | np.ndarray | None = None
@@ -649,8 +446,9 @@ class DelayedTyre(Model):
         """Return a state on the linear mode of ``root`` (default: the rightmost) with caster amplitude [rad].
 
         psi = A cos(0), dpsi/dt = Re(A lambda), q(x) = A Re(Q(x)) with the eigenfunction
-        Q(x) = l - x + C exp(-lambda (a - x)/V) of the linearised patch PDE (module docstring), so a
-        simulation started here excites that mode only (up to the discretisation error).
+        Q(x) = l - x + C exp(-lambda (a - x)/V) of the linearised patch PDE
+        (:mod:`~shimmy_ros.models.delayed_tyre.characteristic`), so a simulation started here
+        excites that mode only (up to the discretisation error).
         """
         if root is None:
             roots = self.characteristic_roots(2)
@@ -750,47 +548,27 @@ class DelayedTyre(Model):
         """Return the linearised system matrix with an n-interval Chebyshev patch, shape E + (n+3, n+3).
 
         States [psi, omega, q_0..q_n]. For a brush leading edge (sigma = 0) q_0 is pinned to 0 by a
-        far-left decoupled eigenvalue so that it cannot enter the rightmost roots.
+        far-left decoupled eigenvalue so that it cannot enter the rightmost roots (see
+        :func:`~shimmy_ros.models.delayed_tyre.characteristic.collocation_matrix`).
         """
-        patch = contact_patch("chebyshev", n)
         p = self.p
-        shp = self.ensemble_shape
-        e = (...,) + (None,)
-        a = p["contact_half_length"]
-        l = p["caster_length"]
-        v = p["towing_speed"]
-        m = n + 3
-        mat = np.zeros(shp + (m, m))
-        lever = l[e] - a[e] * patch.xi
-        # q rows: dq/dt = V psi + (l - x) omega + (V/a) D q
-        mat[..., 2:, 0] = v[e]
-        mat[..., 2:, 1] = lever
-        mat[..., 2:, 2:] = (v / a)[e + (None,)] * patch.diff
-        sigma = self._sigma()
-        lead = sigma > 0
-        inv_sigma = np.where(lead, 1.0 / np.where(lead, sigma, 1.0), 0.0)
-        mat[..., 2, :] = 0.0
-        mat[..., 2, 0] = np.where(lead, v, 0.0)
-        mat[..., 2, 1] = np.where(lead, l - a, 0.0)
-        far = -1e3 * (v / a) * patch.rho - 1e3
-        mat[..., 2, 2] = np.where(lead, -v * inv_sigma, far)
-        # omega row: (k int (x - l) q + c_d int (x - l) dq/dt - b_t omega) / J_A
-        wl = -(patch.weights * lever) * a[e]  # int (x - l) f dx = sum wl f
-        ja = self._ja
-        mat[..., 0, 1] = 1.0
-        mat[..., 1, 2:] = (p["tyre_stiffness"][e] * wl) / ja[e]
-        mat[..., 1, 1] = -p["yaw_damping"] / ja
-        damp = (p["tyre_damping"][e] * wl) / ja[e]
-        qrows = mat[..., 2:, :].copy()
-        qrows[..., 0, 2] = np.where(lead, qrows[..., 0, 2], 0.0)  # q_0 rate is 0 for the brush edge
-        mat[..., 1, :] += np.einsum("...j,...jk->...k", damp, qrows)
-        return mat
+        return collocation_matrix(
+            n,
+            caster_length=p["caster_length"],
+            contact_half_length=p["contact_half_length"],
+            tyre_stiffness=p["tyre_stiffness"],
+            yaw_inertia=self._ja,
+            towing_speed=p["towing_speed"],
+            yaw_damping=p["yaw_damping"],
+            tyre_damping=p["tyre_damping"],
+            relaxation_length=self._sigma(),
+        )
 
     def characteristic_roots(self, count: int = 8) -> np.ndarray:
         """Return the ``count`` rightmost roots of D(lambda) [1/s], rightmost first, shape E + (count,).
 
         Chebyshev collocation of the linearised patch PDE, resolution doubled until the roots
-        agree, each refined by Newton on the exact D(lambda) (see :mod:`shimmy_ros.analysis.delay_roots`).
+        agree, each refined by Newton on the exact D(lambda) (see :mod:`shimmy_ros.numerics.delay_roots`).
         NaN marks roots that do not exist (e.g. l = a, where D has only two roots).
         """
         roots, used = self.characteristic_roots_with_resolution(count)
