@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from shimmy_ros import __version__
 from shimmy_ros.cli import (
     bag_cmd,
+    chart_cmd,
     models_cmd,
     replay_cmd,
     report_cmd,
@@ -33,6 +34,7 @@ SUBCOMMANDS = (
     models_cmd,
     simulate_cmd,
     stability_cmd,
+    chart_cmd,
     schedule_cmd,
     run_cmd,
     replay_cmd,

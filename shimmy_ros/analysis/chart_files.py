@@ -1,0 +1,166 @@
+"""Stability charts as files: NetCDF (read by xarray or scipy without this package) and PNG figures.
+
+NetCDF-3 layout (scipy.io.netcdf_file): dimensions ``x``, ``y`` (the grid) and ``point`` (every traced
+boundary point); variables ``x``, ``y`` (the parameter values, attribute ``parameter`` names them),
+``max_real_part`` [1/s] and ``frequency`` [Hz] of the rightmost root on (y, x), ``stable`` (1/0),
+and per boundary point ``boundary_x``, ``boundary_y``, ``boundary_frequency`` [Hz], ``boundary_curve``
+(which curve it belongs to), ``boundary_criticality_value`` (l1 or delta, NaN if unknown) and
+``boundary_criticality`` (+1 subcritical, -1 supercritical, 2 neutral, 0 unknown). Global attributes: model,
+parameter set, fixed parameters and options (JSON), notes, the package version.
+
+The figure follows brush paper Fig 6 (beregi2019brush): stable white, unstable light red, boundary
+points coloured by criticality (red subcritical, blue supercritical, black neutral, grey unknown),
+and below it the frequency along the boundaries.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from shimmy_ros import __version__
+from shimmy_ros.analysis.charts import Boundary, StabilityChart
+from shimmy_ros.analysis.sweep import GridAxis
+from shimmy_ros.errors import ParameterError
+from shimmy_ros.models import model_class
+
+__all__ = ["plot_chart", "read_chart", "write_chart"]
+
+UNSTABLE_COLOR = "#f4c7c3"
+CRITICALITY_COLORS = {
+    "subcritical": "#c0392b",
+    "supercritical": "#1f5fbf",
+    "neutral": "black",
+    "unknown": "0.5",
+}
+_CODE = {"subcritical": 1, "supercritical": -1, "neutral": 2, "unknown": 0}
+_KIND = {v: k for k, v in _CODE.items()}
+
+
+def write_chart(chart: StabilityChart, path: str | os.PathLike[str]) -> Path:
+    """Write ``chart`` to ``path``: ``.nc`` (NetCDF-3) or ``.png`` (figure); return the path."""
+    path = Path(path)
+    if path.suffix == ".png":
+        plot_chart(chart, path)
+        return path
+    if path.suffix != ".nc":
+        raise ParameterError(f"--out must end in .nc or .png, got '{path}'")
+    from scipy.io import netcdf_file
+
+    points = [(i, b, k) for i, b in enumerate(chart.boundaries) for k in range(b.x.size)]
+    tmp = path.with_suffix(".nc.tmp")
+    with netcdf_file(tmp, "w", version=2) as nc:
+        nc.model = chart.model
+        nc.parameter_set = chart.parameter_set or ""
+        nc.fixed_parameters = json.dumps(chart.fixed)
+        nc.options = json.dumps(chart.options)
+        nc.notes = json.dumps(chart.notes)
+        nc.shimmy_ros_version = __version__
+        nc.createDimension("x", chart.x.size)
+        nc.createDimension("y", chart.y.size)
+        nc.createDimension("point", len(points))
+        for name, axis in (("x", chart.x_axis), ("y", chart.y_axis)):
+            var = nc.createVariable(name, "d", (name,))
+            var[:] = axis.values
+            var.parameter = axis.name
+        for name, data, unit in (
+            ("max_real_part", chart.max_real, "1/s"),
+            ("frequency", chart.omega / (2 * np.pi), "Hz"),
+        ):
+            var = nc.createVariable(name, "d", ("y", "x"))
+            var[:] = data
+            var.units = unit
+        nc.createVariable("stable", "b", ("y", "x"))[:] = chart.stable.astype(np.int8)
+        columns = {
+            "boundary_x": ("d", [b.x[k] for _, b, k in points]),
+            "boundary_y": ("d", [b.y[k] for _, b, k in points]),
+            "boundary_frequency": ("d", [b.frequency_hz[k] for _, b, k in points]),
+            "boundary_curve": ("i", [i for i, _, _ in points]),
+            "boundary_criticality_value": ("d", [b.criticality_value[k] for _, b, k in points]),
+            "boundary_criticality": ("b", [_CODE[b.criticality[k]] for _, b, k in points]),
+        }
+        for name, (kind, values) in columns.items():
+            nc.createVariable(name, kind, ("point",))[:] = np.asarray(values)
+    tmp.replace(path)
+    return path
+
+
+def read_chart(path: str | os.PathLike[str]) -> StabilityChart:
+    """Read a chart written by :func:`write_chart` (``.nc``)."""
+    from scipy.io import netcdf_file
+
+    with netcdf_file(path, "r", mmap=False) as nc:
+
+        def text(name):
+            value = getattr(nc, name)
+            return value.decode() if isinstance(value, bytes) else str(value)
+
+        def axis(name):
+            values = np.array(nc.variables[name][:])
+            param = nc.variables[name].parameter
+            param = param.decode() if isinstance(param, bytes) else param
+            return GridAxis(param, float(values[0]), float(values[-1]), values.size)
+
+        curve = np.array(nc.variables["boundary_curve"][:])
+        cols = {n: np.array(nc.variables[n][:]) for n in nc.variables if n.startswith("boundary_")}
+        boundaries = []
+        for i in np.unique(curve):
+            sel = curve == i
+            boundaries.append(
+                Boundary(
+                    cols["boundary_x"][sel],
+                    cols["boundary_y"][sel],
+                    2 * np.pi * cols["boundary_frequency"][sel],
+                    cols["boundary_criticality_value"][sel],
+                    [_KIND[int(c)] for c in cols["boundary_criticality"][sel]],
+                )
+            )
+        return StabilityChart(
+            text("model"),
+            text("parameter_set") or None,
+            json.loads(text("fixed_parameters")),
+            json.loads(text("options")),
+            axis("x"),
+            axis("y"),
+            np.array(nc.variables["max_real_part"][:]),
+            2 * np.pi * np.array(nc.variables["frequency"][:]),
+            boundaries,
+            json.loads(text("notes")),
+        )
+
+
+def plot_chart(chart: StabilityChart, path: str | os.PathLike[str], dpi: int = 120) -> Path:
+    """Draw ``chart`` as the papers do (stable white, unstable light red, boundaries by criticality)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    fig, (ax, axf) = plt.subplots(
+        2, 1, figsize=(6.4, 7.2), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]}, layout="constrained"
+    )
+    unstable = np.where(np.isfinite(chart.max_real), (chart.max_real >= 0).astype(float), np.nan)
+    cmap = ListedColormap(["white", UNSTABLE_COLOR])
+    ax.pcolormesh(chart.x, chart.y, unstable, cmap=cmap, vmin=0, vmax=1, shading="nearest")
+    for b in chart.boundaries:
+        colors = [CRITICALITY_COLORS[k] for k in b.criticality]
+        ax.scatter(b.x, b.y, c=colors, s=4, linewidths=0)
+        axf.scatter(b.x, b.frequency_hz, c=colors, s=4, linewidths=0)
+    for kind, color in CRITICALITY_COLORS.items():
+        ax.plot([], [], "o", color=color, label=kind, markersize=4)
+    ax.legend(loc="best", fontsize=8, title="Hopf boundary", title_fontsize=8)
+    unit = model_class(chart.model).parameter
+    ax.set_ylabel(f"{chart.y_axis.name} [{unit(chart.y_axis.name).unit}]")
+    ax.set_title(f"{chart.model} ({chart.parameter_set or 'defaults'}): linear stability of straight rolling")
+    axf.set_xlabel(f"{chart.x_axis.name} [{unit(chart.x_axis.name).unit}]")
+    axf.set_ylabel("frequency on the boundary [Hz]")
+    ax.set_xlim(chart.x[0], chart.x[-1])
+    ax.set_ylim(chart.y[0], chart.y[-1])
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
