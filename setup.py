@@ -45,6 +45,7 @@ setup(
         "matplotlib>=3.8",
         "mcap>=1.1",
         "mcap-ros2-support>=0.5",
+        "tqdm>=4.60",
     ],
     extras_require={"fast": ["numba>=0.60"]},
     zip_safe=True,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -21,10 +22,52 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
+
+def _domains_in_use() -> set[int]:
+    """Return the DDS domains with a participant on this host: RTPS ports are 7400 + 250 * domain + offset."""
+    used = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            rows = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            port = int(row.split()[1].rsplit(":", 1)[1], 16)
+            if port >= 7400:
+                used.add((port - 7400) // 250)
+    return used
+
+
+def _claim_free_domain(first: int) -> tuple[int, socket.socket | None]:
+    """Claim the first domain in 1-101, from ``first`` on (cyclically), that no process here uses.
+
+    The claim is a socket bound to the domain's last RTPS port (offset 249, a participant's only
+    from the 120th on), held for the session: another run sees the domain in use even between two
+    tests, when this run has no participant, and two runs starting together cannot both bind it.
+    """
+    used = _domains_in_use()
+    for k in range(101):
+        domain = 1 + (first - 1 + k) % 101
+        if domain in used:
+            continue
+        claim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            claim.bind(("127.0.0.1", 7400 + 250 * domain + 249))
+        except OSError:
+            claim.close()
+            continue
+        return domain, claim
+    return first, None
+
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-# Domain IDs 0-101 are valid on Linux with default ports; derive one from the PID so parallel
-# runs on one machine do not see each other, and never use 0 (the default of other ROS users).
-os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+# Domain IDs 0-101 are valid on Linux with default ports. Test runs in parallel on one machine
+# (other engineers', a second checkout) must not see each other's nodes: two runs that shared a
+# domain mixed their /caster/state streams. So start from a domain derived from the PID and claim
+# the first free one; never 0 (the default of other ROS users). An explicit ROS_DOMAIN_ID is kept.
+if "ROS_DOMAIN_ID" not in os.environ:
+    _domain, _DOMAIN_CLAIM = _claim_free_domain(1 + os.getpid() % 100)
+    os.environ["ROS_DOMAIN_ID"] = str(_domain)
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="shimmy_ros_log_"))
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 
@@ -95,6 +138,42 @@ def make_node(executor, ros_context):
     return _make
 
 
+@pytest.fixture
+def package_executor(ros_context):
+    """Yield the executor the package's executables spin (``runner.make_executor``: the EventsExecutor).
+
+    A 500 Hz publisher and its subscriber on one SingleThreadedExecutor lose samples on a loaded
+    machine: it takes one message per subscription per wait cycle, while a late timer callback
+    publishes every period that is due. Tests of zero loss in one process run on this executor,
+    as the nodes do in production. Nodes added to it are destroyed afterwards.
+    """
+    from shimmy_ros.nodes.runner import make_executor
+
+    ex = make_executor(ros_context)
+    yield ex
+    for node in list(ex.get_nodes()):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown(timeout_sec=2.0)
+
+
+@pytest.fixture
+def make_package_node(package_executor, ros_context):
+    """Like ``make_node``, but on :func:`package_executor`."""
+
+    def _make(cls_or_name, **kwargs):
+        from rclpy.node import Node
+
+        if isinstance(cls_or_name, str):
+            node = Node(cls_or_name, context=ros_context, **kwargs)
+        else:
+            node = cls_or_name(context=ros_context, **kwargs)
+        package_executor.add_node(node)
+        return node
+
+    return _make
+
+
 def node_subprocess_env() -> dict[str, str]:
     """Environment for a node started in a subprocess: this test run's isolation settings."""
     env = dict(os.environ)
@@ -132,3 +211,20 @@ def stop_process(
         _, err = proc.communicate()
         pytest.fail(f"process did not end within {timeout} s of signal {sig}; stderr:\n{err}")
     return proc.returncode, err, time.monotonic() - start
+
+
+# Real-time tests of a minute or more each: `./scripts/test -m "not slow"` leaves them out for a quick
+# loop while changing code; CI and the README's test command run everything.
+SLOW_TESTS = {
+    "test_sixty_seconds_at_500_hz_no_drift_no_loss_and_a_stall_is_caught_up",
+    "test_graph_records_sixty_seconds_at_1khz_without_loss",
+    "test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it",
+    "test_sigkill_then_bag_recover_keeps_all_but_the_last_flush_period",
+}
+
+
+def pytest_collection_modifyitems(items):
+    """Mark the tests of SLOW_TESTS ``slow``."""
+    for item in items:
+        if getattr(item, "originalname", item.name) in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)

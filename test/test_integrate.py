@@ -5,7 +5,7 @@ import pytest
 
 from shimmy_ros.integrate.compiled import HAVE_NUMBA
 from shimmy_ros.integrate.fixed_step import rk4_step, simulate
-from shimmy_ros.integrate.realtime import RealTimeStepper
+from shimmy_ros.integrate.realtime import MAX_PERIODS_PER_CALL, RealTimeStepper
 from shimmy_ros.models import create_model, model_class, model_names, parameter_sets
 
 KERNEL_MODELS = [n for n in model_names() if model_class(n).kernel is not None]
@@ -56,16 +56,39 @@ def test_realtime_stepper_has_no_drift_and_catches_up_every_missed_period():
     model = create_model("rigid_caster", "takacs2005_trolley")
     dt = model.default_time_step
     stepper = RealTimeStepper(model, dt, steps_per_period=4, initial={"caster_angle": 0.01})
-    samples = []
+    samples = []  # period index at each on_period call: integers, so a repeat or a skip is exact
+
+    def on_period():
+        samples.append(stepper.period_count)
+
     for k in range(1, 101):  # punctual calls every period (2 ms)
-        assert stepper.catch_up(k * stepper.period, on_period=lambda: samples.append(stepper.sim_time)) == 1
-    assert stepper.health.late_calls == 0 and np.isclose(stepper.sim_time, 100 * stepper.period)
+        assert stepper.catch_up(k * stepper.period, on_period=on_period) == 1
+    assert stepper.health.late_calls == 0 and stepper.period_count == 100
+    assert np.isclose(stepper.sim_time, 100 * stepper.period)
     # A 50 ms stall: the next call integrates all 25 missed periods, one sample each, and reports them.
-    taken = stepper.catch_up(100 * stepper.period + 0.050, on_period=lambda: samples.append(stepper.sim_time))
+    taken = stepper.catch_up(100 * stepper.period + 0.050, on_period=on_period)
     assert taken == 25 and stepper.health.caught_up_periods == 24 and stepper.health.late_calls == 1
-    assert len(samples) == 125 and np.allclose(np.diff(samples), stepper.period)
+    assert samples == list(range(1, 126))  # every period once, in order
     # Same trajectory as an uninterrupted run: catching up loses nothing.
     assert np.allclose(stepper.state, model.advance(model.initial_state(caster_angle=0.01), dt, 500))
+    # Call times that are not multiples of the period, repeated, or just below a period boundary:
+    # still every period exactly once.
+    for target in (0.2501, 0.2501, 0.2519999999999, 0.252, 0.252, 0.3333, 0.3):
+        stepper.catch_up(target, on_period=on_period)
+    assert samples == list(range(1, stepper.period_count + 1)) and stepper.period_count == 166
+
+
+def test_realtime_stepper_catches_up_a_long_stall_in_bounded_bursts():
+    model = create_model("rigid_caster", "takacs2005_trolley")
+    stepper = RealTimeStepper(model, model.default_time_step, steps_per_period=4)
+    samples, bursts = [], []
+    # A 1 s stall: 500 periods due. Each call takes at most MAX_PERIODS_PER_CALL, so the executor
+    # serves other callbacks in between; together they take every period once, in order.
+    while taken := stepper.catch_up(1.0, on_period=lambda: samples.append(stepper.period_count)):
+        bursts.append(taken)
+    assert bursts == [MAX_PERIODS_PER_CALL] * (500 // MAX_PERIODS_PER_CALL)
+    assert samples == list(range(1, 501)) and stepper.health.max_burst == MAX_PERIODS_PER_CALL
+    assert stepper.catch_up(1.5, max_periods=1000) == 250  # a caller may allow more
 
 
 def test_realtime_stepper_freezes_an_invalid_state_keeps_time_and_recovers_on_reset():

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+import time
 from collections import Counter
 
 import numpy as np
@@ -14,6 +15,7 @@ from rosbags.typesys import Stores, get_typestore
 
 
 def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_path):
+    wall = time.monotonic()
     proc = subprocess.run(
         [sys.executable, "-m", "shimmy_ros.cli.main", "run", "--duration", "10", "--output", str(tmp_path)],
         env=node_subprocess_env(),
@@ -21,13 +23,20 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
         text=True,
         timeout=120,
     )
+    wall = time.monotonic() - wall
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
+    published = {t: n for t, n in summary["published"].items() if t != "/parameter_events"}
+    phases = [(p.get("peak_abs_caster_angle_rad"), p.get("final_amplitude_rad")) for p in summary["phases"]]
+    print(
+        f"\nTIMING main job: {wall:.1f} s wall, sim {summary['sim_time_s']} s, published "
+        f"{published.get('/caster/state')}, recorded == published: {summary['recorded'] == published}, "
+        f"phases {phases}"
+    )
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert (tmp_path / "caster_angle.csv").is_file()
     assert summary["model"] == "brush_sliding" and summary["sim_time_s"] >= 10.0
     # Every message published on a recorded topic is in the bag, read by two third-party readers.
-    published = {t: n for t, n in summary["published"].items() if t != "/parameter_events"}
     assert published["/caster/state"] == summary["nodes"]["/shimmy_sim"]["published"] >= 5000
     assert summary["recorded"] == published and summary["recorder_error"] is None
     bag = tmp_path / "bag"

@@ -1,10 +1,13 @@
 """Nodes in subprocesses: cross-process messages, and SIGINT ends them cleanly and quickly."""
 
 import subprocess
+import time
 
 from conftest import node_subprocess_env, python_module_command, spin_until, start_node_process, stop_process
 from sensor_msgs.msg import JointState
 
+# The promise: SIGINT ends a node process within 2 s. Measured 0.53-0.66 s with one CPU hog beside
+# the test, up to 1.60 s on a machine loaded about 3.5 times over its two cores.
 SHUTDOWN_LIMIT_S = 2.0
 
 
@@ -15,11 +18,16 @@ def test_sim_node_in_a_subprocess_reaches_a_subscriber_here(make_node, executor)
         probe = make_node("probe")
         received = []
         probe.create_subscription(JointState, f"{ns}/caster/state", received.append, 10)
-        assert spin_until(executor, lambda: len(received) >= 50, timeout=15.0), "no messages across processes"
-        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in received]
+        wall = time.monotonic()
+        # Start-up (imports, the model's compiled kernel) and discovery: measured 3.8 s with one CPU
+        # hog beside the test, 13.1 s on a machine loaded about 3.5 times over its two cores.
+        assert spin_until(executor, lambda: len(received) >= 50, timeout=60.0), "no messages across processes"
+        first_s = time.monotonic() - wall
+        stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in received]  # ns
         assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False)), "stamps not increasing"
     finally:
         status, err, took = stop_process(proc)
+    print(f"\nTIMING subprocess sim: 50 states after {first_s:.2f} s, stopped {took:.3f} s after SIGINT")
     assert status == 0, err
     assert "Traceback" not in err, err
     assert took < SHUTDOWN_LIMIT_S
@@ -42,9 +50,13 @@ def test_graph_sigint_ends_all_nodes_within_two_seconds(make_node, executor, tmp
             found = {n for n, ns in probe.get_node_names_and_namespaces() if ns == "/graph_sigint"}
             return expected <= found
 
-        assert spin_until(executor, all_up, timeout=15.0), "graph nodes not discovered"
+        wall = time.monotonic()
+        # Measured 3.7 s with one CPU hog, 10.5 s on a machine loaded about 3.5 times over.
+        assert spin_until(executor, all_up, timeout=60.0), "graph nodes not discovered"
+        up_s = time.monotonic() - wall
     finally:
         status, err, took = stop_process(proc)
+    print(f"\nTIMING graph: all nodes discovered after {up_s:.2f} s, stopped {took:.3f} s after SIGINT")
     assert status == 0, err
     assert "Traceback" not in err, err
     assert took < SHUTDOWN_LIMIT_S, f"graph took {took:.2f} s to stop"
@@ -52,7 +64,9 @@ def test_graph_sigint_ends_all_nodes_within_two_seconds(make_node, executor, tmp
     def all_gone():
         return not {n for n, ns in probe.get_node_names_and_namespaces() if ns == "/graph_sigint"}
 
+    wall = time.monotonic()
     assert spin_until(executor, all_gone, timeout=10.0), "graph nodes still visible after exit"
+    print(f"TIMING graph nodes gone from the graph {time.monotonic() - wall:.2f} s after exit")
 
 
 def test_unknown_model_exits_nonzero_naming_the_known_models():

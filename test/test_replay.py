@@ -49,7 +49,7 @@ QOS = {
 }
 LAST_LOG_NS = T0 + (N_STATES - 1) * PERIOD_NS + LATENCY_NS
 BAG_DURATION_S = (N_STATES - 1) * PERIOD_NS / 1e9  # 1.998 s between the first and last log time
-TIMEOUT_S = 30.0
+TIMEOUT_S = 60.0  # a replay: process start-up (up to 13 s measured under heavy load), 0.5 s of replay
 
 
 def _stamped(msg, stamp_ns: int):
@@ -185,6 +185,7 @@ def _check_pacing(probe: Probe) -> float:
     expected = BAG_DURATION_S / RATE
     assert 0.8 * expected <= span <= 3.0 * expected, (span, expected)
     middle = (sent[N_STATES // 2] - sent[0]) / 1e9  # half the log time: about half the wall time
+    print(f"\nTIMING replay span={span:.4f} s (expected {expected:.4f} s) middle={middle / span:.4f} of it")
     assert 0.3 * span <= middle <= 0.7 * span, (middle, span)
     return span
 
@@ -198,8 +199,11 @@ def test_replay_republishes_every_topic_byte_for_byte_at_the_rate(bags, make_nod
     offered = {}
 
     def finished():
-        if not offered and probe.node.get_publishers_info_by_topic(DIAG):
-            offered.update(qos=probe.node.get_publishers_info_by_topic(DIAG)[0].qos_profile)
+        # The replay's own offer: the graph may still list another /diagnostics publisher (a node of
+        # an earlier test whose participant has not yet been dropped from discovery).
+        replay = [i for i in probe.node.get_publishers_info_by_topic(DIAG) if i.node_name == "shimmy_replay"]
+        if not offered and replay:
+            offered.update(qos=replay[0].qos_profile)
         return probe.counts() == {t: len(v) for t, v in written.items()}
 
     summary = _finish(executor, proc, finished)

@@ -11,6 +11,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from importlib.metadata import distribution
 from pathlib import Path
 
@@ -50,7 +51,10 @@ def _run_sim_node_until_it_publishes(command, make_node, executor, ns, env=None,
         probe = make_node("probe")
         received = []
         probe.create_subscription(JointState, f"{ns}/caster/state", received.append, 10)
-        ok = spin_until(executor, lambda: len(received) >= 100, timeout=20.0)
+        wall = time.monotonic()
+        # Start-up and discovery: measured 3.9 s with one CPU hog, 7.4 s with heavier load.
+        ok = spin_until(executor, lambda: len(received) >= 100, timeout=60.0)
+        print(f"\nTIMING {ns}: 100 states after {time.monotonic() - wall:.2f} s")
     finally:
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=10.0)

@@ -2,8 +2,11 @@
 
 Simulated time advances in publish periods of ``steps_per_period`` fixed steps. A caller converts
 its clock to a target simulated time and calls :meth:`RealTimeStepper.catch_up`, which integrates
-every period that is due and calls ``on_period`` after each one, so a late timer callback loses
-neither time nor samples: the missed periods are integrated and published at once, and counted.
+the periods that are due and calls ``on_period`` after each one, so a late timer callback loses
+neither time nor samples: the missed periods are integrated and published, and counted. One call
+integrates at most :data:`MAX_PERIODS_PER_CALL` of them; the rest stay due for the next call (the
+next timer callback, one period later), so a long stall is caught up in bursts between which the
+executor serves the other callbacks.
 Simulated time never goes backwards: a reset re-initialises the state, not the clock.
 """
 
@@ -12,10 +15,35 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from shimmy_ros.models.base import Model
+from shimmy_ros.integrate.fixed_step import SteppedModel
+
+
+class RealTimeModel(SteppedModel, Protocol):
+    """What :class:`RealTimeStepper` needs of a model (:class:`shimmy_ros.models.base.Model` has it)."""
+
+    state_size: int
+
+    def initial_state(self, **public: float) -> np.ndarray:
+        """Return straight rolling with some public states set."""
+
+    def apply_yaw_rate_kick(self, x: np.ndarray, delta_rate: float) -> np.ndarray:
+        """Return the state after an impulsive caster-rate change [rad/s]."""
+
+    def public_state(self, x: np.ndarray) -> np.ndarray:
+        """Return the public part of a state."""
+
+
+# Periods one catch_up call integrates at most, unless its caller says otherwise. Everything missed
+# at once starved the nodes sharing the executor: with the graph at 1 kHz on a loaded 2-core machine
+# one call published 4424-9714 states in a row, more than the recorder's 1000-deep queue holds, and
+# the recorder lost states in blocks of 1000 (in bursts of at most 100 it lost none, the sim lagged
+# instead). 50 periods = 0.1 s at 500 Hz, half the sim's default publisher history (100), and more
+# than a 50 ms stall at 500 Hz (25 periods) or one call of the as-fast-as-possible mode (50).
+MAX_PERIODS_PER_CALL = 50
 
 
 @dataclass
@@ -36,7 +64,9 @@ class RealTimeStepper:
     singularity) the state is frozen until :meth:`reset_state`, while the clock keeps running.
     """
 
-    def __init__(self, model: Model, time_step: float, steps_per_period: int, initial: dict | None = None):
+    def __init__(
+        self, model: RealTimeModel, time_step: float, steps_per_period: int, initial: dict | None = None
+    ):
         """Start at simulated time 0 in straight rolling with ``initial`` public states set."""
         if not time_step > 0 or not math.isfinite(time_step):
             raise ValueError(f"time_step must be a finite number > 0 s, got {time_step}")
@@ -71,7 +101,7 @@ class RealTimeStepper:
         self.state = self.model.initial_state(**self.initial)
         self.stopped_reason = ""
 
-    def set_model(self, model: Model) -> None:
+    def set_model(self, model: RealTimeModel) -> None:
         """Swap in the same model with new parameters, keeping the state."""
         if model.state_size != self.model.state_size:
             raise ValueError("a new model must keep the state size")
@@ -117,14 +147,13 @@ class RealTimeStepper:
         max_periods: int | None = None,
         torque_for_period: Callable[[], float] | None = None,
     ) -> int:
-        """Integrate every period due up to ``target_time`` [s]; return how many were integrated.
+        """Integrate the periods due up to ``target_time`` [s]; return how many were integrated.
 
         ``on_period`` runs after each period (publish there); ``torque_for_period`` may supply a
-        per-period torque (command plus noise); ``max_periods`` bounds one call.
+        per-period torque (command plus noise); ``max_periods`` bounds one call (default
+        :data:`MAX_PERIODS_PER_CALL`); periods beyond it stay due for the next call.
         """
-        due = self.periods_due(target_time)
-        if max_periods is not None:
-            due = min(due, max_periods)
+        due = min(self.periods_due(target_time), MAX_PERIODS_PER_CALL if max_periods is None else max_periods)
         if due > 1:
             self.health.late_calls += 1
             self.health.caught_up_periods += due - 1
