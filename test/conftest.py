@@ -108,12 +108,8 @@ def ros_context():
     assert not leaked, f"threads leaked by the test: {leaked}"
 
 
-@pytest.fixture
-def executor(ros_context):
-    """Yield a SingleThreadedExecutor on the test's context; destroy the nodes added to it afterwards."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    ex = SingleThreadedExecutor(context=ros_context)
+def _spin_and_clean_up(ex):
+    """Yield ``ex``; afterwards destroy the nodes added to it and shut it down."""
     yield ex
     for node in list(ex.get_nodes()):
         ex.remove_node(node)
@@ -121,21 +117,34 @@ def executor(ros_context):
     ex.shutdown(timeout_sec=2.0)
 
 
-@pytest.fixture
-def make_node(executor, ros_context):
-    """Create a node on the test's context, add it to the executor and return it."""
+def _node_maker(executor, context):
+    """Return ``make(cls_or_name, **kwargs)``: a node on ``context``, added to ``executor``."""
 
     def _make(cls_or_name, **kwargs):
         from rclpy.node import Node
 
         if isinstance(cls_or_name, str):
-            node = Node(cls_or_name, context=ros_context, **kwargs)
+            node = Node(cls_or_name, context=context, **kwargs)
         else:
-            node = cls_or_name(context=ros_context, **kwargs)
+            node = cls_or_name(context=context, **kwargs)
         executor.add_node(node)
         return node
 
     return _make
+
+
+@pytest.fixture
+def executor(ros_context):
+    """Yield a SingleThreadedExecutor on the test's context; destroy the nodes added to it afterwards."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    yield from _spin_and_clean_up(SingleThreadedExecutor(context=ros_context))
+
+
+@pytest.fixture
+def make_node(executor, ros_context):
+    """Create a node on the test's context, add it to the executor and return it."""
+    return _node_maker(executor, ros_context)
 
 
 @pytest.fixture
@@ -149,29 +158,13 @@ def package_executor(ros_context):
     """
     from shimmy_ros.nodes.runner import make_executor
 
-    ex = make_executor(ros_context)
-    yield ex
-    for node in list(ex.get_nodes()):
-        ex.remove_node(node)
-        node.destroy_node()
-    ex.shutdown(timeout_sec=2.0)
+    yield from _spin_and_clean_up(make_executor(ros_context))
 
 
 @pytest.fixture
 def make_package_node(package_executor, ros_context):
     """Like ``make_node``, but on :func:`package_executor`."""
-
-    def _make(cls_or_name, **kwargs):
-        from rclpy.node import Node
-
-        if isinstance(cls_or_name, str):
-            node = Node(cls_or_name, context=ros_context, **kwargs)
-        else:
-            node = cls_or_name(context=ros_context, **kwargs)
-        package_executor.add_node(node)
-        return node
-
-    return _make
+    return _node_maker(package_executor, ros_context)
 
 
 def node_subprocess_env() -> dict[str, str]:
