@@ -14,12 +14,14 @@ same sign convention. Models with neither report "unknown".
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from shimmy_ros.analysis.hopf_boundaries import normal_form
 from shimmy_ros.models import Model
 
-__all__ = ["CriticalityResult", "criticality", "first_lyapunov_coefficient"]
+__all__ = ["CriticalityResult", "criticality", "first_lyapunov_coefficient", "hopf_cycle_amplitudes"]
 
 # Step of the finite differences for B and C: the rounding error of C grows as eps/h^3 and the
 # truncation error as h^2, so h ~ eps^(1/5) ~ 1e-3 balances them for states of order 1.
@@ -100,6 +102,33 @@ def first_lyapunov_coefficient(model: Model, omega: float | None = None, step: f
     term -= 2 * np.vdot(p, b(q, np.linalg.solve(a, b_qqb)))
     term += np.vdot(p, b(qb, np.linalg.solve(2j * omega * np.eye(n) - a, b_qq)))
     return float(term.real / (2 * omega))
+
+
+def hopf_cycle_amplitudes(model: Model, name: str, value: float, omega: float) -> dict:
+    """Return the normal-form amplitudes of the cycle born at a Hopf point of a smooth model.
+
+    Near the Hopf point p_H the cycle's radius in the normal form dr/dt = alpha'(p - p_H) r +
+    omega l1 r^3 is r = sqrt(-alpha' (p - p_H) / (omega l1)) (takacs2005thesis, eq. (111)), and state
+    k oscillates with amplitude 2 r |q_k| (q the critical eigenvector, |q| = 1; eq. (112) maps r to
+    the thesis' coordinates the same way). Returns ``{"coefficients": {state: c_k}, "side": +1 or -1,
+    "l1", "alpha_prime"}``: A_k = c_k sqrt(side (p - p_H)) on the side where the cycle exists.
+    """
+    at = model.with_params(**{name: value})
+    l1 = first_lyapunov_coefficient(at, omega)
+    h = 1e-6 * max(1.0, abs(value))
+    re = [
+        float(np.asarray(model.with_params(**{name: v}).characteristic_roots())[0].real)
+        for v in (value - h, value + h)
+    ]
+    alpha_prime = (re[1] - re[0]) / (2 * h)
+    vals, vecs = np.linalg.eig(at.jacobian())
+    q = vecs[:, int(np.argmin(np.abs(vals - 1j * omega)))]
+    q = q / np.linalg.norm(q)
+    side = -1.0 if alpha_prime / l1 > 0 else 1.0  # r^2 > 0 needs -alpha' (p - p_H) / l1 > 0
+    scale = math.sqrt(abs(alpha_prime / (omega * l1)))
+    names = model.state_names()
+    coefficients = {names[k]: float(2 * abs(q[k]) * scale) for k in range(len(type(model).states))}
+    return {"coefficients": coefficients, "side": side, "l1": l1, "alpha_prime": alpha_prime}
 
 
 class CriticalityResult(dict):

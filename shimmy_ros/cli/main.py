@@ -15,6 +15,7 @@ from shimmy_ros import __version__
 from shimmy_ros.cli import (
     bag_cmd,
     chart_cmd,
+    continue_cmd,
     models_cmd,
     replay_cmd,
     report_cmd,
@@ -35,6 +36,7 @@ SUBCOMMANDS = (
     simulate_cmd,
     stability_cmd,
     chart_cmd,
+    continue_cmd,
     schedule_cmd,
     run_cmd,
     replay_cmd,

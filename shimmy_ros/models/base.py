@@ -154,6 +154,9 @@ class Model:
     diagnostic_outputs: ClassVar[tuple[str, ...]] = ()
     # Public state whose steady amplitude and frequency summarise a run (CLI, monitor).
     oscillation_state: ClassVar[str] = "caster_angle"
+    # False for a forced model (its right-hand side depends on a travelled angle or distance): periodic
+    # orbit continuation assumes an autonomous system.
+    autonomous: ClassVar[bool] = True
     default_time_step: ClassVar[float] = 1e-3  # s
 
     def __init__(self, params: Mapping[str, object] | None = None):
@@ -328,6 +331,14 @@ class Model:
         if not np.all(np.isfinite(x)):
             return False, "state is not finite"
         return True, ""
+
+    def domain_validity(self, x: np.ndarray) -> tuple[bool, str]:
+        """Return (valid, reason) of the equations themselves, whatever the time step (for analysis).
+
+        :meth:`validity` may also refuse states that a fixed-step run cannot resolve; continuation
+        and shooting use this one. Default: the same as :meth:`validity`.
+        """
+        return self.validity(x)
 
     def apply_yaw_rate_kick(self, x: np.ndarray, delta_rate: float) -> np.ndarray:
         """Return the state after an impulsive change of caster_rate [rad/s] (a hammer blow)."""

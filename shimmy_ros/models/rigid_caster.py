@@ -377,6 +377,19 @@ class RigidCaster(Model):
             return ["rolling margin < 0: the contact force exceeds mu F_z, the no-slip model no longer holds"]
         return []
 
+    def domain_validity(self, x: np.ndarray) -> tuple[bool, str]:
+        """Return (False, reason) only near the 90 deg singularity (no step-size criterion)."""
+        x = np.asarray(x, dtype=float)
+        if not np.all(np.isfinite(x)):
+            return False, "state is not finite"
+        worst = float(np.max(np.abs(x[..., 0])))
+        if worst > 0.5 * math.pi - self.singularity_margin:
+            return False, (
+                f"caster_angle {math.degrees(worst):.2f} deg reaches the +-90 deg singularity of the rolling "
+                "constraint"
+            )
+        return True, ""
+
     def validity(self, x: np.ndarray) -> tuple[bool, str]:
         """Return (False, reason) near the 90 deg singularity, for too fast motion or non-finite states.
 

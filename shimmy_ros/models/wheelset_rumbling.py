@@ -178,6 +178,9 @@ def winkler_track_point(
 class WheelsetRumbling(Model):
     """Two vertical wheelset-track modes (in phase, anti-phase) forced by wheel out-of-roundness."""
 
+    # The rim's out-of-roundness turns with the wheel angle (a state that grows without bound): the
+    # motion is forced by it, so there are no autonomous periodic orbits to continue.
+    autonomous: ClassVar[bool] = False
     name = "wheelset_rumbling"
     roots_take_ensembles: ClassVar[bool] = True
     summary = "railway wheelset on flexible track: 100 Hz rumbling from out-of-round wheels (ICE)"
