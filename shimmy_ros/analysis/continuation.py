@@ -82,7 +82,7 @@ class HopfPoint:
 
     param: float
     omega: float  # rad/s
-    eigenvector: np.ndarray
+    eigenvector: np.ndarray | None  # critical eigenvector of an ODE model's Jacobian (None for delay models)
     direction: float  # sign of d Re(lambda)/dp
 
 
@@ -91,9 +91,13 @@ def _real_part(model: Model, name: str, values: np.ndarray) -> tuple[np.ndarray,
     return np.asarray(out["max_real"]), np.asarray(out["omega"])
 
 
-def locate_hopf(model: Model, name: str, lo: float, hi: float, samples: int = 61) -> list[HopfPoint]:
-    """Return the Hopf points of straight rolling in ``lo < name < hi`` (a scan, then Brent's method)."""
-    grid = np.linspace(lo, hi, samples)
+def locate_hopf(model: Model, name: str, lo: float, hi: float, samples: int = 201) -> list[HopfPoint]:
+    """Return the Hopf points of straight rolling in ``lo < name < hi`` (a scan, then Brent's method).
+
+    The scan is geometric when the range spans more than a decade above 0 (caster lengths from mm to m).
+    """
+    wide = lo > 0 and hi / lo > 10
+    grid = np.geomspace(lo, hi, samples) if wide else np.linspace(lo, hi, samples)
     re, om = _real_part(model, name, grid)
     found = []
     for i in np.flatnonzero(np.sign(re[:-1]) * np.sign(re[1:]) < 0):
@@ -106,13 +110,13 @@ def locate_hopf(model: Model, name: str, lo: float, hi: float, samples: int = 61
             xtol=1e-14,
             rtol=1e-13,
         )
-        at = model.with_params(**{name: root})
-        jac = at.jacobian()
-        vals, vecs = np.linalg.eig(jac)
-        k = int(np.argmax(vals.imag * (np.abs(vals.real) < 1e-3 * np.abs(vals))))
-        vec = vecs[:, k]
-        vec = vec / vec[np.argmax(np.abs(vec))]
-        found.append(HopfPoint(float(root), float(vals[k].imag), vec, float(np.sign(re[i + 1] - re[i]))))
+        omega = float(_real_part(model, name, np.array([root]))[1][0])
+        vec = None
+        if type(model).periodic_orbit_method == "collocation":
+            vals, vecs = np.linalg.eig(model.with_params(**{name: root}).jacobian())
+            k = int(np.argmin(np.abs(vals - 1j * omega)))
+            vec = vecs[:, k] / vecs[np.argmax(np.abs(vecs[:, k])), k]
+        found.append(HopfPoint(float(root), omega, vec, float(np.sign(re[i + 1] - re[i]))))
     return found
 
 
@@ -298,6 +302,7 @@ def continue_orbits(
     hi: float,
     *,
     start: str | tuple[np.ndarray, float] = "hopf",
+    hopf_near: float | None = None,
     direction: int = 1,
     settings: ContinuationSettings | None = None,
     parameter_set: str = "",
@@ -311,6 +316,8 @@ def continue_orbits(
         A smooth ODE model (a right-hand side ``rhs``) at the other parameters' values.
     name, lo, hi
         The continued parameter and its range (its unit is the parameter's).
+    hopf_near : float, optional
+        With several Hopf points in the range, start at the one nearest this value (default: the first).
     start : "hopf" or (samples, period)
         From the first Hopf point of straight rolling in the range, or from an orbit at the model's
         value of ``name``: its states at uniform times over one period, first and last sample at
@@ -354,7 +361,10 @@ def continue_orbits(
                 f"no Hopf point of straight rolling for {name} in [{lo:g}, {hi:g}] {param_unit}; start "
                 "from a simulated cycle instead (--from-state)"
             )
-        hopf = hopfs[0]
+        hopf = hopfs[0] if hopf_near is None else min(hopfs, key=lambda h: abs(h.param - hopf_near))
+        if len(hopfs) > 1:
+            others = ", ".join(f"{h.param:.8g}" for h in hopfs if h is not hopf)
+            branch.notes.append(f"other Hopf points of straight rolling in the range: {others} {param_unit}")
         scales = _state_scales(model, settings, hopf.eigenvector)
         weights = _weights(system, scales, [hi - lo])
         shape = fourier_start(hopf.eigenvector, mesh)
@@ -446,6 +456,11 @@ def continue_orbits(
                 points.append(fold)
                 _accept(fold, system, names, public, progress)
                 before = fold.multipliers
+                if _vanishing(fold, points, names):
+                    # A "fold" at zero amplitude is a Hopf point: the branch is back at straight rolling.
+                    fold.label = fold.orbit.point_type = "HB"
+                    branch.status = "complete (back at a Hopf point)"
+                    break
         # Just after a Hopf point the cycle's multipliers leave the circle by construction: no label.
         new.label = "" if folded or prev.label == "HB" else _crossing_label(before, mu, False)
         if not lo <= params[0] <= hi:
@@ -458,7 +473,7 @@ def continue_orbits(
         points.append(new)
         accepted += 1
         _accept(new, system, names, public, progress)
-        if len(points) > 8 and _closed(system, points, weights):
+        if _closed(points, names, hi - lo):
             branch.status = "complete (closed loop: an isola)"
             break
         ds = float(
@@ -480,6 +495,12 @@ def continue_orbits(
             f"largest error of the trivial Floquet multiplier: {max(trivial):.1e} (discretisation accuracy)"
         )
     return branch
+
+
+def _vanishing(point: _Point, points: list[_Point], names: list[str]) -> bool:
+    """Return True when ``point``'s cycle is tiny compared with the largest on the branch so far."""
+    largest = max(max(p.orbit.amplitudes[n] for n in names) for p in points)
+    return max(point.orbit.amplitudes[n] for n in names) < 1e-3 * largest
 
 
 def _land_on(stepper: _Stepper, system: OrbitSystem, prev: _Point, bound: float, settings) -> _Point | None:
@@ -531,20 +552,23 @@ def _adapt(system: OrbitSystem, stepper: _Stepper, prev: _Point, scales, ranges,
     return weights
 
 
-def _closed(system: OrbitSystem, points: list[_Point], weights: np.ndarray) -> bool:
-    """Return True when the branch is back at its first orbit (by amplitude, period and parameter)."""
-    first, last = points[0], points[-1]
-    if first.label == "HB":
+def _closed(points: list[_Point], names: list[str], param_range: float) -> bool:
+    """Return True when a branch with two folds has come back to its first orbit (an isola).
+
+    Compared in (parameter / range, amplitudes / first amplitudes): the orbits themselves differ by a
+    phase shift. Back means closer to the first point than the last step was long.
+    """
+    if sum(p.label == "LP" for p in points) < 2 or points[0].label == "HB":
         return False
-    u0, t0, p0 = system.split(first.z)
-    u1, t1, p1 = system.split(last.z)
-    amp0 = 0.5 * (u0.max(axis=0) - u0.min(axis=0))
-    amp1 = 0.5 * (u1.max(axis=0) - u1.min(axis=0))
-    return bool(
-        abs(p1[0] - p0[0]) < 1e-3 * abs(p0[0]) + 1e-12
-        and np.allclose(amp0, amp1, rtol=1e-3)
-        and abs(t1 - t0) < 1e-3 * t0
-    )
+
+    def key(point: _Point) -> np.ndarray:
+        amp = np.array([point.orbit.amplitudes[n] for n in names])
+        return np.concatenate([[point.orbit.param / param_range], amp])
+
+    scale = np.abs(key(points[0])) + 1e-12
+    scale[0] = 1.0
+    first, last, before = key(points[0]) / scale, key(points[-1]) / scale, key(points[-2]) / scale
+    return bool(np.linalg.norm(last - first) < 1.5 * np.linalg.norm(last - before))
 
 
 def _refine_fold(stepper: _Stepper, system: OrbitSystem, prev: _Point, ds: float, settings) -> _Point | None:
@@ -592,11 +616,14 @@ def _check_smooth(model: Model, name: str, lo: float, hi: float) -> None:
         raise ParameterError(
             f"model {model.name} is forced (not autonomous): its cycles are not continued here"
         )
-    if type(model).kernel is None:
+    method = type(model).periodic_orbit_method
+    if method == "shooting":
         raise ParameterError(
-            f"model {model.name} has no smooth right-hand side: continue it by shooting (delay and "
-            "non-smooth models), not collocation"
+            f"model {model.name} is a delay or non-smooth model: continue it by shooting "
+            "(shimmy_ros.analysis.shooting), not collocation"
         )
+    if method != "collocation" or type(model).kernel is None:
+        raise ParameterError(f"model {model.name} has no periodic-orbit analysis (no smooth right-hand side)")
     param = model.parameter(name)  # raises for an unknown name
     if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
         raise ParameterError(f"range of {name} must be finite with LO < HI, got {lo:g}:{hi:g}")

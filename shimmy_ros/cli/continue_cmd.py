@@ -47,50 +47,83 @@ def _write_rows(path: Path, rows: list[dict], meta: dict) -> None:
         writer.writerows(rows)
 
 
+def _start_state(model, args):
+    known = set(model.state_names()[: len(type(model).states)])
+    for key, _ in args.from_state:
+        if key not in known:
+            raise ParameterError(f"--from-state: unknown state '{key}'; states: {', '.join(sorted(known))}")
+    return model.checked_initial_state(**dict(args.from_state))
+
+
+def _collocation_branch(model, args, name, lo, hi, settings):
+    from shimmy_ros.analysis.collocation import CollocationMesh
+    from shimmy_ros.analysis.continuation import continue_orbits, orbit_from_simulation
+
+    start: object = "hopf"
+    if args.from_state:
+        mesh = CollocationMesh(args.ntst, settings.ncol)
+        start = orbit_from_simulation(model, _start_state(model, args), args.settle, mesh)
+    bar = _progress_bar(args.json, "orbits")
+    try:
+        return continue_orbits(
+            model,
+            name,
+            lo,
+            hi,
+            start=start,
+            hopf_near=args.near,
+            direction=1 if args.direction == "up" else -1,
+            settings=settings,
+            parameter_set=args.params or "",
+            progress=(lambda _p: bar.update(1)) if bar is not None else None,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _shooting_branch(model, args, name, lo, hi):
+    from shimmy_ros.analysis.shooting import continue_by_shooting, cycle_guess_from_run
+
+    start: object = "hopf"
+    if args.from_state:
+        start = cycle_guess_from_run(model, _start_state(model, args), args.settle)
+    return continue_by_shooting(
+        model,
+        name,
+        lo,
+        hi,
+        start=start,
+        hopf_near=args.near,
+        max_points=args.max_points,
+        parameter_set=args.params or "",
+    )
+
+
 def _run(args: argparse.Namespace) -> int:
     from shimmy_ros.analysis.branch import plot_branches, write_branch
-    from shimmy_ros.analysis.collocation import CollocationMesh
     from shimmy_ros.analysis.continuation import (
         ContinuationSettings,
         continue_folds,
         continue_hopf,
-        continue_orbits,
         locate_hopf,
-        orbit_from_simulation,
     )
 
     model = model_from_args(args)
     name, lo, hi = args.param
     model.parameter(name)
     settings = ContinuationSettings(ntst=args.ntst, max_points=args.max_points)
-    if args.from_state:
-        known = set(model.state_names()[: len(type(model).states)])
-        for key, _ in args.from_state:
-            if key not in known:
-                raise ParameterError(
-                    f"--from-state: unknown state '{key}'; states: {', '.join(sorted(known))}"
-                )
-        x0 = model.checked_initial_state(**dict(args.from_state))
-        nodes, period = orbit_from_simulation(
-            model, x0, args.settle, CollocationMesh(args.ntst, settings.ncol)
+    method = type(model).periodic_orbit_method
+    if not method:
+        raise ParameterError(f"model {model.name} has no periodic-orbit analysis (see `shimmy models`)")
+    if method == "shooting" and args.folds:
+        raise ParameterError(
+            "--folds needs a smooth ODE model (collocation); this one is continued by shooting"
         )
-        start: object = (nodes, period)
+    if method == "shooting":
+        branch = _shooting_branch(model, args, name, lo, hi)
     else:
-        start = "hopf"
-    bar = _progress_bar(args.json, "orbits")
-    branch = continue_orbits(
-        model,
-        name,
-        lo,
-        hi,
-        start=start,
-        direction=1 if args.direction == "up" else -1,
-        settings=settings,
-        parameter_set=args.params or "",
-        progress=(lambda _p: bar.update(1)) if bar is not None else None,
-    )
-    if bar is not None:
-        bar.close()
+        branch = _collocation_branch(model, args, name, lo, hi, settings)
     written = [str(write_branch(branch, args.out))]
     out = Path(args.out)
     folds_summary = []
@@ -216,6 +249,12 @@ def add_parser(subparsers) -> None:
         action="append",
         default=[],
         help="start from the cycle a run from this state settles on (e.g. caster_angle=0.5); repeatable",
+    )
+    parser.add_argument(
+        "--near",
+        type=float,
+        metavar="VALUE",
+        help="with several Hopf points in the range: start at the nearest",
     )
     parser.add_argument("--settle", type=float, default=20.0, help="simulated time [s] for --from-state (20)")
     parser.add_argument(

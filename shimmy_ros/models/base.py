@@ -141,6 +141,9 @@ class Model:
     # How shimmy_ros.analysis.criticality finds a Hopf point's criticality: "lyapunov" (smooth ODE,
     # first Lyapunov coefficient from rhs), "nonsmooth_normal_form" (brush tyre), "" (unknown).
     hopf_criticality: ClassVar[str] = ""
+    # How shimmy_ros.analysis finds periodic orbits: "collocation" (smooth ODE right-hand side),
+    # "shooting" (on the model's own discretised stepping: delay and non-smooth models), "" (none).
+    periodic_orbit_method: ClassVar[str] = ""
     # Constructor keywords selecting a variant (e.g. a contact law): name -> allowed values, default first.
     options: ClassVar[dict[str, tuple[str, ...]]] = {}
     # Optional elementwise kernel f(x, p, u) -> tuple of dx_i/dt (shimmy_ros/integrate/compiled.py),

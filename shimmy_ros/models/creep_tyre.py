@@ -107,6 +107,7 @@ class CreepTyre(Model):
 
     name = "creep_tyre"
     hopf_criticality: ClassVar[str] = "lyapunov"
+    periodic_orbit_method: ClassVar[str] = "collocation"
     roots_take_ensembles: ClassVar[bool] = True
     summary = "caster on a tyre with relaxation length and saturating creep force (review sec. 3)"
     source = "wheelshimmy_review, section 3 (creep force models), Fig. 3"

@@ -126,6 +126,7 @@ class RigidCaster(Model):
 
     name = "rigid_caster"
     hopf_criticality: ClassVar[str] = "lyapunov"
+    periodic_orbit_method: ClassVar[str] = "collocation"
     roots_take_ensembles: ClassVar[bool] = True
     summary = "rigid wheel with rolling constraint, elastic king pin (shopping trolley), thesis ch. 4"
     source = "takacs2005thesis, ch. 4, eqs (46)-(47), (62), (113), (127)-(133)"

@@ -68,6 +68,7 @@ class DelayedTyre(Model):
 
     name: ClassVar[str] = "delayed_tyre"
     roots_take_ensembles: ClassVar[bool] = True
+    periodic_orbit_method: ClassVar[str] = "shooting"
     summary: ClassVar[str] = (
         "caster on an elastic tyre: transport PDE of the contact-line deformation (distributed delay)"
     )
