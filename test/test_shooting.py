@@ -7,11 +7,11 @@ import pytest
 
 from shimmy_ros.analysis import hopf_boundaries as hb
 from shimmy_ros.analysis.branch import read_branch, write_branch
+from shimmy_ros.analysis.hopf_points import locate_hopf, nearest_hopf
 from shimmy_ros.analysis.shooting import (
     ConvergenceError,
     UnsupportedModelError,
     continue_by_shooting,
-    locate_hopf,
     periodic_orbit_by_shooting,
     treadmill_threshold,
 )
@@ -30,7 +30,9 @@ def brush(**over):
 
 def exact_hopf(yaw_damping, near):
     """V_cr and omega of D(i omega) = 0 and the normal form's cone slope (102) there."""
-    hopf = locate_hopf(brush(yaw_damping=yaw_damping), "towing_speed", near - 0.01, near + 0.01, grid=5)
+    hopf = nearest_hopf(
+        locate_hopf(brush(yaw_damping=yaw_damping), "towing_speed", near - 0.01, near + 0.01, samples=5), near
+    )
     nf = hb.normal_form(hopf.omega, hopf.param, L, A, K, JA, FZ, MU, yaw_damping=yaw_damping)
     return hopf.param, hopf.omega, nf["slope"]
 

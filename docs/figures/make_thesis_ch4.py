@@ -22,10 +22,10 @@ from shimmy_ros.analysis.continuation import (
     continue_folds,
     continue_hopf,
     continue_orbits,
-    locate_hopf,
     orbit_from_simulation,
 )
 from shimmy_ros.analysis.criticality import hopf_cycle_amplitudes
+from shimmy_ros.analysis.hopf_points import locate_hopf
 from shimmy_ros.models import create_model
 
 HERE = Path(__file__).resolve().parent

@@ -27,12 +27,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import brentq
 from scipy.sparse.linalg import splu
 
 from shimmy_ros.analysis.branch import Branch, OrbitPoint, count_unstable
-from shimmy_ros.analysis.charts import characteristic_value, rightmost_at
+from shimmy_ros.analysis.charts import characteristic_value
 from shimmy_ros.analysis.collocation import CollocationMesh, OrbitSystem, fourier_start
+from shimmy_ros.analysis.hopf_points import HopfPoint, locate_hopf, nearest_hopf
 from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.models import Model
 
@@ -41,11 +41,9 @@ __all__ = [
     "ContinuationSettings",
     "FoldCurve",
     "HopfCurve",
-    "HopfPoint",
     "continue_folds",
     "continue_hopf",
     "continue_orbits",
-    "locate_hopf",
     "orbit_from_simulation",
 ]
 
@@ -74,50 +72,6 @@ class ContinuationSettings:
     state_scales: np.ndarray | None = None
     max_period_factor: float = 50.0
     adapt_every: int = 3  # re-distribute the mesh every this many points (0: never)
-
-
-@dataclass
-class HopfPoint:
-    """A Hopf point of straight rolling on a parameter interval."""
-
-    param: float
-    omega: float  # rad/s
-    eigenvector: np.ndarray | None  # critical eigenvector of an ODE model's Jacobian (None for delay models)
-    direction: float  # sign of d Re(lambda)/dp
-
-
-def _real_part(model: Model, name: str, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    out = rightmost_at(model, **{name: np.asarray(values, dtype=float)})
-    return np.asarray(out["max_real"]), np.asarray(out["omega"])
-
-
-def locate_hopf(model: Model, name: str, lo: float, hi: float, samples: int = 201) -> list[HopfPoint]:
-    """Return the Hopf points of straight rolling in ``lo < name < hi`` (a scan, then Brent's method).
-
-    The scan is geometric when the range spans more than a decade above 0 (caster lengths from mm to m).
-    """
-    wide = lo > 0 and hi / lo > 10
-    grid = np.geomspace(lo, hi, samples) if wide else np.linspace(lo, hi, samples)
-    re, om = _real_part(model, name, grid)
-    found = []
-    for i in np.flatnonzero(np.sign(re[:-1]) * np.sign(re[1:]) < 0):
-        if min(om[i], om[i + 1]) <= 0:
-            continue  # a real root crossing: not a Hopf point
-        root = brentq(
-            lambda p: float(_real_part(model, name, np.array([p]))[0][0]),
-            grid[i],
-            grid[i + 1],
-            xtol=1e-14,
-            rtol=1e-13,
-        )
-        omega = float(_real_part(model, name, np.array([root]))[1][0])
-        vec = None
-        if type(model).periodic_orbit_method == "collocation":
-            vals, vecs = np.linalg.eig(model.with_params(**{name: root}).jacobian())
-            k = int(np.argmin(np.abs(vals - 1j * omega)))
-            vec = vecs[:, k] / vecs[np.argmax(np.abs(vecs[:, k])), k]
-        found.append(HopfPoint(float(root), omega, vec, float(np.sign(re[i + 1] - re[i]))))
-    return found
 
 
 def _state_scales(model: Model, settings: ContinuationSettings, eigenvector: np.ndarray | None) -> np.ndarray:
@@ -361,7 +315,7 @@ def continue_orbits(
                 f"no Hopf point of straight rolling for {name} in [{lo:g}, {hi:g}] {param_unit}; start "
                 "from a simulated cycle instead (--from-state)"
             )
-        hopf = hopfs[0] if hopf_near is None else min(hopfs, key=lambda h: abs(h.param - hopf_near))
+        hopf = nearest_hopf(hopfs, hopf_near)
         if len(hopfs) > 1:
             others = ", ".join(f"{h.param:.8g}" for h in hopfs if h is not hopf)
             branch.notes.append(f"other Hopf points of straight rolling in the range: {others} {param_unit}")

@@ -60,26 +60,23 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from shimmy_ros.analysis.branch import Branch, OrbitPoint, count_unstable
-from shimmy_ros.analysis.charts import rightmost_at
 from shimmy_ros.analysis.hopf_boundaries import normal_form
+from shimmy_ros.analysis.hopf_points import HopfPoint, locate_hopf, nearest_hopf
 from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.models import Model
 
 __all__ = [
     "ConvergenceError",
-    "HopfPoint",
     "PeriodicOrbit",
     "TreadmillResult",
     "UnsupportedModelError",
     "continue_by_shooting",
     "cycle_guess_from_run",
-    "locate_hopf",
     "periodic_orbit_by_shooting",
     "treadmill_threshold",
 ]
@@ -124,17 +121,6 @@ class PeriodicOrbit:
     def stable(self) -> bool:
         """True when no multiplier but the trivial one lies outside the unit circle."""
         return count_unstable(self.multipliers)[0] == 0
-
-
-@dataclass
-class HopfPoint:
-    """A Hopf point of straight rolling on a parameter interval: parameter value, frequency, root."""
-
-    param: float
-    omega: float
-    root: complex
-    direction: float  # sign of d Re(lambda) / d param
-    others: list[float] = field(default_factory=list)
 
 
 @dataclass
@@ -551,48 +537,6 @@ def _to_phase_zero(model: Model, x0: np.ndarray, period: float) -> np.ndarray:
     )
 
 
-# ----------------------------------------------------------------------------- Hopf points
-def locate_hopf(
-    model: Model, param_name: str, lo: float, hi: float, *, near: float | None = None, grid: int = 41
-) -> HopfPoint:
-    """Return the oscillatory crossing of the rightmost root of straight rolling on [lo, hi].
-
-    A grid of ``grid`` values (ensemble roots where the model allows) brackets the sign changes of the
-    rightmost real part; Brent's method refines one. With several, the one nearest ``near`` (default:
-    the lowest) is returned and the others are listed in ``others``.
-    """
-    values = np.linspace(lo, hi, grid)
-    roots = rightmost_at(model, **{param_name: values})
-    real, omega = np.asarray(roots["max_real"]), np.asarray(roots["omega"])
-    cross = [i for i in range(grid - 1) if np.sign(real[i]) != np.sign(real[i + 1]) and omega[i] > 0]
-    if not cross:
-        raise ParameterError(
-            f"no Hopf point of straight rolling of {model.name} for {param_name} in [{lo:g}, {hi:g}] "
-            f"(rightmost real part from {real.min():.3g} to {real.max():.3g} 1/s, no oscillatory crossing)"
-        )
-
-    def re(v: float) -> float:
-        return float(np.asarray(rightmost_at(model, **{param_name: np.array([v])})["max_real"])[0])
-
-    found = [brentq(re, values[i], values[i + 1], xtol=1e-13, rtol=1e-13) for i in cross]
-    pick = 0 if near is None else int(np.argmin([abs(v - near) for v in found]))
-    value = found[pick]
-    at = model.with_params(**{param_name: value})
-    r = np.asarray(at.characteristic_roots())
-    r = r[np.isfinite(r)]
-    root = complex(r[np.argmin(np.abs(r.real) - 1e-9 * (r.imag > 0))])
-    root = complex(root.real, abs(root.imag))
-    step = 1e-6 * max(abs(value), 1e-3)
-    direction = float(np.sign(re(value + step) - re(value - step)))
-    return HopfPoint(
-        param=float(value),
-        omega=float(root.imag),
-        root=root,
-        direction=direction,
-        others=[float(v) for j, v in enumerate(found) if j != pick],
-    )
-
-
 def _mode_state(model: Model, amplitude: float, root: complex) -> np.ndarray:
     """State on the linear mode of ``root`` with caster-angle amplitude ``amplitude`` at phase 0."""
     if hasattr(model, "mode_state"):
@@ -718,7 +662,13 @@ def continue_by_shooting(
     clock = time.perf_counter()
     hopf = None
     if start is None or (isinstance(start, str) and start == "hopf"):
-        hopf = locate_hopf(model, param_name, lo, hi, near=hopf_near)
+        hopfs = locate_hopf(model, param_name, lo, hi, samples=41)
+        if not hopfs:
+            raise ParameterError(
+                f"no Hopf point of straight rolling of {model.name} for {param_name} in [{lo:g}, {hi:g}]"
+            )
+        hopf = nearest_hopf(hopfs, hopf_near)
+        others = [h.param for h in hopfs if h is not hopf]
         at = model.with_params(**{param_name: hopf.param})
         period = 2 * math.pi / hopf.omega
         slope = _cone_slope(model, hopf, param_name)
@@ -744,7 +694,7 @@ def continue_by_shooting(
         branch.notes.append(
             f"Hopf point {param_name} = {hopf.param:.10g} {spec.unit}, omega = {hopf.omega:.8g} rad/s"
             + (f"; normal-form cone slope (102) {slope:.6g} rad per {spec.unit}" if slope else "")
-            + (f"; other Hopf points in range: {hopf.others}" if hopf.others else "")
+            + (f"; other Hopf points in range: {others}" if others else "")
         )
     elif isinstance(start, tuple) and len(start) in (2, 3):
         x0 = np.asarray(start[0], dtype=float)

@@ -106,8 +106,8 @@ def _run(args: argparse.Namespace) -> int:
         ContinuationSettings,
         continue_folds,
         continue_hopf,
-        locate_hopf,
     )
+    from shimmy_ros.analysis.hopf_points import locate_hopf
 
     model = model_from_args(args)
     name, lo, hi = args.param
