@@ -179,6 +179,24 @@ def test_isola_birth_located_by_two_parameter_fold_continuation():
     assert np.min(curve.p2) == pytest.approx(birth, rel=1e-6)  # a minimum: the folds exist only above it
 
 
+def test_isola_is_found_from_a_simulated_cycle_and_followed_round():
+    """Above the birth damping (k = 0.35 N s/m, thesis Figs 48-50) no Hopf point connects to the isola."""
+    model = trolley(lateral_damping=0.35, caster_length=0.3)
+    samples, period = orbit_from_simulation(
+        model, model.initial_state(caster_angle=1.4), 20.0, CollocationMesh(60, 4)
+    )
+    island = continue_orbits(model, "caster_length", 0.005, 1.5, start=(samples, period))
+    assert island.status == "complete (closed loop: an isola)"
+    folds = sorted(p.param for p in island.special("LP"))
+    assert len(folds) == 2
+    assert folds[0] > 0.05 and folds[1] < 1.2  # inside the range: the branch closes on itself
+    # the branch from the Hopf point at the same damping folds before the isola starts
+    left = continue_orbits(model, "caster_length", 0.005, 1.5, settings=ContinuationSettings(max_points=100))
+    assert max(p.param for p in left.points) < folds[0]
+    # one stable and one unstable half, joined at the folds
+    assert {p.stable for p in island.points} == {True, False}
+
+
 def test_hopf_curve_of_the_trolley_is_independent_of_speed():
     model = trolley()
     hopf = locate_hopf(model, "caster_length", 0.03, 0.1)[0]

@@ -357,7 +357,10 @@ def continue_orbits(
         t0 = stepper.tangent(
             z0, system.phase_weights(system.split(z0)[0]), guess / math.sqrt(np.sum(weights * guess**2))
         )
-        points.append(_Point(z0, t0, system.multipliers(z0), ""))
+        first = _Point(z0, t0, system.multipliers(z0), "")
+        for _ in range(2):  # the uniform mesh rarely suits a large cycle: adapt before the first step
+            weights = _adapt(system, stepper, first, scales, [hi - lo], settings)
+        points.append(first)
 
     stepper = _Stepper(system, weights)
     base_scales = scales
@@ -677,6 +680,9 @@ def continue_folds(
     guess[-1] = direction * r2
     tangent = stepper.tangent(z, phase, guess / math.sqrt(np.sum(weights * guess**2)))
     rows = [(z, tangent)]
+    osc_name = [type(model).oscillation_state]
+    amps = [system.amplitudes(z, osc_name)[osc_name[0]]]  # on the mesh each point was computed on
+    extrema: list[int] = []
     ds = settings.ds
     status = f"stopped after {max_points} points"
     while len(rows) < max_points:
@@ -723,7 +729,15 @@ def continue_folds(
         if problem:
             status = f"stopped at the model's validity limit: {problem}"
             break
+        if np.sign(tn[-1]) != np.sign(tp[-1]):
+            # p2 turns between the last two points: locate it now, on the mesh both were computed on
+            turn = _refine_turn(stepper, system, (zp, tp), weights, settings)
+            if turn is not None:
+                extrema.append(len(rows))
+                rows.append(turn)
+                amps.append(system.amplitudes(turn[0], osc_name)[osc_name[0]])
         rows.append((zn, tn))
+        amps.append(system.amplitudes(zn, osc_name)[osc_name[0]])
         if progress is not None:
             progress(len(rows))
         ds = float(
@@ -731,20 +745,6 @@ def continue_folds(
                 ds * (1.5 if iters <= 3 else 0.5 if iters >= 6 else 1.0), settings.ds_min, settings.ds_max
             )
         )
-    extrema = [i for i in range(1, len(rows)) if np.sign(rows[i][1][-1]) != np.sign(rows[i - 1][1][-1])]
-    curve_rows = list(rows)
-    refined = []
-    for i in extrema:
-        point = _refine_turn(stepper, system, curve_rows[i - 1], weights, settings)
-        refined.append(point if point is not None else curve_rows[i])
-    for offset, (i, point) in enumerate(zip(extrema, refined, strict=True)):
-        rows.insert(i + offset, point)
-    extrema = [i + k for k, i in enumerate(extrema)]
-    osc = model.state_index(type(model).oscillation_state)
-    amps = []
-    for zz, _ in rows:
-        u = system.mesh.dense(system.split(zz)[0])
-        amps.append(0.5 * (u[:, osc].max() - u[:, osc].min()))
     return FoldCurve(
         model.name,
         p1,
