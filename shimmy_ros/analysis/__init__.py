@@ -1,4 +1,12 @@
-"""Offline analysis of the models: Hopf boundaries, damping schedules, oscillation measures (pure core).
+"""Offline analysis of the models: charts, Hopf points, periodic orbits, damping schedules (pure core).
+
+- :mod:`~shimmy_ros.analysis.charts`: linear stability charts over two parameters, boundaries traced.
+- :mod:`~shimmy_ros.analysis.hopf_points` and :mod:`~shimmy_ros.analysis.criticality`: Hopf points of
+  straight rolling over one parameter and whether they are sub- or supercritical.
+- :mod:`~shimmy_ros.analysis.continuation` (on :mod:`~shimmy_ros.analysis.collocation`): branches of
+  periodic orbits of smooth ODE models, their folds and Hopf curves in two parameters;
+  :mod:`~shimmy_ros.analysis.shooting`: the same for the delay and non-smooth models, and the treadmill
+  experiment; both write :class:`~shimmy_ros.analysis.branch.Branch` tables.
 
 - :mod:`~shimmy_ros.analysis.hopf_boundaries`: the brush tyre's analytic stability boundaries, critical
   speeds and non-smooth normal form (beregi2019brush, eqs (52)-(57), (99)-(103)).
