@@ -28,7 +28,7 @@ from shimmy_ros.analysis.continuation import (
 from shimmy_ros.analysis.criticality import criticality, hopf_cycle_amplitudes
 from shimmy_ros.analysis.hopf_points import locate_hopf
 from shimmy_ros.errors import ParameterError, ShimmyError
-from shimmy_ros.models import create_model
+from shimmy_ros.models import Model, Parameter, Signal, create_model
 
 L_CR = 0.046032  # m, thesis (87) for (113)
 ISOLA_DAMPING = 0.2688349  # N s/m, thesis Figs 40-47 at 5 m/s
@@ -278,3 +278,40 @@ def test_continue_command_refuses_bad_input_with_status_2(tmp_path, args, messag
     done = _shimmy("continue", *args, "--out", str(tmp_path / "b.csv"), cwd=tmp_path)
     assert done.returncode == 2
     assert message in done.stderr
+
+
+def _rossler_kernel(x, p, u):
+    return (-x[1] - x[2], x[0] + p[0] * x[1], p[1] + x[2] * (x[0] - p[2]))
+
+
+class Rossler(Model):
+    """Roessler's system: a smooth 3-D ODE whose cycle period-doubles at c = 2.832 (a = b = 0.2)."""
+
+    name = "rossler"
+    periodic_orbit_method = "collocation"
+    oscillation_state = "x"
+    parameters = (
+        Parameter("a", "1", 0.2, -10, 10),
+        Parameter("b", "1", 0.2, -10, 10),
+        Parameter("c", "1", 2.5, -100, 100),
+    )
+    states = (Signal("x", "1"), Signal("y", "1"), Signal("z", "1"))
+    kernel = staticmethod(_rossler_kernel)
+
+    def kernel_parameters(self):
+        return np.stack([self.p["a"], self.p["b"], self.p["c"]])
+
+
+def test_period_doubling_is_flagged_where_a_multiplier_passes_minus_one():
+    model = Rossler({"c": 2.5})
+    samples, period = orbit_from_simulation(model, np.array([1.0, 1.0, 0.0]), 200.0, CollocationMesh(60, 4))
+    branch = continue_orbits(
+        model, "c", 2.0, 3.5, start=(samples, period), settings=ContinuationSettings(max_points=80)
+    )
+    doublings = branch.special("PD")
+    assert len(doublings) == 1
+    assert doublings[0].param == pytest.approx(2.832, abs=2e-3)  # the first doubling of the cascade
+    mu = doublings[0].multipliers
+    assert np.min(np.abs(mu + 1.0)) < 1e-4
+    assert all(p.stable for p in branch.points if p.param < doublings[0].param - 0.01)
+    assert not any(p.stable for p in branch.points if p.param > doublings[0].param + 0.01)

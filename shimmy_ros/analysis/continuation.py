@@ -184,13 +184,12 @@ def _orbit_point(system: OrbitSystem, model_names: list[str], pt: _Point, public
     return pt.orbit
 
 
-def _crossing_label(before: np.ndarray, after: np.ndarray, folded: bool) -> str:
+def _crossing_label(before: np.ndarray, after: np.ndarray) -> str:
+    """Return PD, TR or BP when a nontrivial multiplier crossed the unit circle between two points."""
     n_before, _ = count_unstable(before)
     n_after, _ = count_unstable(after)
     if n_before == n_after:
         return ""
-    if folded:
-        return "LP"
     rest = np.delete(after, int(np.argmin(np.abs(after - 1.0))))
     crossing = rest[int(np.argmin(np.abs(np.abs(rest) - 1.0)))]
     if abs(crossing.imag) > 1e-6 * abs(crossing):
@@ -407,7 +406,7 @@ def continue_orbits(
         folded = np.sign(tangent[-1]) * np.sign(prev.tangent[-1]) < 0 and prev.label != "HB"
         before = prev.multipliers
         if folded:
-            fold = _refine_fold(stepper, system, prev, ds, settings)
+            fold = _refine(stepper, system, prev, ds, settings, _fold_test)
             if fold is not None:
                 fold.label = "LP"
                 points.append(fold)
@@ -419,7 +418,13 @@ def continue_orbits(
                     branch.status = "complete (back at a Hopf point)"
                     break
         # Just after a Hopf point the cycle's multipliers leave the circle by construction: no label.
-        new.label = "" if folded or prev.label == "HB" else _crossing_label(before, mu, False)
+        label = "" if folded or prev.label == "HB" else _crossing_label(before, mu)
+        if label:
+            crossing = _refine(stepper, system, prev, ds, settings, _crossing_test(system, before, mu))
+            if crossing is not None and lo <= system.split(crossing.z)[2][0] <= hi:
+                crossing.label = label
+                points.append(crossing)
+                _accept(crossing, system, names, public, progress)
         if not lo <= params[0] <= hi:
             end = _land_on(stepper, system, prev, lo if params[0] < lo else hi, settings)
             if end is not None:
@@ -528,9 +533,12 @@ def _closed(points: list[_Point], names: list[str], param_range: float) -> bool:
     return bool(np.linalg.norm(last - first) < 1.5 * np.linalg.norm(last - before))
 
 
-def _refine_fold(stepper: _Stepper, system: OrbitSystem, prev: _Point, ds: float, settings) -> _Point | None:
-    """Locate the fold between ``prev`` and a step ``ds`` beyond it: secant on the tangent's p part."""
-    a, fa = 0.0, prev.tangent[-1]
+def _refine(stepper: _Stepper, system: OrbitSystem, prev: _Point, ds: float, settings, test) -> _Point | None:
+    """Locate a zero of ``test(z, tangent)`` between ``prev`` and a step ``ds`` beyond it (secant on ds).
+
+    Folds use the tangent's parameter component, multiplier crossings |mu| - 1 of the crossing one.
+    """
+    a, fa = 0.0, test(prev.z, prev.tangent)
     b = ds
     phase = system.phase_weights(system.split(prev.z)[0])
     zb = None
@@ -553,7 +561,7 @@ def _refine_fold(stepper: _Stepper, system: OrbitSystem, prev: _Point, ds: float
         except ContinuationError:
             return None
         t = stepper.tangent(z, system.phase_weights(system.split(z)[0]), prev.tangent)
-        ft = t[-1]
+        ft = test(z, t)
         zb = (z, t)
         if fb is None:
             b, fb = trial, ft
@@ -566,6 +574,22 @@ def _refine_fold(stepper: _Stepper, system: OrbitSystem, prev: _Point, ds: float
             break
     z, t = zb
     return _Point(z, t, system.multipliers(z))
+
+
+def _fold_test(_z: np.ndarray, tangent: np.ndarray) -> float:
+    return float(tangent[-1])
+
+
+def _crossing_test(system: OrbitSystem, before: np.ndarray, after: np.ndarray):
+    """Return |mu| - 1 of the multiplier that left or entered the unit circle between two points."""
+    k = min(count_unstable(before)[0], count_unstable(after)[0])
+
+    def test(z: np.ndarray, _tangent: np.ndarray) -> float:
+        mu = system.multipliers(z)
+        rest = np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+        return float(np.sort(np.abs(rest))[::-1][k] - 1.0)
+
+    return test
 
 
 def _check_smooth(model: Model, name: str, lo: float, hi: float) -> None:
