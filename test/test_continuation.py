@@ -315,3 +315,16 @@ def test_period_doubling_is_flagged_where_a_multiplier_passes_minus_one():
     assert np.min(np.abs(mu + 1.0)) < 1e-4
     assert all(p.stable for p in branch.points if p.param < doublings[0].param - 0.01)
     assert not any(p.stable for p in branch.points if p.param > doublings[0].param + 0.01)
+
+
+def test_ctrl_c_keeps_the_points_computed_so_far():
+    seen = []
+
+    def progress(point):
+        seen.append(point)
+        if len(seen) == 6:
+            raise KeyboardInterrupt  # what Ctrl-C raises in the continuation loop
+
+    branch = continue_orbits(trolley(), "caster_length", 0.03, 0.35, progress=progress)
+    assert branch.status.startswith("interrupted at caster_length = ")
+    assert len(branch.points) >= 5 and branch.points[0].point_type == "HB"

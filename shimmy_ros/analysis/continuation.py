@@ -367,84 +367,94 @@ def continue_orbits(
     period0 = system.split(points[0].z)[1]
     _accept(points[0], system, names, public, progress)
     accepted = 0
-    while len(points) < settings.max_points:
-        prev = points[-1]
-        if settings.adapt_every and accepted and accepted % settings.adapt_every == 0 and prev.label != "HB":
-            if settings.state_scales is None:
-                scales = _orbit_scales(model, system, prev.z, base_scales)
-            weights = _adapt(system, stepper, prev, scales, [hi - lo], settings)
-        u_prev = system.split(prev.z)[0]
-        ref = u_prev if prev.label != "HB" else fourier_start(hopf.eigenvector, system.mesh)
-        phase = system.phase_weights(ref)
-        try:
-            z, iters = stepper.correct(
-                prev.z + ds * prev.tangent,
-                phase,
-                weights * prev.tangent,
-                settings.newton_tol,
-                settings.newton_max_iter,
-            )
-        except ContinuationError as exc:
-            ds *= 0.5
-            if abs(ds) < settings.ds_min:
+    try:
+        while len(points) < settings.max_points:
+            prev = points[-1]
+            if (
+                settings.adapt_every
+                and accepted
+                and accepted % settings.adapt_every == 0
+                and prev.label != "HB"
+            ):
+                if settings.state_scales is None:
+                    scales = _orbit_scales(model, system, prev.z, base_scales)
+                weights = _adapt(system, stepper, prev, scales, [hi - lo], settings)
+            u_prev = system.split(prev.z)[0]
+            ref = u_prev if prev.label != "HB" else fourier_start(hopf.eigenvector, system.mesh)
+            phase = system.phase_weights(ref)
+            try:
+                z, iters = stepper.correct(
+                    prev.z + ds * prev.tangent,
+                    phase,
+                    weights * prev.tangent,
+                    settings.newton_tol,
+                    settings.newton_max_iter,
+                )
+            except ContinuationError as exc:
+                ds *= 0.5
+                if abs(ds) < settings.ds_min:
+                    branch.status = (
+                        f"stopped: no convergence at {name} = {system.split(prev.z)[2][0]:.8g} ({exc})"
+                    )
+                    break
+                continue
+            u, period, params = system.split(z)
+            problem = _domain_problem(model, system.profile(z))
+            if problem:
                 branch.status = (
-                    f"stopped: no convergence at {name} = {system.split(prev.z)[2][0]:.8g} ({exc})"
+                    f"stopped at the model's validity limit near {name} = {params[0]:.8g}: {problem}"
                 )
                 break
-            continue
-        u, period, params = system.split(z)
-        problem = _domain_problem(model, system.profile(z))
-        if problem:
-            branch.status = f"stopped at the model's validity limit near {name} = {params[0]:.8g}: {problem}"
-            break
-        if period > settings.max_period_factor * period0:
-            branch.status = f"stopped: period {period:.4g} s grows without bound (homoclinic orbit?)"
-            break
-        tangent = stepper.tangent(z, system.phase_weights(u), prev.tangent)
-        mu = system.multipliers(z)
-        new = _Point(z, tangent, mu)
-        folded = np.sign(tangent[-1]) * np.sign(prev.tangent[-1]) < 0 and prev.label != "HB"
-        before = prev.multipliers
-        if folded:
-            fold = _refine(stepper, system, prev, ds, settings, _fold_test)
-            if fold is not None:
-                fold.label = "LP"
-                points.append(fold)
-                _accept(fold, system, names, public, progress)
-                before = fold.multipliers
-                if _vanishing(fold, points, names):
-                    # A "fold" at zero amplitude is a Hopf point: the branch is back at straight rolling.
-                    fold.label = fold.orbit.point_type = "HB"
-                    branch.status = "complete (back at a Hopf point)"
-                    break
-        # Just after a Hopf point the cycle's multipliers leave the circle by construction: no label.
-        label = "" if folded or prev.label == "HB" else _crossing_label(before, mu)
-        if label:
-            crossing = _refine(stepper, system, prev, ds, settings, _crossing_test(system, before, mu))
-            if crossing is not None and lo <= system.split(crossing.z)[2][0] <= hi:
-                crossing.label = label
-                points.append(crossing)
-                _accept(crossing, system, names, public, progress)
-        if not lo <= params[0] <= hi:
-            end = _land_on(stepper, system, prev, lo if params[0] < lo else hi, settings)
-            if end is not None:
-                points.append(end)
-                _accept(end, system, names, public, progress)
-            branch.status = "complete"
-            break
-        points.append(new)
-        accepted += 1
-        _accept(new, system, names, public, progress)
-        if _closed(points, names, hi - lo):
-            branch.status = "complete (closed loop: an isola)"
-            break
-        ds = float(
-            np.clip(
-                ds * (1.5 if iters <= 3 else 0.5 if iters >= 6 else 1.0), settings.ds_min, settings.ds_max
+            if period > settings.max_period_factor * period0:
+                branch.status = f"stopped: period {period:.4g} s grows without bound (homoclinic orbit?)"
+                break
+            tangent = stepper.tangent(z, system.phase_weights(u), prev.tangent)
+            mu = system.multipliers(z)
+            new = _Point(z, tangent, mu)
+            folded = np.sign(tangent[-1]) * np.sign(prev.tangent[-1]) < 0 and prev.label != "HB"
+            before = prev.multipliers
+            if folded:
+                fold = _refine(stepper, system, prev, ds, settings, _fold_test)
+                if fold is not None:
+                    fold.label = "LP"
+                    points.append(fold)
+                    _accept(fold, system, names, public, progress)
+                    before = fold.multipliers
+                    if _vanishing(fold, points, names):
+                        # A "fold" at zero amplitude is a Hopf point: the branch is back at straight rolling.
+                        fold.label = fold.orbit.point_type = "HB"
+                        branch.status = "complete (back at a Hopf point)"
+                        break
+            # Just after a Hopf point the cycle's multipliers leave the circle by construction: no label.
+            label = "" if folded or prev.label == "HB" else _crossing_label(before, mu)
+            if label:
+                crossing = _refine(stepper, system, prev, ds, settings, _crossing_test(system, before, mu))
+                if crossing is not None and lo <= system.split(crossing.z)[2][0] <= hi:
+                    crossing.label = label
+                    points.append(crossing)
+                    _accept(crossing, system, names, public, progress)
+            if not lo <= params[0] <= hi:
+                end = _land_on(stepper, system, prev, lo if params[0] < lo else hi, settings)
+                if end is not None:
+                    points.append(end)
+                    _accept(end, system, names, public, progress)
+                branch.status = "complete"
+                break
+            points.append(new)
+            accepted += 1
+            _accept(new, system, names, public, progress)
+            if _closed(points, names, hi - lo):
+                branch.status = "complete (closed loop: an isola)"
+                break
+            ds = float(
+                np.clip(
+                    ds * (1.5 if iters <= 3 else 0.5 if iters >= 6 else 1.0), settings.ds_min, settings.ds_max
+                )
             )
-        )
-    else:
-        branch.status = f"stopped after max_points = {settings.max_points}"
+        else:
+            branch.status = f"stopped after max_points = {settings.max_points}"
+    except KeyboardInterrupt:  # Ctrl-C: keep what is computed; the command writes it
+        branch.status = f"interrupted at {name} = {system.split(points[-1].z)[2][0]:.8g}"
     if points:
         last = points[-1].orbit
         last.point_type = last.point_type or "EP"

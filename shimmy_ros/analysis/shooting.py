@@ -787,88 +787,93 @@ def continue_by_shooting(
     retries: list = []
     last_class = _classify(branch.points[-1].multipliers)
     status = "complete"
-    while True:
-        if len(branch.points) >= max_points + (1 if hopf is not None else 0):
-            status = f"stopped after max_points = {max_points} orbits"
-            break
-        t0 = time.perf_counter()
-        z_prev = points_z[-1]
-        z_pred = z_prev + step * tangent
-        p_pred = z_pred[n + 1] * weights[n + 1]
-        end = None
-        if p_pred > hi or p_pred < lo:
-            end = hi if p_pred > hi else lo
-            # Land on the range end: parameter pinned there instead of the arclength condition.
-            frac = (end / weights[n + 1] - z_prev[n + 1]) / (z_pred[n + 1] - z_prev[n + 1])
-            z_pred = z_prev + frac * step * tangent
-            row = np.zeros(n + 2)
-            row[n + 1] = 1.0
-        else:
-            row = tangent
-        u_pred = z_pred * weights
-        try:
-            x, t, p, mono, jz, profile, it, norm = solve(
-                u_pred[:n], u_pred[n], u_pred[n + 1], row, z_pred, f"{param_name} ~ {p_pred:.6g}"
-            )
-        except ConvergenceError as exc:
-            if not retries:
-                # Halve, then (the discretised map may jump here: a patch node switches its stencil
-                # when its neighbour reaches the friction limit, and no orbit lies close by) step over
-                # the jump from the last orbit with larger steps.
-                retries = [f * step for f in (0.5, 0.25, 0.125, 0.0625)] + [
-                    f * step for f in (2.0, 4.0, 8.0, 16.0)
-                ]
-                retries = [r for r in retries if ds_min <= r <= ds_max] + [None]
-            step = retries.pop(0)
-            if step is None:
-                status = (
-                    f"no orbit found near {param_name} = {p_pred:.6g} with smaller or larger steps: {exc}"
-                )
+    try:
+        while True:
+            if len(branch.points) >= max_points + (1 if hopf is not None else 0):
+                status = f"stopped after max_points = {max_points} orbits"
                 break
-            failures += 1
-            continue
-        retries = []
-        if norm > tol:
-            approximate.append(norm)
-        if failures > 3:
-            branch.notes.append(f"stepped over a jump of the discretised map near {param_name} = {p:.6g}")
-        failures = 0
-        z_new = np.concatenate([x, [t, p]]) / weights
-        new_tangent = _null_vector(jz * weights[None, :], tangent)
-        new_tangent_dot = float(new_tangent @ tangent)
-        point = add(x, t, p, mono, profile)
-        timings.append(time.perf_counter() - t0)
-        # Fold: the parameter component of the tangent changes sign; mark the extreme computed point.
-        if new_tangent[n + 1] * tangent[n + 1] < 0 and len(branch.points) >= 2:
-            prev = branch.points[-2]
-            turn_is_new = abs(z_new[n + 1] - z_prev[n + 1]) < 1e-12 or ((p - prev.param) * tangent[n + 1] > 0)
-            target = point if turn_is_new else prev
-            if target.point_type == "":
-                target.point_type = "LP"
-            _note_fold(branch, points_z, weights, n)
-        cls = _classify(point.multipliers)
-        if sum(cls) != sum(last_class):
-            cls = _confirm_stability(pmap, point, k_angle)
-        if cls[1] != last_class[1] and point.point_type == "":
-            point.point_type = "PD"
-        elif cls[2] != last_class[2] and point.point_type == "":
-            point.point_type = "TR"
-        last_class = cls
-        tangent = new_tangent
-        if end is not None:
-            status = "complete"
-            break
-        if point.amplitudes["caster_angle"] > max_amplitude:
-            status = f"caster amplitude {point.amplitudes['caster_angle']:.3g} rad > max_amplitude"
-            break
-        grow = 2.0 if it <= 2 else 1.5 if it <= 4 else 1.0 if it <= 6 else 0.6
-        # Curvature: the tangent turned by more than ~18 degrees (a sharp fold ahead) -> shorter steps.
-        turn = float(np.clip(new_tangent_dot, -1.0, 1.0))
-        if turn < 0.95:
-            grow = min(grow, 0.5)
-        elif turn < 0.99:
-            grow = min(grow, 1.0)
-        step = max(min(step * grow, ds_max), ds_min)
+            t0 = time.perf_counter()
+            z_prev = points_z[-1]
+            z_pred = z_prev + step * tangent
+            p_pred = z_pred[n + 1] * weights[n + 1]
+            end = None
+            if p_pred > hi or p_pred < lo:
+                end = hi if p_pred > hi else lo
+                # Land on the range end: parameter pinned there instead of the arclength condition.
+                frac = (end / weights[n + 1] - z_prev[n + 1]) / (z_pred[n + 1] - z_prev[n + 1])
+                z_pred = z_prev + frac * step * tangent
+                row = np.zeros(n + 2)
+                row[n + 1] = 1.0
+            else:
+                row = tangent
+            u_pred = z_pred * weights
+            try:
+                x, t, p, mono, jz, profile, it, norm = solve(
+                    u_pred[:n], u_pred[n], u_pred[n + 1], row, z_pred, f"{param_name} ~ {p_pred:.6g}"
+                )
+            except ConvergenceError as exc:
+                if not retries:
+                    # Halve, then (the discretised map may jump here: a patch node switches its stencil
+                    # when its neighbour reaches the friction limit, and no orbit lies close by) step over
+                    # the jump from the last orbit with larger steps.
+                    retries = [f * step for f in (0.5, 0.25, 0.125, 0.0625)] + [
+                        f * step for f in (2.0, 4.0, 8.0, 16.0)
+                    ]
+                    retries = [r for r in retries if ds_min <= r <= ds_max] + [None]
+                step = retries.pop(0)
+                if step is None:
+                    status = (
+                        f"no orbit found near {param_name} = {p_pred:.6g} with smaller or larger steps: {exc}"
+                    )
+                    break
+                failures += 1
+                continue
+            retries = []
+            if norm > tol:
+                approximate.append(norm)
+            if failures > 3:
+                branch.notes.append(f"stepped over a jump of the discretised map near {param_name} = {p:.6g}")
+            failures = 0
+            z_new = np.concatenate([x, [t, p]]) / weights
+            new_tangent = _null_vector(jz * weights[None, :], tangent)
+            new_tangent_dot = float(new_tangent @ tangent)
+            point = add(x, t, p, mono, profile)
+            timings.append(time.perf_counter() - t0)
+            # Fold: the parameter component of the tangent changes sign; mark the extreme computed point.
+            if new_tangent[n + 1] * tangent[n + 1] < 0 and len(branch.points) >= 2:
+                prev = branch.points[-2]
+                turn_is_new = abs(z_new[n + 1] - z_prev[n + 1]) < 1e-12 or (
+                    (p - prev.param) * tangent[n + 1] > 0
+                )
+                target = point if turn_is_new else prev
+                if target.point_type == "":
+                    target.point_type = "LP"
+                _note_fold(branch, points_z, weights, n)
+            cls = _classify(point.multipliers)
+            if sum(cls) != sum(last_class):
+                cls = _confirm_stability(pmap, point, k_angle)
+            if cls[1] != last_class[1] and point.point_type == "":
+                point.point_type = "PD"
+            elif cls[2] != last_class[2] and point.point_type == "":
+                point.point_type = "TR"
+            last_class = cls
+            tangent = new_tangent
+            if end is not None:
+                status = "complete"
+                break
+            if point.amplitudes["caster_angle"] > max_amplitude:
+                status = f"caster amplitude {point.amplitudes['caster_angle']:.3g} rad > max_amplitude"
+                break
+            grow = 2.0 if it <= 2 else 1.5 if it <= 4 else 1.0 if it <= 6 else 0.6
+            # Curvature: the tangent turned by more than ~18 degrees (a sharp fold ahead) -> shorter steps.
+            turn = float(np.clip(new_tangent_dot, -1.0, 1.0))
+            if turn < 0.95:
+                grow = min(grow, 0.5)
+            elif turn < 0.99:
+                grow = min(grow, 1.0)
+            step = max(min(step * grow, ds_max), ds_min)
+    except KeyboardInterrupt:  # Ctrl-C: keep what is computed; the command writes it
+        status = f"interrupted at {param_name} = {branch.points[-1].param:.8g}"
     if branch.points and branch.points[-1].point_type == "":
         branch.points[-1].point_type = "EP"
     elif branch.points[-1].point_type != "EP":

@@ -220,6 +220,9 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  {p['type']:2s} at {name} = {p['param']:.8g}")
         for note in branch.notes:
             print(f"note: {note}")
+    if branch.status.startswith("interrupted"):
+        print(f"shimmy continue: {branch.status} (the points computed so far are written)", file=sys.stderr)
+        return 130
     if branch.status.startswith("stopped: no convergence"):
         print(f"shimmy continue: {branch.status} (the points computed so far are written)", file=sys.stderr)
         return 1
