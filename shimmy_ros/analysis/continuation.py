@@ -433,6 +433,8 @@ def continue_orbits(
                     crossing.label = label
                     points.append(crossing)
                     _accept(crossing, system, names, public, progress)
+                else:  # not located: the first point past the crossing carries the label
+                    new.label = label
             if not lo <= params[0] <= hi:
                 end = _land_on(stepper, system, prev, lo if params[0] < lo else hi, settings)
                 if end is not None:
