@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -600,6 +601,7 @@ def continue_by_shooting(
     max_iter: int = 10,
     accept: float = 1e-4,
     parameter_set: str = "",
+    progress: Callable[[OrbitPoint], None] | None = None,
 ) -> Branch:
     """Continue periodic orbits of ``model`` over ``param_name`` in [lo, hi] by pseudo-arclength shooting.
 
@@ -634,6 +636,8 @@ def continue_by_shooting(
         ``accept``; such points are counted in the notes.
     parameter_set : str
         Name written into the branch metadata.
+    progress : callable, optional
+        Called with each new orbit (a progress bar; raising KeyboardInterrupt stops with what is computed).
 
     Returns
     -------
@@ -768,6 +772,8 @@ def continue_by_shooting(
         )
         branch.points.append(point)
         points_z.append(np.concatenate([x, [t, p]]) / weights)
+        if progress is not None:
+            progress(point)
         return point
 
     add(x, t, p, mono, profile)

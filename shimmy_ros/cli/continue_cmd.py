@@ -88,16 +88,22 @@ def _shooting_branch(model, args, name, lo, hi):
     start: object = "hopf"
     if args.from_state:
         start = cycle_guess_from_run(model, _start_state(model, args), args.settle)
-    return continue_by_shooting(
-        model,
-        name,
-        lo,
-        hi,
-        start=start,
-        hopf_near=args.near,
-        max_points=args.max_points,
-        parameter_set=args.params or "",
-    )
+    bar = _progress_bar(args.json, "orbits")
+    try:
+        return continue_by_shooting(
+            model,
+            name,
+            lo,
+            hi,
+            start=start,
+            hopf_near=args.near,
+            max_points=args.max_points,
+            parameter_set=args.params or "",
+            progress=(lambda _p: bar.update(1)) if bar is not None else None,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def _run(args: argparse.Namespace) -> int:
