@@ -216,8 +216,31 @@ SLOW_TESTS = {
 }
 
 
+# Modules whose tests start ROS nodes, processes or real-time runs. With pytest-xdist
+# (`-n 2 --dist loadgroup`, what scripts/test does) they all run one after another in one worker, as
+# in a serial run, while the CPU-bound analysis tests share the other core.
+ROS_MODULES = {
+    "test_bag_cli",
+    "test_bag_recover",
+    "test_bag_writer",
+    "test_cli",
+    "test_graph_checks",
+    "test_main_job",
+    "test_nodes_start",
+    "test_processes",
+    "test_recorder",
+    "test_replay",
+    "test_report",
+    "test_ros2_run",
+    "test_sim_node",
+    "test_sim_startup_parameters",
+}
+
+
 def pytest_collection_modifyitems(items):
-    """Mark the tests of SLOW_TESTS ``slow``."""
+    """Mark the tests of SLOW_TESTS ``slow`` and keep the ROS tests in one xdist group."""
     for item in items:
         if getattr(item, "originalname", item.name) in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+        if item.module.__name__.rpartition(".")[2] in ROS_MODULES:
+            item.add_marker(pytest.mark.xdist_group("ros"))

@@ -144,8 +144,9 @@ def test_stable_cycle_is_the_one_a_simulation_settles_on(damped_branch):
         start=(samples, period),
         settings=ContinuationSettings(max_points=1),
     ).points[0]
-    assert start.period == pytest.approx(point.period, rel=1e-4)
-    assert start.amplitudes["caster_angle"] == pytest.approx(point.amplitudes["caster_angle"], rel=1e-4)
+    assert start.param == pytest.approx(point.param, rel=1e-12)  # held at the length asked for
+    assert start.period == pytest.approx(point.period, rel=2e-5)
+    assert start.amplitudes["caster_angle"] == pytest.approx(point.amplitudes["caster_angle"], rel=2e-5)
     assert start.stable
     # below the unstable cycle the same run decays: refused, not mistaken for a cycle
     with pytest.raises(ShimmyError, match="not settled on a cycle"):

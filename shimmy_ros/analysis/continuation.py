@@ -358,7 +358,7 @@ def continue_orbits(
         )
         first = _Point(z0, t0, system.multipliers(z0), "")
         for _ in range(2):  # the uniform mesh rarely suits a large cycle: adapt before the first step
-            weights = _adapt(system, stepper, first, scales, [hi - lo], settings)
+            weights = _adapt(system, stepper, first, scales, [hi - lo], settings, hold_param=True)
         points.append(first)
 
     stepper = _Stepper(system, weights)
@@ -503,8 +503,14 @@ def _accept(point: _Point, system: OrbitSystem, names, public, progress) -> None
         progress(orbit)
 
 
-def _adapt(system: OrbitSystem, stepper: _Stepper, prev: _Point, scales, ranges, settings) -> np.ndarray:
-    """Move to a mesh adapted to ``prev``'s orbit; re-converge ``prev`` and its tangent there."""
+def _adapt(
+    system: OrbitSystem, stepper: _Stepper, prev: _Point, scales, ranges, settings, hold_param: bool = False
+) -> np.ndarray:
+    """Move to a mesh adapted to ``prev``'s orbit; re-converge ``prev`` and its tangent there.
+
+    The corrector works on the tangent hyperplane (the orbit may slide along the branch) or, with
+    ``hold_param``, at the same parameter value (a start orbit asked for at that value).
+    """
     old = system.mesh
     new_mesh = old.adapted(system.split(prev.z)[0], scales)
     system.set_mesh(new_mesh)
@@ -513,8 +519,12 @@ def _adapt(system: OrbitSystem, stepper: _Stepper, prev: _Point, scales, ranges,
     z = system.remesh(prev.z, old)
     tangent = system.remesh(prev.tangent, old)
     phase = system.phase_weights(system.split(z)[0])
+    row = weights * tangent
+    if hold_param:
+        row = np.zeros(z.size)
+        row[-1] = 1.0
     try:
-        z, _ = stepper.correct(z, phase, weights * tangent, settings.newton_tol, settings.newton_max_iter)
+        z, _ = stepper.correct(z, phase, row, settings.newton_tol, settings.newton_max_iter)
     except ContinuationError:
         system.set_mesh(old)  # keep the old mesh: the new one did not hold the orbit
         weights = _weights(system, scales, ranges)
