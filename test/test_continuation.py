@@ -218,6 +218,7 @@ def test_failed_continuation_says_where_and_keeps_its_points():
     settings = ContinuationSettings(newton_max_iter=1, ds=0.05, ds_min=0.01, max_points=50)
     branch = continue_orbits(trolley(), "caster_length", 0.03, 0.35, settings=settings)
     assert branch.status.startswith("stopped: no convergence at caster_length = ")
+    assert branch.failed
     assert branch.points and branch.points[-1].point_type in ("EP", "HB")
 
 

@@ -119,8 +119,8 @@ class Branch:
     """A branch of periodic orbits over one parameter, in the order continuation found them.
 
     ``fixed`` holds the other parameter values, ``status`` is ``"complete"`` or the reason the
-    continuation stopped (the points computed until then are kept), ``notes`` anything a reader of
-    the file should know (method, mesh, tolerances).
+    continuation stopped (the points computed until then are kept; ``failed`` when it stopped for lack
+    of convergence), ``notes`` anything a reader of the file should know (method, mesh, tolerances).
     """
 
     model: str
@@ -133,6 +133,7 @@ class Branch:
     method: str = ""
     status: str = "complete"
     notes: list[str] = field(default_factory=list)
+    failed: bool = False  # True when the continuation stopped because it could not converge
 
     def rows(self) -> list[dict]:
         """Return one flat dict per orbit (the file's rows)."""
@@ -156,6 +157,7 @@ class Branch:
             "fixed": {k: float(v) for k, v in self.fixed.items()},
             "method": self.method,
             "status": self.status,
+            "failed": self.failed,
             "notes": list(self.notes),
             "amplitude_units": "half peak-to-peak of each state, in its unit (SI)",
         }

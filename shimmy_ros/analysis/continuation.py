@@ -393,6 +393,7 @@ def continue_orbits(
             except ContinuationError as exc:
                 ds *= 0.5
                 if abs(ds) < settings.ds_min:
+                    branch.failed = True
                     branch.status = (
                         f"stopped: no convergence at {name} = {system.split(prev.z)[2][0]:.8g} ({exc})"
                     )

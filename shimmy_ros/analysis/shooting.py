@@ -666,7 +666,7 @@ def continue_by_shooting(
     clock = time.perf_counter()
     hopf = None
     if start is None or (isinstance(start, str) and start == "hopf"):
-        hopfs = locate_hopf(model, param_name, lo, hi, samples=41)
+        hopfs = locate_hopf(model, param_name, lo, hi)  # a fine scan: lobes at low speed are narrow
         if not hopfs:
             raise ParameterError(
                 f"no Hopf point of straight rolling of {model.name} for {param_name} in [{lo:g}, {hi:g}]"
@@ -751,8 +751,9 @@ def continue_by_shooting(
     z_guess = np.concatenate([x0, [period, guess_param]]) / weights
     try:
         x, t, p, mono, jz, profile, it, norm = solve(x0, period, guess_param, row0, z_guess, "first cycle")
-    except ConvergenceError as exc:
+    except (ConvergenceError, ParameterError) as exc:  # ParameterError: Newton left the allowed range
         branch.status = f"failed at the first cycle: {exc}"
+        branch.failed = True
         return branch
     # Re-weight on the converged first cycle (its caster-rate and deformation magnitudes over the orbit).
     mode = _state_scale(x, _profile_max(profile, n)) / max(amplitude_of(profile), 1e-300)
@@ -817,7 +818,7 @@ def continue_by_shooting(
                 x, t, p, mono, jz, profile, it, norm = solve(
                     u_pred[:n], u_pred[n], u_pred[n + 1], row, z_pred, f"{param_name} ~ {p_pred:.6g}"
                 )
-            except ConvergenceError as exc:
+            except (ConvergenceError, ParameterError) as exc:
                 if not retries:
                     # Halve, then (the discretised map may jump here: a patch node switches its stencil
                     # when its neighbour reaches the friction limit, and no orbit lies close by) step over
@@ -831,6 +832,7 @@ def continue_by_shooting(
                     status = (
                         f"no orbit found near {param_name} = {p_pred:.6g} with smaller or larger steps: {exc}"
                     )
+                    branch.failed = True
                     break
                 failures += 1
                 continue

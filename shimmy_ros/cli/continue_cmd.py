@@ -229,7 +229,7 @@ def _run(args: argparse.Namespace) -> int:
     if branch.status.startswith("interrupted"):
         print(f"shimmy continue: {branch.status} (the points computed so far are written)", file=sys.stderr)
         return 130
-    if branch.status.startswith("stopped: no convergence"):
+    if branch.failed:
         print(f"shimmy continue: {branch.status} (the points computed so far are written)", file=sys.stderr)
         return 1
     return 0
