@@ -153,6 +153,7 @@ def run_sweep(
     checkpoint_dir: str | os.PathLike[str] | None = None,
     quiet: bool = False,
     scheduler: str | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """Evaluate ``fn(model_ensemble)`` over the grid of ``spec``; return its arrays shaped like the grid.
 
@@ -174,6 +175,8 @@ def run_sweep(
         No progress bar (``--json`` mode).
     scheduler : str, optional
         Address of a Dask scheduler (``tcp://host:8786``): the chunks run there instead.
+    log : callable, optional
+        Called with a line saying how many chunks came from the checkpoint and how many are computed.
 
     Returns
     -------
@@ -195,6 +198,8 @@ def run_sweep(
                 results[index] = {k: data[k] for k in data.files}
         else:
             todo.append((index, {k: v[lo:hi] for k, v in points.items()}))
+    if log is not None:
+        log(f"{len(bounds) - len(todo)} of {len(bounds)} chunks from the checkpoint, {len(todo)} to compute")
     bar = _progress(total, quiet)
     if bar is not None:
         bar.update(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in results))

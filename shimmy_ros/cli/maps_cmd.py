@@ -1,0 +1,152 @@
+"""``shimmy maps``: build, query, show and describe risk maps."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+
+from shimmy_ros.cli.options import add_model_arguments, name_value
+
+
+def _build(args: argparse.Namespace) -> int:
+    from shimmy_ros.analysis.sweep import parse_axis
+    from shimmy_ros.maps.build import build_map
+    from shimmy_ros.maps.compute import MapSettings
+    from shimmy_ros.maps.risk_map import write_map
+
+    fixed = dict(args.set)
+    if args.speed is not None:
+        fixed["towing_speed"] = args.speed
+    axes = [parse_axis(text) for text in args.grid]
+    settings = MapSettings(kick_max=args.kick_max, kick_tolerance=args.kick_tolerance)
+    checkpoint = args.checkpoint or args.out + ".partial"
+    risk_map = build_map(
+        args.model,
+        axes,
+        parameter_set=args.params,
+        fixed=fixed,
+        options=dict(args.option),
+        settings=settings,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        checkpoint_dir=checkpoint,
+        quiet=args.json,
+        command="shimmy " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        log=None if args.json else (lambda line: print(line, file=sys.stderr)),
+    )
+    write_map(risk_map, args.out)
+    import shutil
+
+    shutil.rmtree(checkpoint, ignore_errors=True)  # finished: the map file holds every chunk
+    counts = {
+        name: int((risk_map.region_names() == name).sum()) for name in sorted(set(risk_map.region_names()))
+    }
+    summary = {"written": args.out, "model": risk_map.model, "grid": list(risk_map.shape), "regions": counts}
+    print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out}: regions {counts}")
+    return 0
+
+
+def _query(args: argparse.Namespace) -> int:
+    from shimmy_ros.maps.query import MapQuery
+    from shimmy_ros.maps.risk_map import read_map
+
+    risk_map = read_map(args.file)
+    values = dict(args.set)
+    if args.speed is not None:
+        values["towing_speed"] = args.speed
+    axes = {a.name for a in risk_map.axes}
+    risk_map.check_parameters({k: v for k, v in values.items() if k not in axes})
+    point = {k: v for k, v in values.items() if k in axes}
+    for axis in risk_map.axes:  # a one-point axis needs no value
+        if axis.n == 1 and axis.name not in point:
+            point[axis.name] = axis.lo
+    answer = MapQuery(risk_map).at(**point)
+    if args.json:
+        print(json.dumps(answer, indent=2))
+    else:
+        for key, value in answer.items():
+            print(f"{key}: {value}")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from shimmy_ros.maps.risk_map import read_map
+
+    risk_map = read_map(args.file)
+    names = risk_map.region_names()
+    info = {
+        "model": risk_map.model,
+        "parameter_set": risk_map.parameter_set,
+        "axes": [
+            {"name": a.name, "lo": a.lo, "hi": a.hi, "n": a.n, "unit": risk_map.units.get(a.name, "")}
+            for a in risk_map.axes
+        ],
+        "regions": {n: int((names == n).sum()) for n in sorted(set(names))},
+        "settings": risk_map.settings.as_dict(),
+        "parameter_hash": risk_map.parameter_hash,
+        "package_version": risk_map.package_version,
+        "command": risk_map.command,
+        "created": risk_map.created,
+    }
+    print(json.dumps(info, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in info.items()))
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from shimmy_ros.maps.plot import plot_map
+    from shimmy_ros.maps.risk_map import read_map
+
+    print(f"wrote {plot_map(read_map(args.file), args.out)}")
+    return 0
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def add_parser(subparsers) -> None:
+    """Register ``maps build | query | info | show``."""
+    parser = subparsers.add_parser("maps", help="risk maps: where shimmy can start and from how large a kick")
+    sub = parser.add_subparsers(dest="maps_command", metavar="ACTION", required=True)
+    build = sub.add_parser("build", help="compute a map over 1-3 grid axes")
+    add_model_arguments(build, speed_required=False)
+    build.add_argument(
+        "--grid", required=True, action="append", metavar="NAME=LO:HI:N", help="grid axis; repeatable"
+    )
+    build.add_argument(
+        "--kick-max", type=_positive, default=1.0, help="largest caster-rate kick [rad/s] (1.0)"
+    )
+    build.add_argument(
+        "--kick-tolerance", type=_positive, default=0.05, help="relative threshold width (0.05)"
+    )
+    build.add_argument("--workers", type=int, default=1, help="local processes (1)")
+    build.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    build.add_argument(
+        "--checkpoint", help="directory of finished chunks (default OUT.partial); rerun resumes"
+    )
+    build.add_argument("--out", required=True, help="map file (.nc)")
+    build.add_argument("--json", action="store_true", help="JSON summary, no progress bar")
+    build.set_defaults(func=_build)
+    query = sub.add_parser("query", help="what the map says at an operating point")
+    query.add_argument("file")
+    query.add_argument("--speed", type=float, help="towing speed [m/s]")
+    query.add_argument(
+        "--set", metavar="NAME=VALUE", type=name_value, action="append", default=[],
+        help="another axis value, or a model parameter to check against the map; repeatable",
+    )  # fmt: skip
+    query.add_argument("--json", action="store_true", help="print JSON")
+    query.set_defaults(func=_query)
+    info = sub.add_parser("info", help="axes, regions and provenance of a map")
+    info.add_argument("file")
+    info.add_argument("--json", action="store_true", help="print JSON")
+    info.set_defaults(func=_info)
+    show = sub.add_parser("show", help="draw the map's regions with cycle amplitude contours")
+    show.add_argument("file")
+    show.add_argument("--out", required=True, help="PNG file")
+    show.set_defaults(func=_show)

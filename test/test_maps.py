@@ -1,0 +1,177 @@
+"""Risk maps: what they say against simulations and orbits, their files, queries, resume and command."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shimmy_ros.analysis.shooting import cycle_guess_from_run, periodic_orbit_by_shooting
+from shimmy_ros.analysis.sweep import GridAxis
+from shimmy_ros.errors import ParameterError
+from shimmy_ros.maps import MapFileError, MapQuery, MapSettings, build_map, read_map, write_map
+from shimmy_ros.models import create_model
+
+FAST = MapSettings(kick_max=1.0, damping_steps=3)
+V_CR = 0.1556  # m/s, brush paper l = 0.02 m (the largest Hopf point)
+
+
+@pytest.fixture(scope="module")
+def brush_map():
+    """beregi_table1 at l = 0.02 m over speeds below and above V_cr."""
+    return build_map(
+        "brush_sliding",
+        [GridAxis("towing_speed", 0.12, 0.17, 3)],
+        parameter_set="beregi_table1",
+        settings=FAST,
+    )
+
+
+def brush(v):
+    return create_model("brush_sliding", "beregi_table1", {"towing_speed": v})
+
+
+def test_brush_map_is_bistable_below_v_cr_and_shimmies_above(brush_map):
+    speeds = brush_map.axes[0].values
+    regions = list(brush_map.region_names())
+    assert regions == ["bistable", "bistable", "shimmy"], regions
+    assert np.all(speeds[:2] < V_CR) and speeds[2] > V_CR
+    kick = brush_map.fields["kick_threshold"]
+    assert np.all(kick[:2] > 0) and kick[2] == 0.0
+    stable_amp, unstable_amp = (
+        brush_map.fields["stable_cycle_amplitude"],
+        brush_map.fields["unstable_cycle_amplitude"],
+    )
+    assert np.all(unstable_amp[:2] < 0.5 * stable_amp[:2])
+    assert np.isnan(unstable_amp[2])
+    assert np.all(brush_map.fields["required_damping"] >= brush_map.fields["required_damping_linear"])
+
+
+def test_stable_cycle_amplitude_is_that_of_the_periodic_orbit(brush_map):
+    """The map's cycle (settled runs) against the orbit shooting converges on at the same speed."""
+    v = brush_map.axes[0].values[1]
+    model = brush(v)
+    state, period = cycle_guess_from_run(model, model.apply_yaw_rate_kick(model.initial_state(), 1.0), 30.0)
+    orbit = periodic_orbit_by_shooting(model, state, period)
+    assert brush_map.fields["stable_cycle_amplitude"][1] == pytest.approx(
+        orbit.amplitudes["caster_angle"], rel=0.02
+    )
+    assert brush_map.fields["shimmy_frequency_hz"][1] == pytest.approx(1.0 / orbit.period, rel=0.02)
+
+
+@pytest.mark.parametrize("index", [0, 1])
+def test_kicks_either_side_of_the_threshold_decay_or_end_in_shimmy(brush_map, index):
+    """Acceptance: simulate from kicks 20 % below and above the map's threshold."""
+    v = brush_map.axes[0].values[index]
+    threshold = brush_map.fields["kick_threshold"][index]
+    cycle = brush_map.fields["stable_cycle_amplitude"][index]
+    model = brush(v)
+    finals = []
+    for factor in (0.8, 1.2):
+        x0 = model.apply_yaw_rate_kick(model.initial_state(), factor * threshold)
+        run, _ = model.simulate_run(x0, 40.0)
+        psi = run.x[:, model.state_index("caster_angle")]
+        finals.append(0.5 * np.ptp(psi[-len(psi) // 8 :]))
+    assert finals[0] < 0.05 * cycle  # decays
+    assert finals[1] == pytest.approx(cycle, rel=0.05)  # ends on the map's shimmy cycle
+
+
+def test_map_file_round_trip_refusals_and_queries(brush_map, tmp_path):
+    path = write_map(brush_map, tmp_path / "brush.nc")
+    back = read_map(path)
+    for name, data in brush_map.fields.items():
+        assert np.array_equal(back.fields[name], data, equal_nan=True), name
+    assert back.parameter_hash == brush_map.parameter_hash
+    # other tools read it: plain scipy, no package code
+    from scipy.io import netcdf_file
+
+    with netcdf_file(path, "r", mmap=False) as nc:
+        assert nc.variables["towing_speed"].units == b"m/s"
+        assert nc.variables["kick_threshold"].units == b"rad/s"
+    with pytest.raises(ParameterError, match=r"caster_length \(map 0.02, asked 0.05\)"):
+        back.check_parameters({"caster_length": 0.05, "mass": 5.236})
+    back.check_parameters({"caster_length": 0.02})
+    truncated = tmp_path / "truncated.nc"
+    truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(MapFileError, match="truncated or corrupt"):
+        read_map(truncated)
+    (tmp_path / "other.nc").write_text("not a map")
+    with pytest.raises(MapFileError):
+        read_map(tmp_path / "other.nc")
+    query = MapQuery(back)
+    inside = query.at(towing_speed=0.13)
+    assert inside["inside_grid"] and inside["region"] == "bistable"
+    lo, hi = sorted(brush_map.fields["kick_threshold"][:2])
+    assert lo <= inside["kick_threshold"] <= hi  # interpolated between the two bistable points
+    assert inside["speed_margin"] > 0  # the shimmy region lies above
+    outside = query.at(towing_speed=0.3)
+    assert outside == {**{k: None for k in outside if k != "inside_grid"}, "inside_grid": False}
+
+
+def test_an_interrupted_build_resumes_without_recomputing_finished_chunks(tmp_path):
+    axes = [GridAxis("caster_length", 0.04, 0.06, 3)]
+    settings = MapSettings(kick_max=10.0, damping_steps=3, periods=20.0, min_duration=2.0)
+    kwargs = dict(parameter_set="takacs2005_trolley", settings=settings)
+    store = tmp_path / "chunks"
+    first = build_map("rigid_caster", axes, checkpoint_dir=store, chunk_points=1, **kwargs)
+    chunks = sorted(store.rglob("chunk_*.npz"))
+    assert len(chunks) == 3
+    chunks[1].unlink()  # as if the build had been killed before this chunk was written
+    lines = []
+    second = build_map("rigid_caster", axes, checkpoint_dir=store, chunk_points=1, log=lines.append, **kwargs)
+    assert lines == ["2 of 3 chunks from the checkpoint, 1 to compute"]
+    for name, data in first.fields.items():
+        assert np.array_equal(second.fields[name], data, equal_nan=True), name
+
+
+def _shimmy(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "shimmy_ros.cli.main", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+def test_maps_commands_build_query_info_show(tmp_path):
+    out = tmp_path / "trolley.nc"
+    done = _shimmy(
+        "maps", "build", "rigid_caster", "--params", "takacs2005_trolley",
+        "--grid", "caster_length=0.03:0.06:4", "--kick-max", "10", "--out", str(out), "--json", cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["grid"] == [4]
+    query = _shimmy("maps", "query", str(out), "--set", "caster_length=0.035", "--json", cwd=tmp_path)
+    assert query.returncode == 0, query.stderr
+    answer = json.loads(query.stdout)
+    for key in ("region", "linearly_stable", "stable_cycle_amplitude", "unstable_cycle_amplitude",
+                "kick_threshold", "shimmy_frequency_hz", "required_damping", "required_damping_linear",
+                "speed_margin", "inside_grid"):  # fmt: skip
+        assert key in answer
+    assert answer["linearly_stable"] is False and answer["kick_threshold"] == 0.0  # below l_cr = 0.046 m
+    info = _shimmy("maps", "info", str(out), "--json", cwd=tmp_path)
+    assert json.loads(info.stdout)["command"].startswith("shimmy maps build rigid_caster")
+    show = _shimmy("maps", "show", str(out), "--out", str(tmp_path / "map.png"), cwd=tmp_path)
+    assert show.returncode == 0 and (tmp_path / "map.png").stat().st_size > 5000
+    wrong = _shimmy(
+        "maps",
+        "query",
+        str(out),
+        "--set",
+        "caster_length=0.04",
+        "--set",
+        "lateral_stiffness=50",
+        cwd=tmp_path,
+    )
+    assert wrong.returncode == 2 and "lateral_stiffness" in wrong.stderr
+    (tmp_path / "bad.nc").write_bytes(out.read_bytes()[:300])
+    bad = _shimmy("maps", "query", str(tmp_path / "bad.nc"), "--set", "caster_length=0.04", cwd=tmp_path)
+    assert bad.returncode == 2 and "risk map" in bad.stderr
+    grid = _shimmy(
+        "maps", "build", "rigid_caster", "--grid", "caster_length=0.06:0.03:4", "--out", "x.nc", cwd=tmp_path
+    )
+    assert grid.returncode == 2 and "HI > LO" in grid.stderr
