@@ -28,6 +28,7 @@
   <exec_depend>python3-mcap-ros2-support</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags</test_depend>

@@ -47,7 +47,7 @@ setup(
         "mcap-ros2-support>=0.5",
         "tqdm>=4.60",
     ],
-    extras_require={"fast": ["numba>=0.60"]},
+    extras_require={"fast": ["numba>=0.60"], "cluster": ["dask[distributed]>=2024.1"]},
     zip_safe=True,
     maintainer="shimmy_ros maintainers",
     maintainer_email="maintainers@shimmy-ros.invalid",

@@ -175,3 +175,18 @@ def test_maps_commands_build_query_info_show(tmp_path):
         "maps", "build", "rigid_caster", "--grid", "caster_length=0.06:0.03:4", "--out", "x.nc", cwd=tmp_path
     )
     assert grid.returncode == 2 and "HI > LO" in grid.stderr
+
+
+def test_a_build_on_a_dask_cluster_equals_the_single_process_build():
+    """Two workers of a distributed.LocalCluster on loopback run the chunks; the result is bit for bit."""
+    distributed = pytest.importorskip("distributed")
+    axes = [GridAxis("caster_length", 0.04, 0.06, 3)]
+    settings = MapSettings(kick_max=10.0, damping_steps=3, periods=20.0, min_duration=2.0)
+    kwargs = dict(parameter_set="takacs2005_trolley", settings=settings, chunk_points=1, quiet=True)
+    alone = build_map("rigid_caster", axes, **kwargs)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True
+    ) as cluster:
+        on_cluster = build_map("rigid_caster", axes, scheduler=cluster.scheduler_address, **kwargs)
+    for name, data in alone.fields.items():
+        assert np.array_equal(on_cluster.fields[name], data, equal_nan=True), name
