@@ -42,7 +42,8 @@ def _build(args: argparse.Namespace) -> int:
 
     shutil.rmtree(checkpoint, ignore_errors=True)  # finished: the map file holds every chunk
     counts = {
-        name: int((risk_map.region_names() == name).sum()) for name in sorted(set(risk_map.region_names()))
+        name: int((risk_map.region_names().ravel() == name).sum())
+        for name in sorted(set(risk_map.region_names().ravel()))
     }
     summary = {"written": args.out, "model": risk_map.model, "grid": list(risk_map.shape), "regions": counts}
     print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out}: regions {counts}")
@@ -76,7 +77,7 @@ def _info(args: argparse.Namespace) -> int:
     from shimmy_ros.maps.risk_map import read_map
 
     risk_map = read_map(args.file)
-    names = risk_map.region_names()
+    names = risk_map.region_names().ravel()
     info = {
         "model": risk_map.model,
         "parameter_set": risk_map.parameter_set,

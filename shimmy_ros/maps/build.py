@@ -31,7 +31,7 @@ def build_map(
     workers: int = 1,
     scheduler: str | None = None,
     checkpoint_dir: str | os.PathLike[str] | None = None,
-    chunk_points: int = 64,
+    chunk_points: int | None = None,
     quiet: bool = False,
     command: str = "",
     log: Callable[[str], None] | None = None,
@@ -40,7 +40,8 @@ def build_map(
 
     ``checkpoint_dir`` keeps every finished chunk (keyed by a hash of model, parameters, grid and
     settings), so the same call after an interruption computes only the missing chunks;
-    ``scheduler`` (``tcp://host:port``) runs the chunks on an existing Dask cluster.
+    ``scheduler`` (``tcp://host:port``) runs the chunks on an existing Dask cluster. ``chunk_points``
+    (default: about four chunks per worker, at most 64 points) sets the size of one ensemble.
     """
     if not 1 <= len(axes) <= 3:
         raise ParameterError(f"a map has 1 to 3 grid axes, got {len(axes)}")
@@ -53,7 +54,13 @@ def build_map(
     if missing:
         raise ParameterError(f"model {model_name} has no caster ({', '.join(missing)}): no risk map")
     settings = settings or MapSettings()
-    what = "risk_fields " + __version__ + " " + json.dumps(settings.as_dict(), sort_keys=True)
+    total = int(np.prod(spec.shape))
+    if chunk_points is None:  # a few chunks per worker, each still a sizeable ensemble
+        chunk_points = int(np.clip(np.ceil(total / (4 * max(workers, 1))), 1, 64))
+    # The chunk size fixes which points a checkpoint file holds: part of the key.
+    what = f"risk_fields {__version__} chunks of {chunk_points} " + json.dumps(
+        settings.as_dict(), sort_keys=True
+    )
     fields = run_sweep(
         spec,
         functools.partial(risk_fields, settings=settings),
