@@ -190,3 +190,30 @@ def test_a_build_on_a_dask_cluster_equals_the_single_process_build():
         on_cluster = build_map("rigid_caster", axes, scheduler=cluster.scheduler_address, **kwargs)
     for name, data in alone.fields.items():
         assert np.array_equal(on_cluster.fields[name], data, equal_nan=True), name
+
+
+@pytest.mark.parametrize("dims", [1, 2, 3])
+def test_query_interpolates_like_a_regular_grid_interpolator(dims):
+    from scipy.interpolate import RegularGridInterpolator
+
+    from shimmy_ros.maps import RiskMap
+    from shimmy_ros.maps.risk_map import FIELDS
+
+    axes = (GridAxis("towing_speed", 0.1, 0.5, 5), GridAxis("caster_length", 0.01, 0.1, 4),
+            GridAxis("yaw_damping", 0.0, 1.0, 3))[:dims]  # fmt: skip
+    rng = np.random.default_rng(dims)
+    shape = tuple(a.n for a in axes)
+    fields = {name: rng.uniform(0.1, 1.0, shape) for name in FIELDS}
+    fields["region"] = rng.integers(0, 3, shape).astype(np.int8)
+    fields["linearly_stable"] = (fields["region"] == 0).astype(np.int8)
+    risk_map = RiskMap("brush_sliding", "beregi_table1", {}, {}, axes, fields, MapSettings())
+    peer = RegularGridInterpolator(tuple(a.values for a in axes), fields["kick_threshold"])
+    query = MapQuery(risk_map)
+    for _ in range(50):
+        point = [rng.uniform(a.lo, a.hi) for a in axes]
+        answer = query.at(**{a.name: v for a, v in zip(axes, point, strict=True)})
+        assert answer["kick_threshold"] == pytest.approx(float(peer([point])[0]), rel=1e-12)
+        nearest = tuple(
+            int(round((v - a.lo) / ((a.hi - a.lo) / (a.n - 1)))) for a, v in zip(axes, point, strict=True)
+        )
+        assert answer["region"] == ("stable", "bistable", "shimmy")[fields["region"][nearest]]

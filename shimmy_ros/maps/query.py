@@ -41,56 +41,81 @@ class MapQuery:
         self._n = [a.n for a in risk_map.axes]
         self._step = [(a.hi - a.lo) / (a.n - 1) if a.n > 1 else 0.0 for a in risk_map.axes]
         self._hi = [a.hi for a in risk_map.axes]
-        self._flat = {k: np.asarray(risk_map.fields[k], dtype=float).ravel().tolist() for k in _INTERPOLATED}
+        columns = [np.asarray(risk_map.fields[k], dtype=float).ravel().tolist() for k in _INTERPOLATED]
+        self._rows = list(zip(*columns, strict=True))  # one tuple of every interpolated field per grid point
         self._region = np.asarray(risk_map.fields["region"]).ravel().astype(int).tolist()
         self._stable = np.asarray(risk_map.fields["linearly_stable"]).ravel().astype(int).tolist()
         self._strides = [int(np.prod(self._n[i + 1 :])) for i in range(len(self._n))]
         self._speed_axis = self.names.index("towing_speed") if "towing_speed" in self.names else None
+        # Corners of a cell: bit a of corner k says whether active axis a takes the upper node.
+        self._active = [i for i, n in enumerate(self._n) if n > 1]
+        self._bits = [[(k >> a) & 1 for a in range(len(self._active))] for k in range(2 ** len(self._active))]
+        self._offsets = [
+            sum(bit * self._strides[i] for bit, i in zip(bits, self._active, strict=True))
+            for bits in self._bits
+        ]
+        self._lo_tol = [lo - 1e-12 * max(1.0, abs(lo)) for lo in self._lo]
+        self._hi_tol = [hi + 1e-12 * max(1.0, abs(hi)) for hi in self._hi]
+        self._outside = {"inside_grid": False, "region": None, "linearly_stable": None, "speed_margin": None}
+        self._outside.update({k: None for k in _INTERPOLATED})
+        self._margin = [self._speed_margin(i) for i in range(len(self._region))]  # once, not per query
 
-    def _cell(self, values: list[float]):
-        corners = [[]]
-        weights = [1.0]
+    def _cell(self, point: list[float]):
+        """Flat indices and weights of the cell's corners, and the nearest grid point's index."""
+        base = 0
         nearest = 0
-        for i, v in enumerate(values):
-            if self._n[i] == 1:
-                corners = [c + [0] for c in corners]
-                continue
-            u = (v - self._lo[i]) / self._step[i]
-            j = min(max(int(math.floor(u)), 0), self._n[i] - 2)
+        fs = []
+        for i in self._active:
+            n = self._n[i]
+            u = (point[i] - self._lo[i]) / self._step[i]
+            j = int(u)
+            j = 0 if j < 0 else n - 2 if j > n - 2 else j
             f = u - j
-            nearest += (j + (1 if f >= 0.5 else 0)) * self._strides[i]
-            corners = [c + [j] for c in corners] + [c + [j + 1] for c in corners]
-            weights = [w * (1 - f) for w in weights] + [w * f for w in weights]
-        flat = [sum(idx * s for idx, s in zip(c, self._strides, strict=True)) for c in corners]
+            stride = self._strides[i]
+            base += j * stride
+            nearest += (j + 1 if f >= 0.5 else j) * stride
+            fs.append(f)
+        flat = [base + offset for offset in self._offsets]
+        if len(fs) == 2:  # the usual (speed, caster length) map
+            f0, f1 = fs
+            g0, g1 = 1.0 - f0, 1.0 - f1
+            return flat, (g0 * g1, f0 * g1, g0 * f1, f0 * f1), nearest
+        weights = []
+        for bits in self._bits:
+            w = 1.0
+            for f, bit in zip(fs, bits):  # noqa: B905 - equal lengths by construction
+                w *= f if bit else 1.0 - f
+            weights.append(w)
         return flat, weights, nearest
 
     def at(self, **values: float) -> dict:
         """Return the map's answer at the operating point ``values`` (every axis parameter, SI units)."""
-        missing = [n for n in self.names if n not in values]
-        if missing:
-            raise ParameterError(f"the map's axes need values for {', '.join(missing)}")
-        point = [float(values[n]) for n in self.names]
-        inside = all(
-            lo - 1e-12 * max(1.0, abs(lo)) <= v <= hi + 1e-12 * max(1.0, abs(hi))
-            for v, lo, hi in zip(point, self._lo, self._hi, strict=True)
-        )
-        answer: dict = {"inside_grid": inside}
-        if not inside:
-            answer.update({"region": None, "linearly_stable": None, "speed_margin": None})
-            answer.update({k: None for k in _INTERPOLATED})
-            return answer
+        try:
+            point = [float(values[n]) for n in self.names]
+        except KeyError:
+            missing = [n for n in self.names if n not in values]
+            raise ParameterError(f"the map's axes need values for {', '.join(missing)}") from None
+        for v, lo, hi in zip(point, self._lo_tol, self._hi_tol, strict=True):
+            if not lo <= v <= hi:
+                return dict(self._outside)
         flat, weights, nearest = self._cell(point)
-        answer["region"] = REGIONS[self._region[nearest]]
-        answer["linearly_stable"] = bool(self._stable[nearest])
-        for key in _INTERPOLATED:
-            table = self._flat[key]
-            corner_values = [table[c] for c in flat]
-            if all(not math.isnan(x) for x in corner_values):
-                value = sum(w * x for w, x in zip(weights, corner_values, strict=True))
-            else:
-                value = table[nearest]
-            answer[key] = None if math.isnan(value) else value
-        answer["speed_margin"] = self._speed_margin(nearest)
+        answer = {
+            "inside_grid": True,
+            "region": REGIONS[self._region[nearest]],
+            "linearly_stable": self._stable[nearest] == 1,
+        }
+        rows = [self._rows[c] for c in flat]
+        near = self._rows[nearest]
+        for k, key in enumerate(_INTERPOLATED):
+            total = 0.0
+            for row, w in zip(rows, weights):  # noqa: B905 - equal lengths by construction
+                x = row[k]
+                if x != x:  # NaN at a corner: the nearest grid point's value instead
+                    total = near[k]
+                    break
+                total += w * x
+            answer[key] = None if total != total else total
+        answer["speed_margin"] = self._margin[nearest]
         return answer
 
     def _speed_margin(self, nearest: int) -> float | None:

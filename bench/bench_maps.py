@@ -1,0 +1,137 @@
+"""Benchmark: risk-map queries and builds against named peers in the same run.
+
+- Query: ``MapQuery.at`` (the monitor calls it at its input rate; target p99 < 50 us in-process) on a
+  40 x 40 map over (towing_speed, caster_length), against ``scipy.interpolate.RegularGridInterpolator``
+  (linear) asked the same points one at a time, as a user without this package would; both answer the
+  same interpolated kick threshold (checked).
+- Build: grid points per second per core of ``build_map`` for each caster model on a small grid, with 1
+  and 2 local workers; peer: the same points run one system at a time with the same kicks (no ensemble),
+  the way a per-point simulation sweep does it, timed on a few points and extrapolated (stated).
+
+Run from the project venv: ``python bench/bench_maps.py [--quick]``; writes bench/results/bench_maps.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from peer_compare import write_result
+
+from shimmy_ros.analysis.sweep import GridAxis
+from shimmy_ros.maps import MapQuery, MapSettings, RiskMap, build_map
+from shimmy_ros.maps.compute import _kick_runs, risk_fields
+from shimmy_ros.models import create_model
+
+CASES = {
+    "rigid_caster": ("takacs2005_trolley", GridAxis("caster_length", 0.03, 0.07, 8), 10.0),
+    "creep_tyre": ("creep_brush_table1", GridAxis("caster_length", 0.06, 0.12, 8), 1.0),
+    "delayed_tyre": ("beregi_table1", GridAxis("towing_speed", 0.1, 0.5, 8), 1.0),
+    "brush_sliding": ("beregi_table1", GridAxis("towing_speed", 0.08, 0.3, 8), 1.0),
+}
+
+
+def synthetic_map(n: int = 40) -> RiskMap:
+    """Return a 40 x 40 map with smooth fields (the query cost does not depend on what they hold)."""
+    axes = (GridAxis("towing_speed", 0.05, 0.5, n), GridAxis("caster_length", 0.005, 0.3, n))
+    v, length = np.meshgrid(axes[0].values, axes[1].values, indexing="ij")
+    smooth = 0.1 + np.sin(10 * v) * np.cos(20 * length) ** 2
+    fields = {k: smooth.copy() for k in (
+        "max_real", "omega", "kick_threshold", "stable_cycle_amplitude", "stable_cycle_rate_amplitude",
+        "unstable_cycle_amplitude", "shimmy_frequency_hz", "required_damping", "required_damping_linear",
+    )}  # fmt: skip
+    fields["region"] = (smooth > 0.5).astype(np.int8)
+    fields["linearly_stable"] = (smooth < 0.5).astype(np.int8)
+    return RiskMap("brush_sliding", "beregi_table1", {}, {}, axes, fields, MapSettings())
+
+
+def bench_query(samples: int) -> dict:
+    from scipy.interpolate import RegularGridInterpolator
+
+    risk_map = synthetic_map()
+    query = MapQuery(risk_map)
+    peer = RegularGridInterpolator(
+        (risk_map.axes[0].values, risk_map.axes[1].values), risk_map.fields["kick_threshold"], method="linear"
+    )
+    rng = np.random.default_rng(1)
+    points = np.column_stack([rng.uniform(0.05, 0.5, samples), rng.uniform(0.005, 0.3, samples)])
+    # Each timed in its own loop: interleaved, the peer's allocations set off garbage collections
+    # that land in our timings.
+    ours, theirs, answers, values = [], [], [], []
+    for v, length in points:
+        t0 = time.perf_counter_ns()
+        answers.append(query.at(towing_speed=v, caster_length=length))
+        ours.append(time.perf_counter_ns() - t0)
+    for v, length in points:
+        t0 = time.perf_counter_ns()
+        values.append(float(peer([[v, length]])[0]))
+        theirs.append(time.perf_counter_ns() - t0)
+    worst = max(abs(a["kick_threshold"] - b) for a, b in zip(answers, values, strict=True))
+    ours_us, theirs_us = np.array(ours) / 1e3, np.array(theirs) / 1e3
+    return {
+        "samples": samples,
+        "ours_us": {"p50": float(np.percentile(ours_us, 50)), "p99": float(np.percentile(ours_us, 99))},
+        "peer": "scipy.interpolate.RegularGridInterpolator (linear), one point per call",
+        "peer_us": {"p50": float(np.percentile(theirs_us, 50)), "p99": float(np.percentile(theirs_us, 99))},
+        "ratio_p99_peer_over_ours": float(np.percentile(theirs_us, 99) / np.percentile(ours_us, 99)),
+        "max_abs_difference_kick_threshold": worst,
+        "target_p99_us": 50.0,
+        "target_met": bool(np.percentile(ours_us, 99) < 50.0),
+    }
+
+
+def bench_build(model_name: str, workers_list, quick: bool) -> dict:
+    parameter_set, axis, kick = CASES[model_name]
+    settings = MapSettings(kick_max=kick)
+    out = {"grid": [axis.name, axis.lo, axis.hi, axis.n], "kick_max": kick}
+    for workers in workers_list:
+        t0 = time.perf_counter()
+        build_map(
+            model_name, [axis], parameter_set=parameter_set, settings=settings, workers=workers, quiet=True
+        )
+        wall = time.perf_counter() - t0
+        out[f"workers_{workers}"] = {"wall_s": wall, "points_per_s_per_core": axis.n / wall / workers}
+    # Peer: one system at a time, the first round of kicks only (a lower bound of its cost).
+    base = create_model(model_name, parameter_set)
+    ensemble = base.with_params(**{axis.name: axis.values[:2]})
+    fields = risk_fields(ensemble, settings)  # for the run duration the map uses
+    period = 2 * np.pi / max(float(np.nanmin(fields["omega"])), 1e-9)
+    duration = float(np.clip(settings.periods * period, settings.min_duration, settings.max_duration))
+    kicks = settings.kick_max * np.geomspace(1 / 256, 1, settings.first_kicks)
+    t0 = time.perf_counter()
+    one = base.with_params(**{axis.name: np.array([axis.values[0]])})
+    for k in kicks[: 2 if quick else 4]:
+        _kick_runs(one, np.array([k]), duration, 2 * period)
+    per_run = (time.perf_counter() - t0) / (2 if quick else 4)
+    out["peer"] = "the same kick runs one system at a time (first round of kicks only, extrapolated)"
+    out["peer_points_per_s"] = 1.0 / (per_run * settings.first_kicks)
+    out["ratio_ours_w1_over_peer"] = out["workers_1"]["points_per_s_per_core"] / out["peer_points_per_s"]
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer samples and models")
+    args = parser.parse_args()
+    result = {"cpu_count": os.cpu_count(), "load_average_start": list(os.getloadavg())}
+    result["query"] = bench_query(2000 if args.quick else 20000)
+    q = result["query"]
+    ours, peer = q["ours_us"], q["peer_us"]
+    print(
+        f"query p50/p99 {ours['p50']:.1f}/{ours['p99']:.1f} us; peer {peer['p50']:.1f}/{peer['p99']:.1f} us"
+    )
+    models = ["rigid_caster", "brush_sliding"] if args.quick else list(CASES)
+    result["build"] = {}
+    for name in models:
+        r = bench_build(name, (1,) if args.quick else (1, 2), args.quick)
+        result["build"][name] = r
+        print(name, {k: v for k, v in r.items() if k.startswith("workers") or k.startswith("ratio")})
+    result["load_average_end"] = list(os.getloadavg())
+    print(write_result("bench_maps", result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
