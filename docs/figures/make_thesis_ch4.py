@@ -204,8 +204,51 @@ def stability_map() -> None:
     plt.close(fig)
 
 
+def folds_over_damping() -> None:
+    """Fig 55 (folds over damping at 5 m/s): the neck's fold curve in (k, l), its turn the isola birth."""
+    model = trolley(lateral_damping=0.3)
+    branch = continue_orbits(model, "caster_length", 0.005, 2.5, settings=SETTINGS)
+    bounds = {"caster_length": (0.003, 3.0), "lateral_damping": (0.0, 1.0)}
+    fig, ax = plt.subplots(figsize=(7, 4.6), layout="constrained")
+    for direction in (1, -1):
+        curve = continue_folds(
+            model, branch.special("LP")[0], "caster_length", "lateral_damping", bounds, direction=direction,
+            max_points=150, settings=SETTINGS,
+        )  # fmt: skip
+        ax.plot(curve.p2, curve.p1, color="tab:blue", linewidth=1.2)
+        for i in curve.extrema:
+            ax.plot(curve.p2[i], curve.p1[i], "ro")
+            ax.annotate(f"k = {curve.p2[i]:.7f} N s/m, l = {curve.p1[i]:.5f} m", (curve.p2[i], curve.p1[i]),
+                        fontsize=7, xytext=(6, -4), textcoords="offset points")  # fmt: skip
+            print(f"fold curve over damping turns at k = {curve.p2[i]:.7f} N s/m, l = {curve.p1[i]:.5f} m")
+        print(f"fold curve over damping, direction {direction}: {curve.status}")
+    hopf = locate_hopf(model, "caster_length", 0.005, 0.2)[0]
+    for direction in (1, -1):
+        h = continue_hopf(model, hopf, "caster_length", "lateral_damping", bounds, direction=direction)
+        ax.plot(
+            h.p2,
+            h.p1,
+            color="black",
+            linewidth=1.5,
+            label="Hopf (linear boundary)" if direction > 0 else None,
+        )
+    ax.axvline(ISOLA_DAMPING, color="0.5", linestyle=":", label=f"thesis isola birth k = {ISOLA_DAMPING}")
+    ax.plot([], [], color="tab:blue", label="folds of cycles")
+    ax.set_xlabel("lateral_damping [N s/m]")
+    ax.set_ylabel("caster_length [m]")
+    ax.set_yscale("log")
+    ax.set_title(
+        "rigid caster, v = 5 m/s: folds of cycles over the king-pin damping (thesis Fig 55)", fontsize=9
+    )
+    ax.legend(fontsize=7, loc="upper right")
+    ax.grid(alpha=0.3)
+    fig.savefig(HERE / "thesis_ch4_fig55_folds_over_damping.png", dpi=120)
+    plt.close(fig)
+
+
 if __name__ == "__main__":
     undamped()
     damped()
     isola()
     stability_map()
+    folds_over_damping()
