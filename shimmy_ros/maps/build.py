@@ -41,7 +41,7 @@ def build_map(
     ``checkpoint_dir`` keeps every finished chunk (keyed by a hash of model, parameters, grid and
     settings), so the same call after an interruption computes only the missing chunks;
     ``scheduler`` (``tcp://host:port``) runs the chunks on an existing Dask cluster. ``chunk_points``
-    (default: about four chunks per worker, at most 64 points) sets the size of one ensemble.
+    (default: one chunk per worker, at most 64 points) sets the size of one ensemble.
     """
     if not 1 <= len(axes) <= 3:
         raise ParameterError(f"a map has 1 to 3 grid axes, got {len(axes)}")
@@ -55,8 +55,10 @@ def build_map(
         raise ParameterError(f"model {model_name} has no caster ({', '.join(missing)}): no risk map")
     settings = settings or MapSettings()
     total = int(np.prod(spec.shape))
-    if chunk_points is None:  # a few chunks per worker, each still a sizeable ensemble
-        chunk_points = int(np.clip(np.ceil(total / (4 * max(workers, 1))), 1, 64))
+    if chunk_points is None:
+        # A step costs about the same for 1 or 64 members (numpy call overhead), so as few chunks as
+        # keep every worker busy, at most 64 points each (resume granularity, load balance).
+        chunk_points = int(np.clip(np.ceil(total / max(workers, 1)), 1, 64))
     # The chunk size fixes which points a checkpoint file holds: part of the key.
     what = f"risk_fields {__version__} chunks of {chunk_points} " + json.dumps(
         settings.as_dict(), sort_keys=True

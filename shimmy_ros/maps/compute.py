@@ -154,6 +154,12 @@ def _kick_runs(model: Model, kicks: np.ndarray, duration: float, window: float) 
     i_angle, i_rate = model.state_index("caster_angle"), model.state_index("caster_rate")
     x = model.apply_yaw_rate_kick(model.initial_state(), kicks)
     n = kicks.size
+    with np.errstate(over="ignore", invalid="ignore"):  # runs that blow up are flagged divergent below
+        return _march(model, x, n, windows, per_window, dt, i_angle, i_rate)
+
+
+def _march(model, x, n, windows, per_window, dt, i_angle, i_rate):
+    """Step the kicked ensemble window by window, keeping amplitudes, crossings and divergence."""
     amp = np.zeros((n, windows))
     rate_amp = np.zeros(n)
     divergent = np.zeros(n, dtype=bool)
