@@ -244,3 +244,9 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.slow)
         if item.module.__name__.rpartition(".")[2] in ROS_MODULES:
             item.add_marker(pytest.mark.xdist_group("ros"))
+
+
+def run_shimmy(*args: str, cwd=None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """Run the ``shimmy`` command of this checkout in a fresh interpreter; capture its output."""
+    command = [sys.executable, "-m", "shimmy_ros.cli.main", *args]
+    return subprocess.run(command, capture_output=True, text=True, cwd=cwd, timeout=timeout)

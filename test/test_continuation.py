@@ -9,11 +9,10 @@ from __future__ import annotations
 import csv
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import run_shimmy
 from scipy.integrate import solve_ivp
 
 from shimmy_ros.analysis.branch import read_branch
@@ -233,19 +232,9 @@ def test_bad_input_is_refused():
         continue_orbits(trolley(), "caster_length", 0.1, 0.35)
 
 
-def _shimmy(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "shimmy_ros.cli.main", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
-
-
 def test_continue_command_writes_a_branch_any_csv_reader_can_use(tmp_path):
     out = tmp_path / "branch.csv"
-    done = _shimmy(
+    done = run_shimmy(
         "continue", "rigid_caster", "--params", "takacs2005_trolley", "--speed", "5", "--param",
         "caster_length=0.03:0.2", "--out", str(out), "--plot", str(tmp_path / "b.png"), "--json",
         cwd=tmp_path,
@@ -277,7 +266,7 @@ def test_continue_command_writes_a_branch_any_csv_reader_can_use(tmp_path):
     ],
 )
 def test_continue_command_refuses_bad_input_with_status_2(tmp_path, args, message):
-    done = _shimmy("continue", *args, "--out", str(tmp_path / "b.csv"), cwd=tmp_path)
+    done = run_shimmy("continue", *args, "--out", str(tmp_path / "b.csv"), cwd=tmp_path)
     assert done.returncode == 2
     assert message in done.stderr
 

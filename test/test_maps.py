@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from conftest import run_shimmy
 
 from shimmy_ros.analysis.shooting import cycle_guess_from_run, periodic_orbit_by_shooting
 from shimmy_ros.analysis.sweep import GridAxis
@@ -63,7 +62,7 @@ def test_stable_cycle_amplitude_is_that_of_the_periodic_orbit(brush_map):
 
 
 @pytest.mark.parametrize("index", [0, 1])
-def test_kicks_either_side_of_the_threshold_decay_or_end_in_shimmy(brush_map, index):
+def test_kicks_either_side_of_the_threshold_decay_or_end_inrun_shimmy(brush_map, index):
     """Acceptance: simulate from kicks 20 % below and above the map's threshold."""
     v = brush_map.axes[0].values[index]
     threshold = brush_map.fields["kick_threshold"][index]
@@ -127,25 +126,15 @@ def test_an_interrupted_build_resumes_without_recomputing_finished_chunks(tmp_pa
         assert np.array_equal(second.fields[name], data, equal_nan=True), name
 
 
-def _shimmy(*args, cwd):
-    return subprocess.run(
-        [sys.executable, "-m", "shimmy_ros.cli.main", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
-
-
 def test_maps_commands_build_query_info_show(tmp_path):
     out = tmp_path / "trolley.nc"
-    done = _shimmy(
+    done = run_shimmy(
         "maps", "build", "rigid_caster", "--params", "takacs2005_trolley",
         "--grid", "caster_length=0.03:0.06:4", "--kick-max", "10", "--out", str(out), "--json", cwd=tmp_path,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["grid"] == [4]
-    query = _shimmy("maps", "query", str(out), "--set", "caster_length=0.035", "--json", cwd=tmp_path)
+    query = run_shimmy("maps", "query", str(out), "--set", "caster_length=0.035", "--json", cwd=tmp_path)
     assert query.returncode == 0, query.stderr
     answer = json.loads(query.stdout)
     for key in ("region", "linearly_stable", "stable_cycle_amplitude", "unstable_cycle_amplitude",
@@ -153,11 +142,11 @@ def test_maps_commands_build_query_info_show(tmp_path):
                 "speed_margin", "inside_grid"):  # fmt: skip
         assert key in answer
     assert answer["linearly_stable"] is False and answer["kick_threshold"] == 0.0  # below l_cr = 0.046 m
-    info = _shimmy("maps", "info", str(out), "--json", cwd=tmp_path)
+    info = run_shimmy("maps", "info", str(out), "--json", cwd=tmp_path)
     assert json.loads(info.stdout)["command"].startswith("shimmy maps build rigid_caster")
-    show = _shimmy("maps", "show", str(out), "--out", str(tmp_path / "map.png"), cwd=tmp_path)
+    show = run_shimmy("maps", "show", str(out), "--out", str(tmp_path / "map.png"), cwd=tmp_path)
     assert show.returncode == 0 and (tmp_path / "map.png").stat().st_size > 5000
-    wrong = _shimmy(
+    wrong = run_shimmy(
         "maps",
         "query",
         str(out),
@@ -169,9 +158,9 @@ def test_maps_commands_build_query_info_show(tmp_path):
     )
     assert wrong.returncode == 2 and "lateral_stiffness" in wrong.stderr
     (tmp_path / "bad.nc").write_bytes(out.read_bytes()[:300])
-    bad = _shimmy("maps", "query", str(tmp_path / "bad.nc"), "--set", "caster_length=0.04", cwd=tmp_path)
+    bad = run_shimmy("maps", "query", str(tmp_path / "bad.nc"), "--set", "caster_length=0.04", cwd=tmp_path)
     assert bad.returncode == 2 and "risk map" in bad.stderr
-    grid = _shimmy(
+    grid = run_shimmy(
         "maps", "build", "rigid_caster", "--grid", "caster_length=0.06:0.03:4", "--out", "x.nc", cwd=tmp_path
     )
     assert grid.returncode == 2 and "HI > LO" in grid.stderr

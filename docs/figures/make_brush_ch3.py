@@ -37,7 +37,7 @@ from scipy.optimize import brentq
 
 from shimmy_ros.analysis.chart_files import CRITICALITY_COLORS, UNSTABLE_COLOR
 from shimmy_ros.analysis.charts import compute_chart, rightmost_at
-from shimmy_ros.analysis.hopf_boundaries import hopf_curve, normal_form
+from shimmy_ros.analysis.hopf_boundaries import hopf_curve, normal_form_at
 from shimmy_ros.analysis.hopf_points import locate_hopf
 from shimmy_ros.analysis.shooting import continue_by_shooting
 from shimmy_ros.analysis.sweep import GridAxis
@@ -57,19 +57,7 @@ def brush(**overrides):
 
 def cone(model, hopf):
     """Return the normal-form slope (102) [rad s/m] at a Hopf point of ``model`` over towing_speed."""
-    at = model.with_params(towing_speed=hopf.param)
-    p = at.params
-    form = normal_form(
-        hopf.omega,
-        hopf.param,
-        p["caster_length"],
-        p["contact_half_length"],
-        p["tyre_stiffness"],
-        float(at.yaw_inertia_value()),
-        p["normal_load"],
-        p["friction_coefficient"],
-        p["yaw_damping"],
-    )
+    form = normal_form_at(model.with_params(towing_speed=hopf.param), hopf.omega)
     return form["slope"], form["delta"]
 
 

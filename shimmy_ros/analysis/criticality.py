@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from shimmy_ros.analysis.hopf_boundaries import normal_form
+from shimmy_ros.analysis.hopf_boundaries import normal_form_at
 from shimmy_ros.models import Model
 
 __all__ = ["CriticalityResult", "criticality", "first_lyapunov_coefficient", "hopf_cycle_amplitudes"]
@@ -155,18 +155,7 @@ def criticality(model: Model, omega: float) -> CriticalityResult:
     if how == "lyapunov" and omega > 0:
         value = first_lyapunov_coefficient(model, omega)
     elif how == "nonsmooth_normal_form" and omega > 0 and float(model.p["tyre_damping"]) == 0.0:
-        p = model.params
-        form = normal_form(
-            omega,
-            p["towing_speed"],
-            p["caster_length"],
-            p["contact_half_length"],
-            p["tyre_stiffness"],
-            float(model.yaw_inertia_value()),
-            p["normal_load"],
-            p["friction_coefficient"],
-            p["yaw_damping"],
-        )
+        form = normal_form_at(model, omega)
         value, scale = form["delta"], form["delta_scale"]
     else:
         reason = "static (real root) crossing" if omega <= 0 else f"no criticality analysis for {model.name}"

@@ -198,6 +198,26 @@ def normal_form(
     }
 
 
+def normal_form_at(model, omega: float) -> dict:
+    """Return :func:`normal_form` for a brush-tyre model (one point) at a Hopf point of frequency ``omega``.
+
+    ``model`` is a ``brush_sliding`` instance at the boundary (its towing speed the critical one); the
+    non-smooth normal form assumes no tyre damping (checked by the callers).
+    """
+    p = model.params
+    return normal_form(
+        omega,
+        p["towing_speed"],
+        p["caster_length"],
+        p["contact_half_length"],
+        p["tyre_stiffness"],
+        float(model.yaw_inertia_value()),
+        p["normal_load"],
+        p["friction_coefficient"],
+        p["yaw_damping"],
+    )
+
+
 def kappa_exact(
     omega, towing_speed, caster_length, contact_half_length, tyre_stiffness, yaw_inertia, yaw_damping=0.0
 ):

@@ -66,7 +66,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shimmy_ros.analysis.branch import Branch, OrbitPoint, count_unstable
-from shimmy_ros.analysis.hopf_boundaries import normal_form
+from shimmy_ros.analysis.hopf_boundaries import normal_form_at
 from shimmy_ros.analysis.hopf_points import HopfPoint, locate_hopf, nearest_hopf
 from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.models import Model
@@ -554,21 +554,9 @@ def _cone_slope(model: Model, hopf: HopfPoint, param_name: str) -> float | None:
     if type(model).hopf_criticality != "nonsmooth_normal_form" or param_name != "towing_speed":
         return None
     at = model.with_params(towing_speed=hopf.param)
-    p = at.params
-    if p.get("tyre_damping", 0.0) != 0.0:
+    if at.params.get("tyre_damping", 0.0) != 0.0:
         return None
-    form = normal_form(
-        hopf.omega,
-        hopf.param,
-        p["caster_length"],
-        p["contact_half_length"],
-        p["tyre_stiffness"],
-        float(at.yaw_inertia_value()),
-        p["normal_load"],
-        p["friction_coefficient"],
-        p["yaw_damping"],
-    )
-    return float(form["slope"])
+    return float(normal_form_at(at, hopf.omega)["slope"])
 
 
 # ----------------------------------------------------------------------------- continuation
