@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -62,7 +63,7 @@ def test_stable_cycle_amplitude_is_that_of_the_periodic_orbit(brush_map):
 
 
 @pytest.mark.parametrize("index", [0, 1])
-def test_kicks_either_side_of_the_threshold_decay_or_end_inrun_shimmy(brush_map, index):
+def test_kicks_either_side_of_the_threshold_decay_or_end_in_shimmy(brush_map, index):
     """Acceptance: simulate from kicks 20 % below and above the map's threshold."""
     v = brush_map.axes[0].values[index]
     threshold = brush_map.fields["kick_threshold"][index]
@@ -206,3 +207,47 @@ def test_query_interpolates_like_a_regular_grid_interpolator(dims):
             int(round((v - a.lo) / ((a.hi - a.lo) / (a.n - 1)))) for a, v in zip(axes, point, strict=True)
         )
         assert answer["region"] == ("stable", "bistable", "shimmy")[fields["region"][nearest]]
+
+
+SHIPPED = sorted((Path(__file__).resolve().parent.parent / "config" / "maps").glob("*.nc"))
+
+
+def _trend(model, kick, duration):
+    """Caster-angle amplitude over the last eighth of a run from a kick, over that of its middle eighth.
+
+    Below 1 the motion is dying out, about 1 or above it is sustained or growing.
+    """
+    run, _ = model.simulate_run(model.apply_yaw_rate_kick(model.initial_state(), kick), duration)
+    psi = run.x[:, model.state_index("caster_angle")]
+    if not np.all(np.isfinite(psi)) or run.stopped_reason:
+        return np.inf  # left the model's validity: shimmy beyond the model
+    eighth = max(len(psi) // 8, 2)
+    middle = psi[4 * eighth : 5 * eighth]
+    return np.ptp(psi[-eighth:]) / max(np.ptp(middle), 1e-300)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_shipped_map_agrees_with_simulation_in_every_region(path):
+    """Acceptance: at a point of every region, runs from kicks either side of the threshold agree with it."""
+    risk_map = read_map(path)
+    assert path.stat().st_size < 1_000_000
+    names = risk_map.region_names()
+    settings = risk_map.settings
+    for region in sorted(set(names.ravel())):
+        # The region's median point by its margin (kick threshold of a bistable point, growth rate
+        # otherwise): a point at a region's edge grows or decays too slowly for any finite run to decide.
+        cells = np.argwhere(names == region)
+        key = risk_map.fields["kick_threshold" if region == "bistable" else "max_real"]
+        index = tuple(cells[np.argsort([key[tuple(c)] for c in cells])[len(cells) // 2]])
+        point = {a.name: float(a.values[i]) for a, i in zip(risk_map.axes, index, strict=True)}
+        model = create_model(risk_map.model, risk_map.parameter_set or None, {**risk_map.parameters, **point})
+        omega = float(risk_map.fields["omega"][index])
+        duration = float(np.clip(2 * settings.periods * 2 * np.pi / max(omega, 1e-9), 4.0, 120.0))
+        if region == "stable":
+            assert _trend(model, settings.kick_max, duration) < 0.9, (region, point)
+        elif region == "bistable":
+            threshold = float(risk_map.fields["kick_threshold"][index])
+            assert _trend(model, 0.8 * threshold, duration) < 0.9, (region, point)
+            assert _trend(model, 1.2 * threshold, duration) > 0.9, (region, point)
+        else:  # shimmy, micro_shimmy, divergent: a small kick grows or stays
+            assert _trend(model, settings.kick_max / 100, duration) > 0.9, (region, point)

@@ -209,6 +209,8 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     Keys (arrays of shape (k,), NaN where a value does not exist): ``max_real`` [1/s], ``omega``
     [rad/s] of the rightmost root; ``linearly_stable`` (0/1); ``kick_threshold`` [rad/s] (0 where
     straight rolling is unstable, NaN where no kick up to ``kick_max`` starts shimmy);
+    (``linearly_stable`` is from the roots; the region and the threshold follow the model's runs: where
+    the two differ, at a boundary, the smallest kick decides);
     ``stable_cycle_amplitude`` [rad], ``stable_cycle_rate_amplitude`` [rad/s] and
     ``shimmy_frequency_hz`` [Hz] of the cycle shimmy settles on; ``unstable_cycle_amplitude`` [rad]
     between the basins (bistable points); ``region`` (index into :data:`REGIONS`);
@@ -285,9 +287,11 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     at = np.maximum(last_agree, 0)
     linger = 0.5 * (lo_amp + hi_amp)[np.arange(k), at]
     # stable: no kick up to kick_max starts shimmy; bistable: some do (to a cycle or past validity);
-    # divergent: straight rolling is unstable and even the smallest kick leaves the model's validity.
-    bistable = stable & any_grows
-    unstable = ~stable
+    # divergent: even the smallest kick leaves the model's validity. Whether straight rolling shimmies
+    # from the smallest kick is decided by the model's own runs, not by the roots: at a boundary (and
+    # where a coarse patch moves it slightly) the two can differ, and the map must match a simulation.
+    unstable = verdict[:, 0] != _DECAYED
+    bistable = ~unstable & any_grows
     region = np.zeros(k, dtype=int)
     region[bistable] = REGIONS.index("bistable")
     region[unstable] = REGIONS.index("shimmy")
@@ -301,7 +305,7 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
         "max_real": max_real,
         "omega": omega,
         "linearly_stable": stable.astype(np.int8),
-        "kick_threshold": np.where(stable, threshold, 0.0),
+        "kick_threshold": np.where(unstable, 0.0, threshold),
         "stable_cycle_amplitude": np.where(has_cycle, cyc_amp, np.nan),
         "stable_cycle_rate_amplitude": np.where(has_cycle, cyc_rate, np.nan),
         "shimmy_frequency_hz": np.where(has_cycle, cyc_freq, np.nan),
