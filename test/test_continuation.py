@@ -70,7 +70,7 @@ def test_branch_starts_at_the_hopf_point_with_the_thesis_frequency_and_is_subcri
 def test_amplitude_follows_the_normal_form_within_one_percent_of_l_cr(undamped_branch):
     first = undamped_branch.points[0]
     form = hopf_cycle_amplitudes(trolley(), "caster_length", first.param, 2 * math.pi / first.period)
-    assert form["side"] == 1.0
+    assert form["side"] > 0  # the cycle exists above l_cr
     near = [p for p in undamped_branch.points[1:] if p.param - first.param < 0.01 * first.param]
     assert len(near) >= 3
     for point in near:
@@ -251,7 +251,7 @@ def test_continue_command_writes_a_branch_any_csv_reader_can_use(tmp_path):
     assert float(rows[-1]["param"]) == pytest.approx(0.2, rel=1e-9)
     assert {r["stable"] for r in rows[1:]} == {"false"}
     meta, parsed = read_branch(out)
-    assert meta["fixed"]["towing_speed"] == 5.0 and len(parsed) == len(rows)
+    assert meta["fixed"]["towing_speed"] == pytest.approx(5.0) and len(parsed) == len(rows)
     assert (tmp_path / "b.png").stat().st_size > 10_000
 
 

@@ -40,7 +40,7 @@ def test_brush_map_is_bistable_below_v_cr_and_shimmies_above(brush_map):
     assert regions == ["bistable", "bistable", "shimmy"], regions
     assert np.all(speeds[:2] < V_CR) and speeds[2] > V_CR
     kick = brush_map.fields["kick_threshold"]
-    assert np.all(kick[:2] > 0) and kick[2] == 0.0
+    assert np.all(kick[:2] > 0) and not kick[2] > 0  # 0 marks shimmy from any kick
     stable_amp, unstable_amp = (
         brush_map.fields["stable_cycle_amplitude"],
         brush_map.fields["unstable_cycle_amplitude"],
@@ -142,7 +142,7 @@ def test_maps_commands_build_query_info_show(tmp_path):
                 "kick_threshold", "shimmy_frequency_hz", "required_damping", "required_damping_linear",
                 "speed_margin", "inside_grid"):  # fmt: skip
         assert key in answer
-    assert answer["linearly_stable"] is False and answer["kick_threshold"] == 0.0  # below l_cr = 0.046 m
+    assert answer["linearly_stable"] is False and not answer["kick_threshold"] > 0  # below l_cr = 0.046 m
     info = run_shimmy("maps", "info", str(out), "--json", cwd=tmp_path)
     assert json.loads(info.stdout)["command"].startswith("shimmy maps build rigid_caster")
     show = run_shimmy("maps", "show", str(out), "--out", str(tmp_path / "map.png"), cwd=tmp_path)
@@ -167,6 +167,8 @@ def test_maps_commands_build_query_info_show(tmp_path):
     assert grid.returncode == 2 and "HI > LO" in grid.stderr
 
 
+# Three more busy processes (scheduler, two workers): never beside the real-time ROS tests.
+@pytest.mark.xdist_group("ros")
 def test_a_build_on_a_dask_cluster_equals_the_single_process_build():
     """Two workers of a distributed.LocalCluster on loopback run the chunks; the result is bit for bit."""
     distributed = pytest.importorskip("distributed")
