@@ -67,17 +67,19 @@ def machine_state() -> dict:
 
 
 # ----------------------------------------------------------------------------- ODE peers
-def _trolley_jacobian(p: dict, l: float, v: float) -> np.ndarray:
-    """rigid_caster: eq. (128) of takacs2005thesis with yaw damping, straight rolling (3x3)."""
-    jp = (
-        p["caster_mass"] * (l - p["caster_cg_distance"]) ** 2
-        + p["wheel_yaw_inertia"]
-        + p["caster_yaw_inertia"]
-    )
+def _trolley_groups(p: dict, l: float) -> tuple[float, ...]:
+    """Inertia and damping groups of takacs2005thesis eq. (62), (129): J_P, M0, M1, k, s, c."""
+    jp = p["caster_mass"] * (l - p["caster_cg_distance"]) ** 2
+    jp += p["wheel_yaw_inertia"] + p["caster_yaw_inertia"]
     m0 = p["wheel_mass"] + p["caster_mass"]
     m1 = p["wheel_mass"] * l + p["caster_mass"] * p["caster_cg_distance"]
-    k, s = p["lateral_damping"], p["lateral_stiffness"]
     c = p["yaw_damping"] + p["kingpin_friction_torque"] / p["friction_smoothing_rate"]
+    return jp, m0, m1, p["lateral_damping"], p["lateral_stiffness"], c
+
+
+def _trolley_jacobian(p: dict, l: float, v: float) -> np.ndarray:
+    """rigid_caster: eq. (128) of takacs2005thesis with yaw damping, straight rolling (3x3)."""
+    jp, m0, m1, k, s, c = _trolley_groups(p, l)
     a2 = (m0 * l - m1) * v + k * l**2 + c
     return np.array([[0.0, 1.0, 0.0], [-k * l * v / jp, -a2 / jp, -s * l / jp], [v, l, 0.0]])
 
@@ -118,15 +120,7 @@ def _poly(jac: np.ndarray) -> np.ndarray:
 def _ode_peer_poly(model_name: str, p: dict, l: float, v: float) -> np.ndarray:
     """Characteristic polynomial (highest first) at one point, as the user would write it."""
     if model_name == "rigid_caster":  # takacs2005thesis, ch. 4, eq. (129)
-        jp = (
-            p["caster_mass"] * (l - p["caster_cg_distance"]) ** 2
-            + p["wheel_yaw_inertia"]
-            + p["caster_yaw_inertia"]
-        )
-        m0 = p["wheel_mass"] + p["caster_mass"]
-        m1 = p["wheel_mass"] * l + p["caster_mass"] * p["caster_cg_distance"]
-        k, s = p["lateral_damping"], p["lateral_stiffness"]
-        c = p["yaw_damping"] + p["kingpin_friction_torque"] / p["friction_smoothing_rate"]
+        jp, m0, m1, k, s, c = _trolley_groups(p, l)
         return np.array([jp, (m0 * l - m1) * v + k * l**2 + c, s * l**2 + k * l * v, s * l * v])
     ja = p["cg_inertia"] + p["mass"] * l**2
     sigma, b = p["relaxation_length"], p["yaw_damping"]

@@ -43,6 +43,7 @@ __all__ = [
     "plot_branches",
     "read_branch",
     "write_branch",
+    "write_table",
 ]
 
 POINT_TYPES = ("", "HB", "LP", "PD", "TR", "BP", "EP")
@@ -171,17 +172,21 @@ def write_branch(branch: Branch, path: str | os.PathLike[str]) -> Path:
     if suffix == ".json":
         path.write_text(json.dumps({"meta": branch.meta(), "rows": rows}, indent=1) + "\n")
     elif suffix == ".csv":
-        columns = list(rows[0]) if rows else ["param"]
-        with path.open("w", newline="") as handle:
-            for key, value in branch.meta().items():
-                handle.write(f"# {key}: {json.dumps(value)}\n")
-            writer = csv.DictWriter(handle, fieldnames=columns)
-            writer.writeheader()
-            for row in rows:
-                writer.writerow({k: (str(v).lower() if isinstance(v, bool) else v) for k, v in row.items()})
+        write_table(path, branch.meta(), rows, empty_columns=["param"])
     else:
         raise ParameterError(f"branch file must end in .csv or .json, not '{path.name}'")
     return path
+
+
+def write_table(path: Path, meta: dict, rows: list[dict], empty_columns: list[str]) -> None:
+    """Write ``rows`` as CSV after ``# key: value`` (JSON) metadata lines; booleans as true/false."""
+    with path.open("w", newline="") as handle:
+        for key, value in meta.items():
+            handle.write(f"# {key}: {json.dumps(value)}\n")
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else empty_columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (str(v).lower() if isinstance(v, bool) else v) for k, v in row.items()})
 
 
 def _cell(text: str):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -36,15 +35,6 @@ def _progress_bar(quiet: bool, what: str):
     except ImportError:
         return None
     return tqdm(unit="pt", desc=what, file=sys.stderr)
-
-
-def _write_rows(path: Path, rows: list[dict], meta: dict) -> None:
-    with path.open("w", newline="") as handle:
-        for key, value in meta.items():
-            handle.write(f"# {key}: {json.dumps(value)}\n")
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]) if rows else ["p1"])
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def _start_state(model, args):
@@ -107,7 +97,7 @@ def _shooting_branch(model, args, name, lo, hi):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from shimmy_ros.analysis.branch import plot_branches, write_branch
+    from shimmy_ros.analysis.branch import plot_branches, write_branch, write_table
     from shimmy_ros.analysis.continuation import (
         ContinuationSettings,
         continue_folds,
@@ -165,7 +155,7 @@ def _run(args: argparse.Namespace) -> int:
                         }
                     )
         path = out.with_name(out.stem + "_folds.csv")
-        _write_rows(path, rows, {"model": model.name, "p1": name, "p2": p2, "curves": folds_summary})
+        write_table(path, {"model": model.name, "p1": name, "p2": p2, "curves": folds_summary}, rows, ["p1"])
         written.append(str(path))
     hopf_summary = []
     if args.hopf:
@@ -192,7 +182,7 @@ def _run(args: argparse.Namespace) -> int:
                     for a, b, w in zip(curve.p1, curve.p2, curve.omega, strict=True)
                 ]
         path = out.with_name(out.stem + "_hopf.csv")
-        _write_rows(path, rows, {"model": model.name, "p1": name, "p2": p2, "curves": hopf_summary})
+        write_table(path, {"model": model.name, "p1": name, "p2": p2, "curves": hopf_summary}, rows, ["p1"])
         written.append(str(path))
     if args.plot:
         written.append(str(plot_branches([branch], args.plot)))
