@@ -449,7 +449,11 @@ def test_replay_of_a_live_run_delivers_the_live_messages_in_order(tmp_path, make
         return all(len(received[t]) >= len(in_bag[t]) for t in topics) and replay.poll() is not None
 
     try:
-        assert spin_until(executor, replayed_all, timeout=40.0), {t: len(m) for t, m in received.items()}
+        assert spin_until(executor, replayed_all, timeout=60.0), (
+            {t: len(m) for t, m in received.items()},
+            {t: len(m) for t, m in in_bag.items()},
+            replay.poll(),
+        )
     finally:
         if replay.poll() is None:
             replay.kill()

@@ -16,6 +16,7 @@ output as is and must arrive identical up to that zero padding.
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 
@@ -213,6 +214,7 @@ def test_replay_republishes_every_topic_byte_for_byte_at_the_rate(bags, make_nod
         f"\nreplay of {BAG_DURATION_S} s at rate {RATE}: {span:.3f} s wall (summary {summary['wall_time_s']})"
     )
     assert summary["topics"] == {t: len(v) for t, v in written.items()}
+    assert summary["unacknowledged_topics"] == []
     assert summary["clock"] == "recorded" and summary["clock_messages"] == 0
     assert offered["qos"].durability == DurabilityPolicy.TRANSIENT_LOCAL  # the recorded offer
     assert offered["qos"].reliability == ReliabilityPolicy.RELIABLE
@@ -275,6 +277,61 @@ def test_topics_filter_replays_only_the_chosen_topics(bags, make_node, executor)
     summary = _finish(executor, proc, lambda: probe.counts()[WRENCH] == before[WRENCH] + want[WRENCH])
     assert summary["clock"] == "off" and summary["topics"] == {WRENCH: want[WRENCH]}
     assert probe.counts() == {**before, WRENCH: before[WRENCH] + want[WRENCH]}
+
+
+_FROZEN_SUBSCRIBER = """
+import sys, rclpy
+from geometry_msgs.msg import WrenchStamped
+rclpy.init()
+node = rclpy.create_node("frozen_subscriber")
+node.create_subscription(WrenchStamped, sys.argv[1], lambda m: print("got", flush=True), 100)
+rclpy.spin(node)
+"""
+
+
+def test_replay_waits_for_acknowledgements_and_names_a_subscriber_that_never_gives_them(
+    bags, make_node, executor
+):
+    """The replay exits only once reliable subscribers acknowledged everything, or reports who did not.
+
+    A subscriber process is frozen (SIGSTOP) after its first message: its DDS reader never
+    acknowledges again, so the replay waits out ``--ack-timeout`` and lists the topic.
+    """
+    bag_dir, written = bags["with_clock"]
+    probe = Probe(make_node("probe"), written)
+    frozen = subprocess.Popen(
+        [sys.executable, "-c", _FROZEN_SUBSCRIBER, WRENCH],
+        env=node_subprocess_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert spin_until(executor, lambda: probe.node.count_subscribers(WRENCH) >= 2, timeout=TIMEOUT_S)
+        ack_timeout_s = 3.0
+        # rate 0.5: 4 s of replay, long enough to freeze the subscriber after its first message
+        proc = _start_replay(
+            bag_dir,
+            "--rate",
+            "0.5",
+            "--topics",
+            WRENCH,
+            "--ack-timeout",
+            str(ack_timeout_s),
+            "--wait-for-subscribers",
+            "10",
+        )
+        assert frozen.stdout.readline().strip() == "got"
+        frozen.send_signal(signal.SIGSTOP)
+        summary = _finish(executor, proc, lambda: probe.counts()[WRENCH] == len(written[WRENCH]))
+        assert summary["unacknowledged_topics"] == [WRENCH]
+        tail_s = summary["total_wall_time_s"] - summary["waited_for_subscribers_s"] - summary["wall_time_s"]
+        assert tail_s >= ack_timeout_s
+        assert [d for d, _ in probe.received[WRENCH]] == [d for _, d in written[WRENCH]]  # the live one
+    finally:
+        frozen.send_signal(signal.SIGCONT)
+        frozen.kill()
+        frozen.communicate()
 
 
 @pytest.mark.parametrize(

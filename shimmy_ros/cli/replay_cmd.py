@@ -9,6 +9,7 @@ import time
 # Discovery of a subscriber that is already up took 0.07-2.6 s on the test machines; the replay
 # starts as soon as every topic has one, so a longer limit only delays a topic nobody listens to.
 DEFAULT_WAIT_FOR_SUBSCRIBERS_S = 3.0
+DEFAULT_ACK_TIMEOUT_S = 10.0  # as shimmy_ros.nodes.replay_node
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -31,6 +32,7 @@ def _run(args: argparse.Namespace) -> int:
                 clock_rate_hz=args.clock_rate,
                 wait_for_subscribers_s=args.wait_for_subscribers,
                 start_offset_s=args.start_offset,
+                ack_timeout_s=args.ack_timeout,
                 context=context,
             )
         )
@@ -58,6 +60,7 @@ def _run(args: argparse.Namespace) -> int:
         "expected_wall_time_s": round(duration_ns / 1e9 / args.rate, 6),
         "wall_time_s": round(node.play_wall_time_s, 6),
         "waited_for_subscribers_s": round(node.waited_s, 3),
+        "unacknowledged_topics": node.unacknowledged_at_exit,
         "total_wall_time_s": round(wall, 3),
         "exit_status": result.status,
     }
@@ -95,6 +98,14 @@ def add_parser(subparsers) -> None:
         metavar="S",
         help="wait up to S [s] for a subscriber on every replayed topic before the first message "
         f"(default {DEFAULT_WAIT_FOR_SUBSCRIBERS_S:g})",
+    )
+    parser.add_argument(
+        "--ack-timeout",
+        type=float,
+        default=DEFAULT_ACK_TIMEOUT_S,
+        metavar="S",
+        help="after the last message, wait up to S [s] for every reliable subscriber to acknowledge "
+        f"all messages before exiting (default {DEFAULT_ACK_TIMEOUT_S:g})",
     )
     parser.add_argument(
         "--start-offset",

@@ -14,8 +14,11 @@ publishes rosgraph_msgs/Clock itself at ``clock_rate_hz`` (0 = off): the playbac
 replayed log time, so ``use_sim_time`` nodes follow the replay.
 
 Before the first message the node waits until every replay publisher has a subscription or
-``wait_for_subscribers_s`` passes. :attr:`ReplayNode.done` becomes true ``drain_s`` after the last
-message was published, so the last messages have left when the caller stops spinning.
+``wait_for_subscribers_s`` passes. :attr:`ReplayNode.done` becomes true once every matched reliable
+subscriber has acknowledged every replayed message (at least ``drain_s`` and at most
+``ack_timeout_s`` after the last one was published), so nothing is still in flight when the caller
+stops spinning and the process exits: a reliable writer destroyed with unacknowledged samples loses
+them, which on a loaded machine a fixed short drain did.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from collections.abc import Iterable, Iterator
 from builtin_interfaces.msg import Time
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -41,6 +45,7 @@ TICK_S = 0.001
 DEFAULT_CLOCK_RATE_HZ = 100.0
 DEFAULT_WAIT_FOR_SUBSCRIBERS_S = 3.0  # as shimmy_ros.cli.replay_cmd
 DEFAULT_DRAIN_S = 0.2
+DEFAULT_ACK_TIMEOUT_S = 10.0
 
 
 def check_options(
@@ -92,6 +97,7 @@ class ReplayNode(ShimmyNode):
         wait_for_subscribers_s: float = DEFAULT_WAIT_FOR_SUBSCRIBERS_S,
         start_offset_s: float = 0.0,
         drain_s: float = DEFAULT_DRAIN_S,
+        ack_timeout_s: float = DEFAULT_ACK_TIMEOUT_S,
         context: Context | None = None,
         **kwargs,
     ):
@@ -107,6 +113,9 @@ class ReplayNode(ShimmyNode):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self.rate = float(rate)
         self.drain_s = float(drain_s)
+        self.ack_timeout_s = max(float(ack_timeout_s), self.drain_s)
+        self._done = False
+        self.unacknowledged_at_exit: list[str] = []
         self.wait_for_subscribers_s = float(wait_for_subscribers_s)
         self._replay_pubs = {
             topic: self.create_publisher(
@@ -154,8 +163,27 @@ class ReplayNode(ShimmyNode):
 
     @property
     def done(self) -> bool:
-        """True once every message was published and ``drain_s`` of wall time has passed since."""
-        return self._finished_ns is not None and time.monotonic_ns() - self._finished_ns >= self.drain_s * 1e9
+        """True once every message was published and acknowledged (see the module docstring)."""
+        if self._done or self._finished_ns is None:
+            return self._done
+        since_s = (time.monotonic_ns() - self._finished_ns) / 1e9
+        if since_s >= self.drain_s:
+            # Latched: once true it is read again after the node (and its publishers) are destroyed.
+            self._done = (
+                self._check_acked(final=since_s >= self.ack_timeout_s) or since_s >= self.ack_timeout_s
+            )
+        return self._done
+
+    def _check_acked(self, final: bool) -> bool:
+        zero = Duration(seconds=0)
+        pending = [t for t, p in self._replay_pubs.items() if not p.wait_for_all_acked(zero)]
+        if pending and final:
+            self.unacknowledged_at_exit = pending
+            self.get_logger().warning(
+                f"messages on {', '.join(pending)} not acknowledged by every subscriber "
+                f"{self.ack_timeout_s:g} s after the end of the replay"
+            )
+        return not pending
 
     @property
     def published(self) -> dict[str, int]:
