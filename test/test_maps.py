@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_shimmy
+from conftest import REPO_ROOT, run_shimmy
 
 from shimmy_ros.analysis.shooting import cycle_guess_from_run, periodic_orbit_by_shooting
 from shimmy_ros.analysis.sweep import GridAxis
@@ -106,25 +110,60 @@ def test_map_file_round_trip_refusals_and_queries(brush_map, tmp_path):
     assert inside["inside_grid"] and inside["region"] == "bistable"
     lo, hi = sorted(brush_map.fields["kick_threshold"][:2])
     assert lo <= inside["kick_threshold"] <= hi  # interpolated between the two bistable points
-    assert inside["speed_margin"] > 0  # the shimmy region lies above
+    # the shimmy region lies above: at the linear boundary V_cr (rightmost root interpolated between the
+    # grid points 0.145 and 0.17 m/s), not half-way between them (0.1575 m/s)
+    assert inside["speed_margin"] == pytest.approx(V_CR - 0.13, rel=0.05)
+    assert query.at(towing_speed=0.165)["speed_margin"] == pytest.approx(V_CR - 0.165, rel=0.2)
     outside = query.at(towing_speed=0.3)
     assert outside == {**{k: None for k in outside if k != "inside_grid"}, "inside_grid": False}
 
 
-def test_an_interrupted_build_resumes_without_recomputing_finished_chunks(tmp_path):
-    axes = [GridAxis("caster_length", 0.04, 0.06, 3)]
-    settings = MapSettings(kick_max=10.0, damping_steps=3, periods=20.0, min_duration=2.0)
-    kwargs = dict(parameter_set="takacs2005_trolley", settings=settings)
+def test_a_killed_build_resumes_with_the_same_command_without_recomputing_finished_chunks(tmp_path):
+    """SIGKILL a ``shimmy maps build`` after some chunks; the same command finishes it.
+
+    The resumed result equals an uninterrupted build (bit for bit: the same computation per chunk),
+    and its log says how many chunks came from the checkpoint.
+    """
+    n_points = 6
     store = tmp_path / "chunks"
-    first = build_map("rigid_caster", axes, checkpoint_dir=store, chunk_points=1, **kwargs)
-    chunks = sorted(store.rglob("chunk_*.npz"))
-    assert len(chunks) == 3
-    chunks[1].unlink()  # as if the build had been killed before this chunk was written
-    lines = []
-    second = build_map("rigid_caster", axes, checkpoint_dir=store, chunk_points=1, log=lines.append, **kwargs)
-    assert lines == ["2 of 3 chunks from the checkpoint, 1 to compute"]
-    for name, data in first.fields.items():
-        assert np.array_equal(second.fields[name], data, equal_nan=True), name
+    command = [
+        "maps", "build", "rigid_caster", "--params", "takacs2005_trolley",
+        "--grid", f"caster_length=0.03:0.08:{n_points}", "--kick-max", "10", "--chunk-points", "1",
+        "--checkpoint", str(store), "--json", "--out", str(tmp_path / "map.nc"),
+    ]  # fmt: skip
+    build = subprocess.Popen(
+        [sys.executable, "-m", "shimmy_ros.cli.main", *command],
+        cwd=REPO_ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120.0
+        while len(list(store.rglob("chunk_*[0-9].npz"))) < 2 and build.poll() is None:
+            assert time.monotonic() < deadline, "no two chunks within 120 s"
+            time.sleep(0.05)  # polling the file system: no event to wait on
+        build.send_signal(signal.SIGKILL)
+    finally:
+        build.communicate(timeout=30)
+    assert build.returncode == -signal.SIGKILL, "the build finished before it could be killed"
+    done = len(list(store.rglob("chunk_*[0-9].npz")))
+    assert 2 <= done < n_points
+
+    resumed = run_shimmy(*command, cwd=REPO_ROOT)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{done} of {n_points} chunks from the checkpoint, {n_points - done} to compute" in resumed.stderr
+    assert not store.exists()  # a finished build leaves no checkpoint
+    reference = build_map(
+        "rigid_caster",
+        [GridAxis("caster_length", 0.03, 0.08, n_points)],
+        parameter_set="takacs2005_trolley",
+        settings=MapSettings(kick_max=10.0),
+        chunk_points=1,
+    )
+    result = read_map(tmp_path / "map.nc")
+    for name, data in reference.fields.items():
+        assert np.array_equal(result.fields[name], data, equal_nan=True), name
 
 
 def test_maps_commands_build_query_info_show(tmp_path):
@@ -214,12 +253,14 @@ def test_query_interpolates_like_a_regular_grid_interpolator(dims):
 SHIPPED = sorted((Path(__file__).resolve().parent.parent / "config" / "maps").glob("*.nc"))
 
 
-def _trend(model, kick, duration):
+def _trend(model, kick, duration, angle=0.0):
     """Caster-angle amplitude over the last eighth of a run from a kick, over that of its middle eighth.
 
+    The run starts from straight rolling kicked by ``kick`` [rad/s], or tilted by ``angle`` [rad].
     Below 1 the motion is dying out, about 1 or above it is sustained or growing.
     """
-    run, _ = model.simulate_run(model.apply_yaw_rate_kick(model.initial_state(), kick), duration)
+    start = model.apply_yaw_rate_kick(model.initial_state(caster_angle=angle), kick)
+    run, _ = model.simulate_run(start, duration)
     psi = run.x[:, model.state_index("caster_angle")]
     if not np.all(np.isfinite(psi)) or run.stopped_reason:
         return np.inf  # left the model's validity: shimmy beyond the model
@@ -239,7 +280,12 @@ def test_shipped_map_agrees_with_simulation_in_every_region(path):
         # The region's median point by its margin (kick threshold of a bistable point, growth rate
         # otherwise): a point at a region's edge grows or decays too slowly for any finite run to decide.
         cells = np.argwhere(names == region)
-        key = risk_map.fields["kick_threshold" if region == "bistable" else "max_real"]
+        fields = risk_map.fields
+        key = fields["max_real"]
+        if region == "bistable":  # the kick threshold where kicks up to kick_max reach the cycle
+            key = np.where(np.isfinite(fields["kick_threshold"]), fields["kick_threshold"], np.inf)
+            if not np.isfinite(key[tuple(cells.T)]).any():
+                key = fields["angle_threshold"]
         index = tuple(cells[np.argsort([key[tuple(c)] for c in cells])[len(cells) // 2]])
         point = {a.name: float(a.values[i]) for a, i in zip(risk_map.axes, index, strict=True)}
         model = create_model(risk_map.model, risk_map.parameter_set or None, {**risk_map.parameters, **point})
@@ -247,9 +293,83 @@ def test_shipped_map_agrees_with_simulation_in_every_region(path):
         duration = float(np.clip(2 * settings.periods * 2 * np.pi / max(omega, 1e-9), 4.0, 120.0))
         if region == "stable":
             assert _trend(model, settings.kick_max, duration) < 0.9, (region, point)
+            assert _trend(model, 0.0, duration, angle=settings.angle_max) < 0.9, (region, point)
         elif region == "bistable":
-            threshold = float(risk_map.fields["kick_threshold"][index])
-            assert _trend(model, 0.8 * threshold, duration) < 0.9, (region, point)
-            assert _trend(model, 1.2 * threshold, duration) > 0.9, (region, point)
+            kick, angle = float(fields["kick_threshold"][index]), float(fields["angle_threshold"][index])
+            assert np.isfinite(kick) or np.isfinite(angle)
+            if np.isfinite(kick):
+                assert _trend(model, 0.8 * kick, duration) < 0.9, (region, point)
+                assert _trend(model, 1.2 * kick, duration) > 0.9, (region, point)
+            if np.isfinite(angle) and 1.2 * angle < 0.5 * np.pi:
+                assert _trend(model, 0.0, duration, angle=0.8 * angle) < 0.9, (region, point)
+                assert _trend(model, 0.0, duration, angle=1.2 * angle) > 0.9, (region, point)
         else:  # shimmy, micro_shimmy, divergent: a small kick grows or stays
             assert _trend(model, settings.kick_max / 100, duration) > 0.9, (region, point)
+
+
+def test_trolley_isola_splits_the_bistable_region_above_the_birth_damping_and_agrees_with_continuation():
+    """Damped trolley at 5 m/s, 1 % either side of the isola birth (thesis ch. 4, Figs 40-47 and 54).
+
+    Below the birth (k = 0.2688349 N s/m) one branch of cycles makes every linearly stable caster length
+    bistable; above it the neck of the branch has pinched off, and at the neck's caster length straight
+    rolling is the only motion. The map's cycles are those of the collocation branch (a smooth model:
+    both methods apply).
+    """
+    from shimmy_ros.analysis.continuation import ContinuationSettings, continue_orbits
+    from shimmy_ros.maps.compute import REGIONS, risk_fields
+
+    neck = 0.03694  # m, where the fold curve turns at the birth (test_continuation: k = 0.26884 N s/m)
+    lengths = np.array([0.028, neck, 0.052])  # m: Hopf-branch side, neck, isola side
+    below, above = 0.266, 0.2715  # N s/m: 1 % either side of the birth
+    ll, kk = np.meshgrid(lengths, [below, above], indexing="ij")
+    trolley = create_model(
+        "rigid_caster",
+        "takacs2005_trolley",
+        {"towing_speed": 5.0, "caster_length": ll.ravel(), "lateral_damping": kk.ravel()},
+    )
+    fields = risk_fields(trolley, MapSettings(kick_max=10.0))
+    regions = np.array(REGIONS)[fields["region"]].reshape(ll.shape)
+    assert regions[:, 0].tolist() == ["bistable", "bistable", "bistable"]
+    assert regions[:, 1].tolist() == ["bistable", "stable", "bistable"]
+    assert np.all(fields["linearly_stable"] == 1)
+
+    model = create_model(
+        "rigid_caster", "takacs2005_trolley", {"towing_speed": 5.0, "lateral_damping": below}
+    )
+    branch = continue_orbits(
+        model, "caster_length", 0.005, 2.5, settings=ContinuationSettings(max_points=300)
+    )
+    stable = [(p.param, p.amplitudes["caster_angle"]) for p in branch.points if p.stable and p.period > 0]
+    stable_l, stable_amp = np.array(sorted(stable)).T
+    amplitude = fields["stable_cycle_amplitude"].reshape(ll.shape)[:, 0]
+    unstable = fields["unstable_cycle_amplitude"].reshape(ll.shape)[:, 0]
+    for i, length in enumerate(lengths):
+        assert amplitude[i] == pytest.approx(np.interp(length, stable_l, stable_amp), rel=0.01), length
+        # the branch from the Hopf point is unstable up to its far fold: landing on the length itself
+        landed = continue_orbits(model, "caster_length", 0.005, length).points[-1]
+        assert landed.param == pytest.approx(length, rel=1e-9) and not landed.stable
+        assert unstable[i] == pytest.approx(landed.amplitudes["caster_angle"], rel=0.01), length
+
+
+def test_compiled_and_numpy_kick_runs_agree():
+    """The map's runs of a kernel model go through compiled code; the numpy loop is the reference."""
+    from shimmy_ros.integrate import HAVE_NUMBA
+    from shimmy_ros.maps import compute
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba is not installed: only the numpy path exists")
+    model = create_model(
+        "rigid_caster",
+        "takacs2005_trolley",
+        {"caster_length": np.array([0.02, 0.1, 0.1, 0.1]), "lateral_damping": 0.3},
+    )
+    x = compute._kicked(model, np.array([0.5, 1.0, 60.0, 50.0]))
+    x[3, model.state_index("caster_angle")] = 1.53  # next to the 90 degree singularity: leaves validity
+    args = (model, x, 4, 6, 200, model.default_time_step, 0, 1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        fast = compute._march(*args, keep_states=True, count_from=1)
+        slow = compute._march(*args, keep_states=True, count_from=1, compiled=False)
+    assert model.compiled_march() is not None
+    assert fast["verdict"].tolist() == slow["verdict"].tolist() == [1, 0, 1, 2]
+    for key in ("amp", "rate_amp", "frequency_hz", "x", "states"):
+        np.testing.assert_allclose(fast[key], slow[key], rtol=1e-9, atol=1e-12, err_msg=key)

@@ -15,7 +15,7 @@ import math
 import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -220,8 +220,10 @@ def run_sweep(
         elif workers > 1 and len(todo) > 1:
             with ProcessPoolExecutor(max_workers=workers) as pool:
                 futures = {pool.submit(_evaluate, (spec, fn, chunk)): i for i, chunk in todo}
-                for future, index in futures.items():
-                    finished(index, future.result())
+                # In completion order: a chunk is stored as soon as it is done, so a kill loses only
+                # the chunks still running.
+                for future in as_completed(futures):
+                    finished(futures[future], future.result())
         else:
             for index, chunk in todo:
                 finished(index, _evaluate((spec, fn, chunk)))

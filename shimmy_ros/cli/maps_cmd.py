@@ -23,20 +23,15 @@ def _build(args: argparse.Namespace) -> int:
     axes = [parse_axis(text) for text in args.grid]
     settings = MapSettings(kick_max=args.kick_max, kick_tolerance=args.kick_tolerance)
     checkpoint = args.checkpoint or args.out + ".partial"
-    risk_map = build_map(
-        args.model,
-        axes,
-        parameter_set=args.params,
-        fixed=fixed,
-        options=dict(args.option),
-        settings=settings,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        checkpoint_dir=checkpoint,
-        quiet=args.json,
-        command="shimmy " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-        log=None if args.json else (lambda line: print(line, file=sys.stderr)),
-    )
+    try:
+        risk_map = _build_map(args, build_map, axes, fixed, settings, checkpoint)
+    except KeyboardInterrupt:
+        print(
+            f"shimmy maps build: interrupted; finished chunks are kept in {checkpoint}: "
+            "the same command resumes",
+            file=sys.stderr,
+        )
+        return 130
     write_map(risk_map, args.out)
     import shutil
 
@@ -48,6 +43,24 @@ def _build(args: argparse.Namespace) -> int:
     summary = {"written": args.out, "model": risk_map.model, "grid": list(risk_map.shape), "regions": counts}
     print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out}: regions {counts}")
     return 0
+
+
+def _build_map(args, build_map, axes, fixed, settings, checkpoint):
+    return build_map(
+        args.model,
+        axes,
+        parameter_set=args.params,
+        fixed=fixed,
+        options=dict(args.option),
+        settings=settings,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        checkpoint_dir=checkpoint,
+        chunk_points=args.chunk_points,
+        quiet=args.json,
+        command="shimmy " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+        log=lambda line: print(line, file=sys.stderr, flush=True),
+    )
 
 
 def _query(args: argparse.Namespace) -> int:
@@ -130,6 +143,13 @@ def add_parser(subparsers) -> None:
     build.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://127.0.0.1:8786")
     build.add_argument(
         "--checkpoint", help="directory of finished chunks (default OUT.partial); rerun resumes"
+    )
+    build.add_argument(
+        "--chunk-points",
+        type=int,
+        metavar="N",
+        help="grid points per chunk: one ensemble, one task, one checkpoint file "
+        "(default: one chunk per worker, at most 64 points)",
     )
     build.add_argument("--out", required=True, help="map file (.nc)")
     build.add_argument("--json", action="store_true", help="JSON summary, no progress bar")

@@ -210,6 +210,92 @@ def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
     return steps
 
 
+@cache
+def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
+    """Return a compiled march of an ensemble through windows of RK4 steps, with per-window statistics.
+
+    ``march(x, p_members, dt, per_window, windows, i_a, i_b, bound, count_from, keep)`` steps each
+    member (row of ``x``, parameters ``p_members[m]``, no input) ``windows * per_window`` times and
+    returns ``(lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad, x, states)``: per window the
+    minimum and maximum of state ``i_a`` (shape (n, windows)); of state ``i_b`` over the last window;
+    the number of upward zero crossings of state ``i_a`` from window ``count_from`` on with the first
+    and last crossing's step time [s]; whether the member ever left ``|x[i_a]| <= bound`` or became
+    non-finite (it is then frozen at the zero state, a fixed point); the final states, and (``keep``)
+    the state at the end of every window. The same arithmetic as a numpy loop over
+    :func:`rk4_stage`/:func:`rk4_combine`, without numpy's per-call cost on small ensembles. None
+    without numba.
+    """
+    if numba is None:
+        return None
+    f = numba.njit(kernel)
+
+    @numba.njit
+    def march(x, pm, dt, per_window, windows, i_a, i_b, bound, count_from, keep):  # pragma: no cover
+        n = x.shape[0]
+        y = x.copy()
+        lo_a = np.full((n, windows), np.inf)
+        hi_a = np.full((n, windows), -np.inf)
+        lo_b = np.full(n, np.inf)
+        hi_b = np.full(n, -np.inf)
+        ups = np.zeros(n)
+        first_up = np.full(n, -1.0)
+        last_up = np.full(n, -1.0)
+        bad = np.zeros(n, dtype=np.bool_)
+        states = np.zeros((n, windows if keep else 0, n_states))
+        k = np.empty((3, n_states))
+        tmp = np.empty(n_states)
+        row = np.empty(n_states)
+        for m in range(n):
+            p = pm[m]
+            for i in range(n_states):
+                row[i] = y[m, i]
+            for w in range(windows):
+                previous = row[i_a]
+                for s in range(per_window):
+                    r = f(row, p, 0.0)
+                    for i in range(n_states):
+                        k[0, i] = r[i]
+                        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
+                    r = f(tmp, p, 0.0)
+                    for i in range(n_states):
+                        k[1, i] = r[i]
+                        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
+                    r = f(tmp, p, 0.0)
+                    for i in range(n_states):
+                        k[2, i] = r[i]
+                        tmp[i] = rk4_stage(row[i], dt, r[i])
+                    r = f(tmp, p, 0.0)
+                    finite = True
+                    for i in range(n_states):
+                        row[i] = rk4_combine(row[i], dt, k[0, i], k[1, i], k[2, i], r[i])
+                        finite = finite and np.isfinite(row[i])
+                    if not finite or abs(row[i_a]) > bound:
+                        bad[m] = True
+                        for i in range(n_states):
+                            row[i] = 0.0
+                    a = row[i_a]
+                    lo_a[m, w] = min(lo_a[m, w], a)
+                    hi_a[m, w] = max(hi_a[m, w], a)
+                    if w == windows - 1:
+                        lo_b[m] = min(lo_b[m], row[i_b])
+                        hi_b[m] = max(hi_b[m], row[i_b])
+                    if w >= count_from and previous < 0.0 and a >= 0.0:
+                        t = (w * per_window + s + 1) * dt
+                        if first_up[m] < 0.0:
+                            first_up[m] = t
+                        last_up[m] = t
+                        ups[m] += 1.0
+                    previous = a
+                if keep:
+                    for i in range(n_states):
+                        states[m, w, i] = row[i]
+            for i in range(n_states):
+                y[m, i] = row[i]
+        return lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad, y, states
+
+    return march
+
+
 def _linear_steps_py(P, G, x, u, n):
     y = x.copy()
     for _ in range(n):

@@ -55,6 +55,8 @@ def build_map(
         raise ParameterError(f"model {model_name} has no caster ({', '.join(missing)}): no risk map")
     settings = settings or MapSettings()
     total = int(np.prod(spec.shape))
+    if chunk_points is not None and chunk_points < 1:
+        raise ParameterError(f"chunk_points must be >= 1, not {chunk_points}")
     if chunk_points is None:
         # A step costs about the same for 1 or 64 members (numpy call overhead), so as few chunks as
         # keep every worker busy, at most 64 points each (resume granularity, load balance).

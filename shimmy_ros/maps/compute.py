@@ -1,16 +1,20 @@
 """What a risk map holds at each operating point, from the model's own stepping over an ensemble.
 
 For every grid point of a chunk (one model ensemble) this runs the treadmill experiment of
-beregi2019brush (section 1) for many kicks at once: straight rolling, an impulsive caster-rate kick,
-the model's own fixed-step integration, and a verdict per run (the motion died out, or it is sustained
-or growing). Grid points x kicks form one ensemble, so numpy vectorises over both; bisection rounds on
-the kick bracket the smallest kick that ends in shimmy to a stated relative width. The same runs give
-the amplitude and frequency of the cycle that shimmy settles on; the runs either side of the
-threshold linger near the unstable cycle (they start close to its stable manifold), whose amplitude is
-read where the two still agree. The linear stability of straight rolling comes from the characteristic
-roots, as in the stability charts. This works the same for the smooth, delay and non-smooth models,
-which is why it is the map builder's method; for the smooth models test/test_maps.py checks the
-unstable cycle against the collocation branch of :mod:`shimmy_ros.analysis.continuation`.
+beregi2019brush (section 1) for many disturbances at once: straight rolling, disturbed by an impulsive
+caster-rate kick or by an initial caster angle, the model's own fixed-step integration, and a verdict
+per run (the motion died out, or it is sustained or growing). Grid points x disturbances form one
+ensemble (numpy vectorises over both; a model stepped by the RK4 of its kernel runs it as compiled
+code); bisection rounds bracket the smallest kick and the smallest angle that end in shimmy to a stated
+relative width. The angles reach cycles no kick up to ``kick_max`` does (the trolley's, near 90
+degrees: thesis ch. 4), so the region says whether a cycle exists, the thresholds how large a
+disturbance finds it. The largest sustained run is run on until its amplitude settles, then Newton on
+the model's stepping (:func:`~shimmy_ros.analysis.shooting.periodic_orbit_by_shooting`) gives the
+stable cycle; the runs either side of the threshold linger near the unstable cycle and seed Newton for
+it (the run estimate stays where Newton fails). The linear stability of straight rolling comes from
+the characteristic roots, as in the stability charts. The same for the smooth, delay and non-smooth
+models; for the smooth trolley test/test_maps.py checks both cycles against the collocation branch of
+:mod:`shimmy_ros.analysis.continuation`.
 
 Verdict of one run, from the caster-angle amplitude (half peak-to-peak) over windows of two linear
 periods: *sustained* when the last window is at least 85 % of the window half-way through the run (a
@@ -27,7 +31,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from shimmy_ros.analysis.charts import rightmost_root
-from shimmy_ros.errors import ParameterError
+from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.models import Model
 
 __all__ = ["REGIONS", "MapSettings", "risk_fields"]
@@ -47,7 +51,11 @@ class MapSettings:
     ``kick_tolerance`` the relative width the threshold is bracketed to; ``micro_amplitude`` [rad] the
     caster-angle amplitude below which shimmy counts as micro-shimmy (beregi2019brush: 5e-3 rad);
     ``periods`` the simulated time in periods of the linear frequency, clipped to
-    [``min_duration``, ``max_duration``] s; the required yaw damping [N m s/rad] is bisected on
+    [``min_duration``, ``max_duration``] s; ``angle_max`` [rad] the largest initial caster angle
+    considered (below the 90 degree singularity of every caster model), so a cycle that no kick up to
+    ``kick_max`` reaches still makes the point bistable; a sustained motion is run on until its amplitude
+    changes by less than ``settle_tolerance`` (relative) between two windows, then Newton (shooting)
+    refines the orbit; the required yaw damping [N m s/rad] is bisected on
     [0, ``damping_max``] in ``damping_steps`` halvings (NaN where even ``damping_max`` is not enough).
     """
 
@@ -60,6 +68,8 @@ class MapSettings:
     first_kicks: int = 8
     refine_kicks: int = 7
     amplitude_floor: float = 1e-7
+    angle_max: float = 1.4
+    settle_tolerance: float = 2e-3
     damping_max: float = 5.0
     damping_steps: int = 10
 
@@ -71,6 +81,10 @@ class MapSettings:
             )
         if not (self.periods > 2 and 0 < self.min_duration <= self.max_duration):
             raise ParameterError("map settings need periods > 2 and 0 < min_duration <= max_duration")
+        if not (0 < self.angle_max < _SINGULAR_ANGLE and 0 < self.settle_tolerance < 1):
+            raise ParameterError(
+                f"map settings need 0 < angle_max < {_SINGULAR_ANGLE:.4f} rad, 0 < settle_tolerance < 1"
+            )
         if self.first_kicks < 2 or self.refine_kicks < 1:
             raise ParameterError("map settings need first_kicks >= 2 and refine_kicks >= 1")
 
@@ -146,26 +160,58 @@ def _repeat(model: Model, times: int) -> Model:
     return model.with_params(**{k: np.repeat(np.asarray(v).ravel(), times) for k, v in model.p.items()})
 
 
+def _subset(model: Model, idx: np.ndarray) -> Model:
+    return model.with_params(**{n: np.asarray(v).ravel()[idx] for n, v in model.p.items()})
+
+
+def _kicked(model: Model, kicks: np.ndarray) -> np.ndarray:
+    return model.apply_yaw_rate_kick(model.initial_state(), kicks)
+
+
+def _tilted(model: Model, angles: np.ndarray) -> np.ndarray:
+    return model.initial_state(caster_angle=angles)
+
+
 def _kick_runs(model: Model, kicks: np.ndarray, duration: float, window: float) -> dict[str, np.ndarray]:
     """Run every member of ``model`` (flat ensemble) from straight rolling kicked by ``kicks`` [rad/s]."""
+    return _runs(model, _kicked(model, kicks), duration, window)
+
+
+def _runs(model: Model, x: np.ndarray, duration: float, window: float, keep_states: bool = False):
+    """Run every member of ``model`` (flat ensemble) from the start states ``x``; see :func:`_march`."""
     dt = float(model.default_time_step)
     per_window = max(2, int(round(window / dt)))
     windows = max(3, int(math.ceil(duration / (per_window * dt))))
     i_angle, i_rate = model.state_index("caster_angle"), model.state_index("caster_rate")
-    x = model.apply_yaw_rate_kick(model.initial_state(), kicks)
-    n = kicks.size
     with np.errstate(over="ignore", invalid="ignore"):  # runs that blow up are flagged divergent below
-        return _march(model, x, n, windows, per_window, dt, i_angle, i_rate)
+        return _march(model, x, x.shape[0], windows, per_window, dt, i_angle, i_rate, keep_states)
 
 
-def _march(model, x, n, windows, per_window, dt, i_angle, i_rate):
-    """Step the kicked ensemble window by window, keeping amplitudes, crossings and divergence."""
+def _march(
+    model, x, n, windows, per_window, dt, i_angle, i_rate, keep_states=False, count_from=None, compiled=True
+):
+    """Step the kicked ensemble window by window, keeping amplitudes, crossings and divergence.
+
+    Returns the verdict, the caster-angle amplitude per window, the rate amplitude and frequency [Hz]
+    of the last half (from window ``count_from`` on), the final state and (``keep_states``) the state
+    at the end of every window.
+    """
+    count_from = windows // 2 if count_from is None else count_from
+    fast = model.compiled_march() if compiled else None
+    if fast is not None:  # the same RK4 per member in compiled code: numpy's per-call cost dominates here
+        march, members = fast
+        lo, hi, rlo, rhi, ups, first_up, last_up, divergent, x, states = march(
+            np.ascontiguousarray(x, dtype=float), members, dt, per_window, windows, i_angle, i_rate,
+            _SINGULAR_ANGLE, count_from, keep_states,
+        )  # fmt: skip
+        return _verdicts(0.5 * (hi - lo), 0.5 * (rhi - rlo), divergent, ups, first_up, last_up, x, states)
     amp = np.zeros((n, windows))
     rate_amp = np.zeros(n)
     divergent = np.zeros(n, dtype=bool)
     ups = np.zeros(n)
     first_up = np.full(n, -1.0)
     last_up = np.full(n, -1.0)
+    states = np.zeros((n, windows) + x.shape[1:]) if keep_states else None
     for w in range(windows):
         lo = np.full(n, np.inf)
         hi = np.full(n, -np.inf)
@@ -183,7 +229,7 @@ def _march(model, x, n, windows, per_window, dt, i_angle, i_rate):
             if w == windows - 1:
                 np.minimum(rlo, x[:, i_rate], out=rlo)
                 np.maximum(rhi, x[:, i_rate], out=rhi)
-            if w >= windows // 2:  # frequency from the upward zero crossings of the second half
+            if w >= count_from:  # frequency from the upward zero crossings of the second half
                 up = (previous < 0) & (angle >= 0)
                 t = (w * per_window + s + 1) * dt
                 first_up = np.where(up & (first_up < 0), t, first_up)
@@ -191,8 +237,15 @@ def _march(model, x, n, windows, per_window, dt, i_angle, i_rate):
                 ups += up
             previous = angle.copy()
         amp[:, w] = 0.5 * (hi - lo)
+        if keep_states:
+            states[:, w] = x
         if w == windows - 1:
             rate_amp = 0.5 * (rhi - rlo)
+    return _verdicts(amp, rate_amp, divergent, ups, first_up, last_up, x, states)
+
+
+def _verdicts(amp, rate_amp, divergent, ups, first_up, last_up, x, states):
+    windows = amp.shape[1]
     verdict = np.where(
         divergent,
         _DIVERGENT,
@@ -200,7 +253,178 @@ def _march(model, x, n, windows, per_window, dt, i_angle, i_rate):
     )
     with np.errstate(divide="ignore", invalid="ignore"):
         freq = np.where(ups >= 2, (ups - 1) / (last_up - first_up), np.nan)
-    return {"verdict": verdict, "amp": amp, "rate_amp": rate_amp, "frequency_hz": freq}
+    return {
+        "verdict": verdict,
+        "amp": amp,
+        "rate_amp": rate_amp,
+        "frequency_hz": freq,
+        "x": x,
+        "states": states,
+    }
+
+
+def _probe(model: Model, start, size_max: float, settings: MapSettings, duration: float, window: float):
+    """Bracket the smallest disturbance that does not die out, for every member at once.
+
+    ``start(model, sizes)`` gives the disturbed start states (a caster-rate kick, an initial caster
+    angle); sizes are spread geometrically up to ``size_max``, then bisection rounds of
+    ``refine_kicks`` sizes per point narrow the bracket to ``kick_tolerance`` (relative).
+    """
+    k = model.ensemble_shape[0]
+    sizes = size_max * np.geomspace(1.0 / 256.0, 1.0, settings.first_kicks)
+    many = _repeat(model, sizes.size)
+    runs = _runs(many, start(many, np.tile(sizes, k)), duration, window)
+    verdict = runs["verdict"].reshape(k, -1)
+    grows = verdict != _DECAYED
+    any_grows = grows.any(axis=1)
+    first = np.where(any_grows, np.argmax(grows, axis=1), sizes.size)
+    hi = np.where(any_grows, sizes[np.minimum(first, sizes.size - 1)], np.nan)
+    lo = np.where(any_grows & (first > 0), sizes[np.maximum(first - 1, 0)], np.nan)
+    # The cycle shimmy settles on: the largest disturbance whose run is sustained within validity.
+    sustained = verdict == _SUSTAINED
+    big = sizes.size - 1 - np.argmax(sustained[:, ::-1], axis=1)
+    rows = np.arange(k)
+    flat = rows * sizes.size + big
+    out = {
+        "any_grows": any_grows,
+        "smallest_grows": grows[:, 0],
+        "smallest_diverges": verdict[:, 0] == _DIVERGENT,
+        "any_diverges": (verdict == _DIVERGENT).any(axis=1),
+        "any_cycle": sustained.any(axis=1),
+        "cycle_amp": runs["amp"][flat, -1],
+        "cycle_rate_amp": runs["rate_amp"][flat],
+        "cycle_frequency_hz": runs["frequency_hz"][flat],
+        "cycle_state": runs["x"][flat],
+    }
+    active = any_grows & (lo > 0)
+    while True:
+        with np.errstate(invalid="ignore"):
+            idx = np.flatnonzero(active & (hi / lo > 1 + settings.kick_tolerance))
+        if idx.size == 0:
+            break
+        fractions = np.arange(1, settings.refine_kicks + 1) / (settings.refine_kicks + 1)
+        trial = lo[idx, None] * (hi[idx, None] / lo[idx, None]) ** fractions[None, :]
+        sub = _repeat(_subset(model, idx), fractions.size)
+        r = _runs(sub, start(sub, trial.ravel()), duration, window)
+        v = r["verdict"].reshape(idx.size, -1) != _DECAYED
+        below = np.where(v.any(axis=1), np.argmax(v, axis=1), fractions.size)
+        rows = np.arange(idx.size)
+        lo[idx] = np.where(below > 0, trial[rows, np.maximum(below - 1, 0)], lo[idx])
+        hi[idx] = np.where(
+            below < fractions.size, trial[rows, np.minimum(below, fractions.size - 1)], hi[idx]
+        )
+    threshold = np.where(any_grows, np.sqrt(lo * hi), np.nan)
+    out["threshold"] = np.where(any_grows & ~(lo > 0), 0.0, threshold)  # the smallest one grows
+    out["lo"], out["hi"] = lo, hi
+    return out
+
+
+def _settle(model: Model, x: np.ndarray, window: float, settings: MapSettings):
+    """Run sustained motions on until their amplitude stops changing (slowly attracting cycles).
+
+    Rounds of four ``window`` lengths until the amplitudes of two successive rounds differ by less than
+    ``settle_tolerance`` (relative), at most ``max_duration``; a motion that dies out meanwhile (the
+    slow passage by the ghost of a fold looks sustained over one run) ends with amplitude 0. Returns
+    amplitude [rad], rate amplitude [rad/s], frequency [Hz] and the final state, per member (amplitude
+    NaN where the motion left validity).
+    """
+    dt = float(model.default_time_step)
+    per_window = max(2, int(round(window / dt)))
+    windows = max(3, int(settings.max_duration // (4 * per_window * dt)))
+    i_angle, i_rate = model.state_index("caster_angle"), model.state_index("caster_rate")
+    n = x.shape[0]
+    previous = np.full(n, np.nan)
+    amp, rate_amp, freq = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    done = np.zeros(n, dtype=bool)
+    shrinking = np.zeros(n, dtype=bool)
+    final = x.copy()
+    for _ in range(windows):
+        todo = np.flatnonzero(~done)
+        if todo.size == 0:
+            break
+        # Four windows a round, frequency counted over all of them: a large cycle can be slower than
+        # the linear mode the window is sized by.
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = _march(
+                _subset(model, todo), final[todo], todo.size, 4, per_window, dt, i_angle, i_rate, count_from=0
+            )
+        final[todo] = r["x"]
+        a = r["amp"][:, 2:].max(axis=1)
+        amp[todo], rate_amp[todo], freq[todo] = a, r["rate_amp"], r["frequency_hz"]
+        left = r["verdict"] == _DIVERGENT
+        amp[todo[left]] = np.nan
+        with np.errstate(invalid="ignore"):
+            settled = np.abs(a - previous[todo]) <= settings.settle_tolerance * a
+        done[todo[settled | left]] = True
+        with np.errstate(invalid="ignore"):
+            shrinking[todo] = a < previous[todo]
+        previous[todo] = a
+    # Still shrinking at max_duration: a decay (by a fold's ghost), not a cycle approached from above,
+    # which the largest sustained disturbance would have reached from outside.
+    amp[~done & shrinking] = 0.0
+    return amp, rate_amp, freq, final
+
+
+def _polish(model: Model, idx: np.ndarray, guesses: np.ndarray, periods: np.ndarray, want_stable: bool):
+    """Newton (shooting on the model's stepping) from run states onto the periodic orbit, per point.
+
+    ``guesses`` has shape (points, candidates, state) and ``periods`` (points, candidates): the
+    candidates are tried in turn until one converges onto an orbit of the wanted stability. Returns
+    amplitude [rad], rate amplitude [rad/s] and frequency [Hz] per point of ``idx`` (NaN where none did:
+    the caller keeps its run estimate).
+    """
+    from shimmy_ros.analysis.shooting import periodic_orbit_by_shooting
+
+    out = np.full((3, idx.size), np.nan)
+    for j, point in enumerate(idx):
+        one = model.with_params(**{n: float(np.asarray(v).ravel()[point]) for n, v in model.p.items()})
+        for guess, period in zip(guesses[j], periods[j], strict=True):
+            if not (np.all(np.isfinite(guess)) and np.isfinite(period) and period > 0):
+                continue
+            try:
+                with np.errstate(all="ignore"):  # Newton's trial states may leave the model's domain
+                    orbit = periodic_orbit_by_shooting(one, guess, float(period), tol=1e-7, max_iter=12)
+            except ShimmyError:  # no convergence from here, an unsupported model
+                continue
+            if orbit.stable == want_stable and orbit.amplitudes["caster_angle"] > 0:
+                out[:, j] = (
+                    orbit.amplitudes["caster_angle"],
+                    orbit.amplitudes["caster_rate"],
+                    1 / orbit.period,
+                )
+                break
+    return out
+
+
+def _unstable_guesses(model, idx, probe, start, duration, window):
+    """Estimate the unstable cycle from the runs just below and above the threshold; states near it.
+
+    Both runs start close to the cycle's stable manifold and linger near it; the estimate is their mean
+    amplitude at the last window where the two agree within 10 % (else the first window). The states of
+    both runs at that window and the ones either side are the candidates for Newton, each with the
+    period of a short run from it (a large cycle is slower than the linear mode).
+    """
+    sub = _repeat(_subset(model, idx), 2)
+    sizes = np.column_stack([probe["lo"][idx], probe["hi"][idx]]).ravel()
+    r = _runs(sub, start(sub, sizes), duration, window, keep_states=True)
+    amp = r["amp"].reshape(idx.size, 2, -1)
+    states = r["states"].reshape((idx.size, 2) + r["states"].shape[1:])
+    windows = amp.shape[2]
+    agree = np.abs(amp[:, 1] - amp[:, 0]) < 0.1 * np.maximum(amp[:, 0], 1e-300)
+    last = np.where(agree.any(axis=1), windows - 1 - np.argmax(agree[:, ::-1], axis=1), 0)
+    rows = np.arange(idx.size)
+    estimate = 0.5 * (amp[rows, 0, last] + amp[rows, 1, last])
+    picks = [(run, np.clip(last + shift, 0, windows - 1)) for shift in (0, -1, 1) for run in (0, 1)]
+    guesses = np.stack([states[rows, run, at] for run, at in picks], axis=1)
+    flat = guesses.reshape((-1,) + guesses.shape[2:])
+    dt = float(model.default_time_step)
+    i_angle, i_rate = model.state_index("caster_angle"), model.state_index("caster_rate")
+    with np.errstate(over="ignore", invalid="ignore"):
+        near = _march(
+            _repeat(_subset(model, idx), len(picks)), flat, flat.shape[0], 2,
+            max(2, int(round(window / dt))), dt, i_angle, i_rate, count_from=0,
+        )  # fmt: skip
+    return estimate, guesses, (1.0 / near["frequency_hz"]).reshape(idx.size, len(picks))
 
 
 def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, np.ndarray]:
@@ -229,83 +453,55 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     window = float(2 * (np.nanmax(period) if np.any(np.isfinite(period)) else duration / 10))
     stable = max_real < 0
 
-    # Round 1: kicks spread geometrically up to kick_max for every point.
-    kicks = settings.kick_max * np.geomspace(1.0 / 256.0, 1.0, settings.first_kicks)
-    runs = _kick_runs(_repeat(model, kicks.size), np.tile(kicks, k), duration, window)
-    verdict = runs["verdict"].reshape(k, -1)
-    grows = verdict != _DECAYED
-    any_grows = grows.any(axis=1)
-    first = np.where(any_grows, np.argmax(grows, axis=1), kicks.size)
-    hi_kick = np.where(any_grows, kicks[np.minimum(first, kicks.size - 1)], np.nan)
-    lo_kick = np.where(first > 0, kicks[np.maximum(first - 1, 0)], 0.0)
-    lo_kick = np.where(any_grows, lo_kick, np.nan)
-    take = np.where(any_grows, np.minimum(first, kicks.size - 1), kicks.size - 1)
-    amp = runs["amp"].reshape(k, kicks.size, -1)
-    # The cycle shimmy settles on: the largest kick whose run is sustained within validity.
-    sustained = verdict == _SUSTAINED
-    any_cycle = sustained.any(axis=1)
-    big = kicks.size - 1 - np.argmax(sustained[:, ::-1], axis=1)
-    rows = np.arange(k)
-    cyc_amp = amp[rows, big, -1]
-    cyc_rate = runs["rate_amp"].reshape(k, -1)[rows, big]
-    cyc_freq = runs["frequency_hz"].reshape(k, -1)[rows, big]
-    small_div = verdict[:, 0] == _DIVERGENT
-    lo_amp = amp[np.arange(k), np.maximum(take - 1, 0)]
-    hi_amp = amp[np.arange(k), take]
-
-    # Bisection rounds on the bracket [lo_kick, hi_kick] (geometric) where one exists above 0.
-    active = any_grows & (lo_kick > 0)
-    while np.any(active) and np.any(hi_kick[active] / lo_kick[active] > 1 + settings.kick_tolerance):
-        idx = np.flatnonzero(
-            active & (hi_kick / np.where(lo_kick > 0, lo_kick, 1.0) > 1 + settings.kick_tolerance)
-        )
-        if idx.size == 0:
-            break
-        fractions = np.arange(1, settings.refine_kicks + 1) / (settings.refine_kicks + 1)
-        trial = lo_kick[idx, None] * (hi_kick[idx, None] / lo_kick[idx, None]) ** fractions[None, :]
-        sub = model.with_params(**{n: np.asarray(v).ravel()[idx] for n, v in model.p.items()})
-        r = _kick_runs(_repeat(sub, fractions.size), trial.ravel(), duration, window)
-        v = r["verdict"].reshape(idx.size, -1) != _DECAYED
-        a = r["amp"].reshape(idx.size, fractions.size, -1)
-        for j, point in enumerate(idx):
-            grows_at = np.flatnonzero(v[j])
-            below = fractions.size if grows_at.size == 0 else grows_at[0]
-            if below > 0:
-                lo_kick[point] = trial[j, below - 1]
-                lo_amp[point] = a[j, below - 1]
-            if below < fractions.size:
-                hi_kick[point] = trial[j, below]
-                hi_amp[point] = a[j, below]
-
-    threshold = np.where(any_grows, np.sqrt(np.where(lo_kick > 0, lo_kick, np.nan) * hi_kick), np.nan)
-    threshold = np.where(any_grows & ~(lo_kick > 0), 0.0, threshold)  # the smallest kick grows: unstable
-    # Lingering: where the runs either side of the threshold still agree, both sit near the unstable cycle.
-    agree = np.abs(hi_amp - lo_amp) < 0.1 * np.maximum(lo_amp, 1e-300)
-    last_agree = np.where(agree.any(axis=1), agree.shape[1] - 1 - np.argmax(agree[:, ::-1], axis=1), -1)
-    # Without lingering (the kick lands far from the cycle's stable manifold) the first window, where the
-    # decaying run starts below and the growing one above the unstable cycle, brackets it.
-    at = np.maximum(last_agree, 0)
-    linger = 0.5 * (lo_amp + hi_amp)[np.arange(k), at]
-    # stable: no kick up to kick_max starts shimmy; bistable: some do (to a cycle or past validity);
-    # divergent: even the smallest kick leaves the model's validity. Whether straight rolling shimmies
-    # from the smallest kick is decided by the model's own runs, not by the roots: at a boundary (and
-    # where a coarse patch moves it slightly) the two can differ, and the map must match a simulation.
-    unstable = verdict[:, 0] != _DECAYED
-    bistable = ~unstable & any_grows
+    kick = _probe(model, _kicked, settings.kick_max, settings, duration, window)
+    angle = _probe(model, _tilted, settings.angle_max, settings, duration, window)
+    # stable: nothing up to kick_max or angle_max starts shimmy; bistable: something does (to a cycle or past
+    # validity); divergent: even the smallest kick leaves the model's validity. Whether
+    # straight rolling shimmies from the smallest kick is decided by the model's own runs, not by the
+    # roots: at a boundary (and where a coarse patch moves it slightly) the two can differ, and the map
+    # must match a simulation.
+    unstable = kick["smallest_grows"]
+    bistable = ~unstable & (kick["any_grows"] | angle["any_grows"])
+    from_kick = kick["any_cycle"]
+    has_cycle = (unstable | bistable) & (from_kick | angle["any_cycle"])
+    cyc_amp = np.full(k, np.nan)
+    cyc_rate = np.full(k, np.nan)
+    cyc_freq = np.full(k, np.nan)
+    idx = np.flatnonzero(has_cycle)
+    if idx.size:
+        start = np.where(from_kick[idx, None], kick["cycle_state"][idx], angle["cycle_state"][idx])
+        a, r, f, final = _settle(_subset(model, idx), start, window, settings)
+        exact = _polish(model, idx, final[:, None], (1.0 / f)[:, None], want_stable=True)
+        cyc_amp[idx] = np.where(np.isfinite(exact[0]), exact[0], a)
+        cyc_rate[idx] = np.where(np.isfinite(exact[0]), exact[1], r)
+        cyc_freq[idx] = np.where(np.isfinite(exact[0]), exact[2], f)
+        # A motion that died out while settling was no cycle: bistable only if something else grows.
+        vanished = has_cycle & (cyc_amp <= settings.amplitude_floor)  # NaN: it left validity instead
+        no_cycle = vanished & ~unstable & ~kick["any_grows"] & ~angle["any_diverges"]
+        bistable &= ~no_cycle
+        angle["threshold"] = np.where(no_cycle, np.nan, angle["threshold"])
+        has_cycle &= cyc_amp > settings.amplitude_floor
+    linger = np.full(k, np.nan)
+    for probe, start_fn in ((kick, _kicked), (angle, _tilted)):
+        idx = np.flatnonzero(bistable & np.isnan(linger) & probe["any_grows"] & (probe["lo"] > 0))
+        if idx.size:
+            estimate, guess, guess_period = _unstable_guesses(model, idx, probe, start_fn, duration, window)
+            exact = _polish(model, idx, guess, guess_period, want_stable=False)
+            linger[idx] = np.where(np.isfinite(exact[0]), exact[0], estimate)
     region = np.zeros(k, dtype=int)
     region[bistable] = REGIONS.index("bistable")
     region[unstable] = REGIONS.index("shimmy")
     region[unstable & (cyc_amp < settings.micro_amplitude)] = REGIONS.index("micro_shimmy")
-    region[unstable & small_div] = REGIONS.index("divergent")
-    has_cycle = (unstable | bistable) & any_cycle
-    linear_need, global_need = _required_damping(model, settings, stable, any_grows, duration, window)
+    region[unstable & kick["smallest_diverges"]] = REGIONS.index("divergent")
+    linear_need, global_need = _required_damping(model, settings, stable, kick["any_grows"], duration, window)
     return {
         "required_damping_linear": linear_need,
         "required_damping": global_need,
         "max_real": max_real,
         "omega": omega,
         "linearly_stable": stable.astype(np.int8),
-        "kick_threshold": np.where(unstable, 0.0, threshold),
+        "kick_threshold": np.where(unstable, 0.0, kick["threshold"]),
+        "angle_threshold": np.where(unstable, 0.0, angle["threshold"]),
         "stable_cycle_amplitude": np.where(has_cycle, cyc_amp, np.nan),
         "stable_cycle_rate_amplitude": np.where(has_cycle, cyc_rate, np.nan),
         "shimmy_frequency_hz": np.where(has_cycle, cyc_freq, np.nan),

@@ -9,8 +9,6 @@ stability are those of the nearest grid point. Outside the grid the answer says 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from shimmy_ros.errors import ParameterError
@@ -24,6 +22,7 @@ _INTERPOLATED = (
     "stable_cycle_rate_amplitude",
     "unstable_cycle_amplitude",
     "kick_threshold",
+    "angle_threshold",
     "shimmy_frequency_hz",
     "required_damping",
     "required_damping_linear",
@@ -58,7 +57,8 @@ class MapQuery:
         self._hi_tol = [hi + 1e-12 * max(1.0, abs(hi)) for hi in self._hi]
         self._outside = {"inside_grid": False, "region": None, "linearly_stable": None, "speed_margin": None}
         self._outside.update({k: None for k in _INTERPOLATED})
-        self._margin = [self._speed_margin(i) for i in range(len(self._region))]  # once, not per query
+        self._max_real = np.asarray(risk_map.fields["max_real"], dtype=float).ravel().tolist()
+        self._boundaries = self._speed_boundaries()  # once, not per query
 
     def _cell(self, point: list[float]):
         """Flat indices and weights of the cell's corners, and the nearest grid point's index."""
@@ -115,24 +115,53 @@ class MapQuery:
                     break
                 total += w * x
             answer[key] = None if total != total else total
-        answer["speed_margin"] = self._margin[nearest]
+        answer["speed_margin"] = self._speed_margin(point, nearest)
         return answer
 
-    def _speed_margin(self, nearest: int) -> float | None:
-        """Signed distance [m/s] along towing_speed to the nearest grid point of another region."""
+    def _speed_boundaries(self) -> dict[int, list[float]]:
+        """Towing speeds [m/s] of the region boundaries along every grid line of the speed axis.
+
+        Keyed by the line's first grid point. Between two neighbouring points of different regions the
+        boundary is where the rightmost root's real part, interpolated linearly, crosses zero when
+        linear stability differs between them (the Hopf boundary, to the accuracy of the roots, not of
+        the grid); otherwise (a nonlinear boundary, e.g. stable/bistable) half-way between them.
+        """
+        axis = self._speed_axis
+        if axis is None or self._n[axis] == 1:
+            return {}
+        stride, n, step = self._strides[axis], self._n[axis], self._step[axis]
+        lines: dict[int, list[float]] = {}
+        for start in range(len(self._region)):
+            if (start // stride) % n != 0:
+                continue
+            speeds = []
+            for j in range(n - 1):
+                a, b = start + j * stride, start + (j + 1) * stride
+                if self._region[a] == self._region[b]:
+                    continue
+                fraction = 0.5
+                ra, rb = self._max_real[a], self._max_real[b]
+                if self._stable[a] != self._stable[b] and ra == ra and rb == rb and ra != rb:
+                    fraction = min(1.0, max(0.0, ra / (ra - rb)))
+                speeds.append(self._lo[axis] + (j + fraction) * step)
+            lines[start] = speeds
+        return lines
+
+    def _speed_margin(self, point: list[float], nearest: int) -> float | None:
+        """Signed distance [m/s] from the queried speed to the nearest region boundary (positive: above).
+
+        Along the grid line of towing speed through the nearest grid point in the other axes; None
+        where that line has no boundary or the map has no speed axis.
+        """
         axis = self._speed_axis
         if axis is None or self._n[axis] == 1:
             return None
         stride = self._strides[axis]
-        index = (nearest // stride) % self._n[axis]
-        base = nearest - index * stride
-        here = self._region[nearest]
+        start = nearest - ((nearest // stride) % self._n[axis]) * stride
+        speed = point[axis]
         best = None
-        for j in range(self._n[axis]):
-            if self._region[base + j * stride] != here:
-                # the boundary lies half a cell from the first point of the other region
-                distance = (j - index) * self._step[axis]
-                distance -= math.copysign(0.5 * self._step[axis], distance)
-                if best is None or abs(distance) < abs(best):
-                    best = distance
+        for boundary in self._boundaries[start]:
+            distance = boundary - speed
+            if best is None or abs(distance) < abs(best):
+                best = distance
         return best

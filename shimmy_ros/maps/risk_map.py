@@ -7,7 +7,7 @@ ncdump and MATLAB read it without this package. One dimension and coordinate var
 ``model``, ``parameter_set``, ``parameters`` (JSON: every parameter value off the axes), ``options``
 (JSON), ``parameter_hash`` (SHA-256 of model, options and parameters), ``settings`` (JSON of
 :class:`~shimmy_ros.maps.compute.MapSettings`), ``package_version``, ``command``, ``created`` (UTC,
-ISO 8601), ``format`` = ``shimmy_ros risk map 1``.
+ISO 8601), ``format`` = ``shimmy_ros risk map 2``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from shimmy_ros.maps.compute import REGIONS, MapSettings
 
 __all__ = ["FIELDS", "MapFileError", "RiskMap", "parameter_hash", "read_map", "write_map"]
 
-FORMAT = "shimmy_ros risk map 1"
+FORMAT = "shimmy_ros risk map 2"  # 2: angle_threshold, settings angle_max and settle_tolerance
 
 # Field name -> (unit, description), in file order.
 FIELDS = {
@@ -36,6 +36,7 @@ FIELDS = {
     "max_real": ("1/s", "real part of the rightmost characteristic root of straight rolling"),
     "omega": ("rad/s", "its imaginary part (frequency of the linear mode)"),
     "kick_threshold": ("rad/s", "smallest caster-rate kick from straight rolling that ends in shimmy"),
+    "angle_threshold": ("rad", "smallest initial caster angle (from rest) that ends in shimmy"),
     "stable_cycle_amplitude": ("rad", "caster-angle amplitude of the cycle shimmy settles on"),
     "stable_cycle_rate_amplitude": ("rad/s", "caster-rate amplitude of that cycle"),
     "unstable_cycle_amplitude": ("rad", "caster-angle amplitude of the unstable cycle between the basins"),

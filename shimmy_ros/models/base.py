@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from shimmy_ros.errors import ModelValidityError, ParameterError
-from shimmy_ros.integrate.compiled import compiled_rk4
+from shimmy_ros.integrate.compiled import compiled_rk4, compiled_window_march
 from shimmy_ros.integrate.fixed_step import Trajectory, rk4_step, simulate
 
 
@@ -305,6 +305,23 @@ class Model:
         for _ in range(n_steps):
             x = self.step(x, dt, yaw_torque)
         return x
+
+    def compiled_march(self):
+        """Return (march, parameters per member) for compiled ensemble runs, or None.
+
+        ``march`` is :func:`~shimmy_ros.integrate.compiled.compiled_window_march` of the model's
+        kernel, for a flat ensemble of a model that steps by the default RK4 of its kernel; None for
+        any other model (own stepping, no kernel) or without numba.
+        """
+        if self.kernel is None or type(self).step is not Model.step or len(self.ensemble_shape) != 1:
+            return None
+        march = compiled_window_march(type(self).kernel, self.state_size)
+        if march is None:
+            return None
+        rows = self._kernel_rows()
+        # a writeable C copy: one compiled specialisation whatever the parameters' broadcasting
+        members = np.array(np.broadcast_to(rows, (rows.shape[0],) + self.ensemble_shape).T, order="C")
+        return march, members
 
     def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
         """Return the named outputs (forces, moments, margins) for state ``x`` under ``yaw_torque`` [N m]."""
