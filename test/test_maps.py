@@ -364,12 +364,14 @@ def test_compiled_and_numpy_kick_runs_agree():
         {"caster_length": np.array([0.02, 0.1, 0.1, 0.1]), "lateral_damping": 0.3},
     )
     x = compute._kicked(model, np.array([0.5, 1.0, 60.0, 50.0]))
-    x[3, model.state_index("caster_angle")] = 1.53  # next to the 90 degree singularity: leaves validity
+    x[3, model.state_index("caster_angle")] = (
+        1.53  # next to the 90 degree singularity: leaves validity at once
+    )
     args = (model, x, 4, 6, 200, model.default_time_step, 0, 1)
     with np.errstate(over="ignore", invalid="ignore"):
         fast = compute._march(*args, keep_states=True, count_from=1)
         slow = compute._march(*args, keep_states=True, count_from=1, compiled=False)
     assert model.compiled_march() is not None
-    assert fast["verdict"].tolist() == slow["verdict"].tolist() == [1, 0, 1, 2]
+    assert fast["verdict"].tolist() == slow["verdict"].tolist() == [1, 0, 1, 3]
     for key in ("amp", "rate_amp", "frequency_hz", "x", "states"):
         np.testing.assert_allclose(fast[key], slow[key], rtol=1e-9, atol=1e-12, err_msg=key)

@@ -216,13 +216,13 @@ def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
 
     ``march(x, p_members, dt, per_window, windows, i_a, i_b, bound, count_from, keep)`` steps each
     member (row of ``x``, parameters ``p_members[m]``, no input) ``windows * per_window`` times and
-    returns ``(lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad, x, states)``: per window the
+    returns ``(lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad_window, x, states)``: per window the
     minimum and maximum of state ``i_a`` (shape (n, windows)); of state ``i_b`` over the last window;
     the number of upward zero crossings of state ``i_a`` from window ``count_from`` on with the first
-    and last crossing's step time [s]; whether the member ever left ``|x[i_a]| <= bound`` or became
-    non-finite (it is then frozen at the zero state, a fixed point); the final states, and (``keep``)
-    the state at the end of every window. The same arithmetic as a numpy loop over
-    :func:`rk4_stage`/:func:`rk4_combine`, without numpy's per-call cost on small ensembles. None
+    and last crossing's step time [s]; the window in which the member first left ``|x[i_a]| <= bound``
+    or became non-finite (-1: never; it is then frozen at the zero state, a fixed point); the final
+    states, and (``keep``) the state at the end of every window. The same arithmetic as a numpy loop
+    over :func:`rk4_stage`/:func:`rk4_combine`, without numpy's per-call cost on small ensembles. None
     without numba.
     """
     if numba is None:
@@ -240,7 +240,7 @@ def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
         ups = np.zeros(n)
         first_up = np.full(n, -1.0)
         last_up = np.full(n, -1.0)
-        bad = np.zeros(n, dtype=np.bool_)
+        bad_window = np.full(n, -1, dtype=np.int64)
         states = np.zeros((n, windows if keep else 0, n_states))
         k = np.empty((3, n_states))
         tmp = np.empty(n_states)
@@ -270,7 +270,8 @@ def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
                         row[i] = rk4_combine(row[i], dt, k[0, i], k[1, i], k[2, i], r[i])
                         finite = finite and np.isfinite(row[i])
                     if not finite or abs(row[i_a]) > bound:
-                        bad[m] = True
+                        if bad_window[m] < 0:
+                            bad_window[m] = w
                         for i in range(n_states):
                             row[i] = 0.0
                     a = row[i_a]
@@ -291,7 +292,7 @@ def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
                         states[m, w, i] = row[i]
             for i in range(n_states):
                 y[m, i] = row[i]
-        return lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad, y, states
+        return lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad_window, y, states
 
     return march
 

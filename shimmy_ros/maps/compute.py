@@ -20,7 +20,10 @@ Verdict of one run, from the caster-angle amplitude (half peak-to-peak) over win
 periods: *sustained* when the last window is at least 85 % of the window half-way through the run (a
 slow decay loses more than that over half the run; a window need not hold whole periods of the cycle,
 which makes the amplitude of a settled cycle jitter by a few per cent), *divergent* when the caster
-angle reaches 0.98 * 90 degrees (every caster model is singular there), *decayed* otherwise.
+angle reaches 0.98 * 90 degrees (every caster model is singular there) or the state stops being finite,
+*decayed* otherwise. A run that leaves validity within its first window (the disturbance itself is
+outside the model, e.g. a tyre model at 80 degrees) counts as no shimmy: only motions that grew there
+are shimmy beyond the model.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ __all__ = ["REGIONS", "MapSettings", "risk_fields"]
 # Region codes stored in map files (index into this tuple).
 REGIONS = ("stable", "bistable", "shimmy", "micro_shimmy", "divergent")
 
-_SUSTAINED, _DECAYED, _DIVERGENT = 1, 0, 2
+_SUSTAINED, _DECAYED, _DIVERGENT, _INVALID = 1, 0, 2, 3
 _SINGULAR_ANGLE = 0.98 * 0.5 * math.pi
 
 
@@ -150,7 +153,7 @@ def _required_damping(model, settings, stable, any_grows, duration, window):
 
     def globally_safe(damping, idx):
         runs = _kick_runs(at(damping, idx), np.full(idx.size, settings.kick_max), duration, window)
-        return linear_safe(damping, idx) & (runs["verdict"] == _DECAYED)
+        return linear_safe(damping, idx) & ((runs["verdict"] == _DECAYED) | (runs["verdict"] == _INVALID))
 
     return bisect(~stable, linear_safe), bisect(~stable | any_grows, globally_safe)
 
@@ -200,14 +203,14 @@ def _march(
     fast = model.compiled_march() if compiled else None
     if fast is not None:  # the same RK4 per member in compiled code: numpy's per-call cost dominates here
         march, members = fast
-        lo, hi, rlo, rhi, ups, first_up, last_up, divergent, x, states = march(
+        lo, hi, rlo, rhi, ups, first_up, last_up, bad_window, x, states = march(
             np.ascontiguousarray(x, dtype=float), members, dt, per_window, windows, i_angle, i_rate,
             _SINGULAR_ANGLE, count_from, keep_states,
         )  # fmt: skip
-        return _verdicts(0.5 * (hi - lo), 0.5 * (rhi - rlo), divergent, ups, first_up, last_up, x, states)
+        return _verdicts(0.5 * (hi - lo), 0.5 * (rhi - rlo), bad_window, ups, first_up, last_up, x, states)
     amp = np.zeros((n, windows))
     rate_amp = np.zeros(n)
-    divergent = np.zeros(n, dtype=bool)
+    bad_window = np.full(n, -1)
     ups = np.zeros(n)
     first_up = np.full(n, -1.0)
     last_up = np.full(n, -1.0)
@@ -221,8 +224,8 @@ def _march(
             x = model.step(x, dt)
             bad = ~np.all(np.isfinite(x), axis=-1) | (np.abs(x[:, i_angle]) > _SINGULAR_ANGLE)
             if np.any(bad):
-                divergent |= bad
-                x[bad] = 0.0  # frozen at straight rolling; the verdict is kept in `divergent`
+                bad_window[bad & (bad_window < 0)] = w
+                x[bad] = 0.0  # frozen at straight rolling; the verdict is kept in `bad_window`
             angle = x[:, i_angle]
             np.minimum(lo, angle, out=lo)
             np.maximum(hi, angle, out=hi)
@@ -241,14 +244,14 @@ def _march(
             states[:, w] = x
         if w == windows - 1:
             rate_amp = 0.5 * (rhi - rlo)
-    return _verdicts(amp, rate_amp, divergent, ups, first_up, last_up, x, states)
+    return _verdicts(amp, rate_amp, bad_window, ups, first_up, last_up, x, states)
 
 
-def _verdicts(amp, rate_amp, divergent, ups, first_up, last_up, x, states):
+def _verdicts(amp, rate_amp, bad_window, ups, first_up, last_up, x, states):
     windows = amp.shape[1]
     verdict = np.where(
-        divergent,
-        _DIVERGENT,
+        bad_window >= 0,
+        np.where(bad_window == 0, _INVALID, _DIVERGENT),
         np.where((amp[:, -1] >= 0.85 * amp[:, windows // 2]) & (amp[:, -1] > 0), _SUSTAINED, _DECAYED),
     )
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -275,7 +278,7 @@ def _probe(model: Model, start, size_max: float, settings: MapSettings, duration
     many = _repeat(model, sizes.size)
     runs = _runs(many, start(many, np.tile(sizes, k)), duration, window)
     verdict = runs["verdict"].reshape(k, -1)
-    grows = verdict != _DECAYED
+    grows = (verdict == _SUSTAINED) | (verdict == _DIVERGENT)
     any_grows = grows.any(axis=1)
     first = np.where(any_grows, np.argmax(grows, axis=1), sizes.size)
     hi = np.where(any_grows, sizes[np.minimum(first, sizes.size - 1)], np.nan)
@@ -306,7 +309,8 @@ def _probe(model: Model, start, size_max: float, settings: MapSettings, duration
         trial = lo[idx, None] * (hi[idx, None] / lo[idx, None]) ** fractions[None, :]
         sub = _repeat(_subset(model, idx), fractions.size)
         r = _runs(sub, start(sub, trial.ravel()), duration, window)
-        v = r["verdict"].reshape(idx.size, -1) != _DECAYED
+        verdicts = r["verdict"].reshape(idx.size, -1)
+        v = (verdicts == _SUSTAINED) | (verdicts == _DIVERGENT)
         below = np.where(v.any(axis=1), np.argmax(v, axis=1), fractions.size)
         rows = np.arange(idx.size)
         lo[idx] = np.where(below > 0, trial[rows, np.maximum(below - 1, 0)], lo[idx])
@@ -351,7 +355,7 @@ def _settle(model: Model, x: np.ndarray, window: float, settings: MapSettings):
         final[todo] = r["x"]
         a = r["amp"][:, 2:].max(axis=1)
         amp[todo], rate_amp[todo], freq[todo] = a, r["rate_amp"], r["frequency_hz"]
-        left = r["verdict"] == _DIVERGENT
+        left = r["verdict"] >= _DIVERGENT
         amp[todo[left]] = np.nan
         with np.errstate(invalid="ignore"):
             settled = np.abs(a - previous[todo]) <= settings.settle_tolerance * a
