@@ -23,6 +23,7 @@ from peer_compare import write_result
 from shimmy_ros.analysis.sweep import GridAxis
 from shimmy_ros.maps import MapQuery, MapSettings, RiskMap, build_map
 from shimmy_ros.maps.compute import _kick_runs, risk_fields
+from shimmy_ros.maps.risk_map import FIELDS
 from shimmy_ros.models import create_model
 
 CASES = {
@@ -38,10 +39,7 @@ def synthetic_map(n: int = 40) -> RiskMap:
     axes = (GridAxis("towing_speed", 0.05, 0.5, n), GridAxis("caster_length", 0.005, 0.3, n))
     v, length = np.meshgrid(axes[0].values, axes[1].values, indexing="ij")
     smooth = 0.1 + np.sin(10 * v) * np.cos(20 * length) ** 2
-    fields = {k: smooth.copy() for k in (
-        "max_real", "omega", "kick_threshold", "stable_cycle_amplitude", "stable_cycle_rate_amplitude",
-        "unstable_cycle_amplitude", "shimmy_frequency_hz", "required_damping", "required_damping_linear",
-    )}  # fmt: skip
+    fields = {k: smooth.copy() for k in FIELDS}
     fields["region"] = (smooth > 0.5).astype(np.int8)
     fields["linearly_stable"] = (smooth < 0.5).astype(np.int8)
     return RiskMap("brush_sliding", "beregi_table1", {}, {}, axes, fields, MapSettings())
