@@ -375,3 +375,27 @@ def test_compiled_and_numpy_kick_runs_agree():
     assert fast["verdict"].tolist() == slow["verdict"].tolist() == [1, 0, 1, 3]
     for key in ("amp", "rate_amp", "frequency_hz", "x", "states"):
         np.testing.assert_allclose(fast[key], slow[key], rtol=1e-9, atol=1e-12, err_msg=key)
+
+
+def test_map_lookup_follows_the_model_parameters_and_says_why_there_is_no_map(tmp_path):
+    """A monitor's view: the shipped map of the model and set, valid for the parameters it was built for."""
+    from shimmy_ros.maps.lookup import MapLookup
+
+    model = create_model("rigid_caster", "takacs2005_trolley")
+    parameters = {n: float(v) for n, v in model.p.items()}
+    lookup = MapLookup("rigid_caster", "takacs2005_trolley", parameters)
+    assert lookup.reason == "" and lookup.axis_names == ["towing_speed", "caster_length"]
+    here = lookup.answer(towing_speed=5.0)  # the caster length from the parameters
+    assert here["inside_grid"] and here["region"] in ("bistable", "shimmy")
+    assert here == lookup.query.at(towing_speed=5.0, caster_length=parameters["caster_length"])
+    lookup.update_parameters({"wheel_mass": parameters["wheel_mass"] * 2})
+    assert lookup.answer(towing_speed=5.0) is None and "wheel_mass" in lookup.reason
+    lookup.update_parameters({"wheel_mass": parameters["wheel_mass"]})
+    assert lookup.answer(towing_speed=5.0) is not None
+    missing = MapLookup("rigid_caster", "takacs2005_trolley", parameters, tmp_path / "none.nc")
+    assert missing.answer(towing_speed=5.0) is None and missing.reason.startswith("no valid map: no map file")
+    (tmp_path / "bad.nc").write_bytes(b"CDF\x01garbage")
+    corrupt = MapLookup("rigid_caster", "takacs2005_trolley", parameters, tmp_path / "bad.nc")
+    assert corrupt.answer(towing_speed=5.0) is None and "not a" in corrupt.reason
+    other = MapLookup("creep_tyre", "creep_brush_table1", {}, lookup.path)
+    assert "a map of rigid_caster, not creep_tyre" in other.reason
