@@ -1,0 +1,417 @@
+"""Alarm rules: a pure state machine from oscillation estimates and a risk-map answer to OK/WARN/ERROR.
+
+Modelled on running-stability practice: railway tests (EN 14363 / UIC 518) judge a sliding RMS of
+the signal band-passed around the hunting frequency against a limit, and on-board instability
+detectors alarm when the peak stays above a limit for several (about 6) consecutive cycles.
+Here the caster-angle estimate (:class:`~shimmy_ros.estimation.estimator.Estimate`) gives the
+amplitude, its growth rate and the band-limited RMS, and the risk map says what the operating
+point is (a :meth:`shimmy_ros.maps.query.MapQuery.at` answer, or any mapping or object with the
+keys ``region``, ``linearly_stable``, ``stable_cycle_amplitude`` [rad], ``unstable_cycle_amplitude``
+[rad], ``kick_threshold`` [rad/s], ``speed_margin`` [m/s] and ``inside_grid``; ``None`` when no
+valid map is at hand, with a reason).
+
+Levels are those of ``diagnostic_msgs/DiagnosticStatus`` (OK 0, WARN 1, ERROR 2). Each rule is
+raised when its condition holds (the cycle-counting ones once it has held for their number of
+consecutive cycles, counted as the integral of the estimated frequency over time), stays raised
+while a relaxed condition holds (hysteresis: amplitude, RMS and growth limits times
+``clear_ratio``, the speed margin divided by it), and is held ``hold_s`` after that, so that the
+level does not chatter. The level is the highest of the raised rules; :func:`rules_table` renders
+the rules as a Markdown table.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from enum import IntEnum
+
+from shimmy_ros.errors import ParameterError
+
+__all__ = ["RULES", "AlarmRules", "Level", "Reason", "RuleInfo", "RuleSettings", "Verdict", "rules_table"]
+
+_NS = 1_000_000_000
+
+
+class Level(IntEnum):
+    """Alarm level, numbered as ``diagnostic_msgs/DiagnosticStatus`` (OK 0, WARN 1, ERROR 2)."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+
+
+# unit of each setting, for the table and the error messages
+_UNITS = {
+    "shimmy_amplitude": "rad",
+    "shimmy_cycles": "cycles",
+    "rms_limit": "rad",
+    "growth_rate_limit_1_s": "1/s",
+    "growth_significance": "standard deviations",
+    "growth_cycles": "cycles",
+    "micro_cycles": "cycles",
+    "speed_margin_m_s": "m/s",
+    "clear_ratio": "",
+    "hold_s": "s",
+}
+
+
+@dataclass(frozen=True)
+class RuleSettings:
+    """Thresholds of :class:`AlarmRules` (SI units; amplitudes are caster angle, zero to peak).
+
+    - ``shimmy_amplitude`` [rad]: sustained shimmy at or above it is an ERROR; a sustained
+      oscillation below it is micro-shimmy (5e-3 rad after beregi2019brush, as in the maps).
+    - ``shimmy_cycles``: consecutive cycles above ``shimmy_amplitude`` for ERROR (on-board
+      detectors use about 6).
+    - ``rms_limit`` [rad]: band-limited sliding RMS limit (the EN 14363 / UIC 518 criterion); the
+      default is the RMS of a ``shimmy_amplitude`` sinusoid.
+    - ``growth_rate_limit_1_s`` [1/s]: least envelope growth rate for a growing oscillation, which
+      must also exceed ``growth_significance`` standard deviations of its estimate for
+      ``growth_cycles`` consecutive cycles.
+    - ``micro_cycles``: consecutive cycles of a valid oscillation below ``shimmy_amplitude`` for the
+      micro-shimmy WARN.
+    - ``speed_margin_m_s`` [m/s]: an operating point closer than this to a region boundary (along the
+      towing speed) is a WARN.
+    - ``clear_ratio``: hysteresis; a raised rule clears only below ``clear_ratio`` times its limit
+      (a speed margin above its limit divided by ``clear_ratio``).
+    - ``hold_s`` [s]: a rule stays raised at least this long after its condition cleared.
+    """
+
+    shimmy_amplitude: float = 5e-3
+    shimmy_cycles: float = 6.0
+    rms_limit: float = 5e-3 / math.sqrt(2.0)
+    growth_rate_limit_1_s: float = 0.05
+    growth_significance: float = 3.0
+    growth_cycles: float = 1.0
+    micro_cycles: float = 6.0
+    speed_margin_m_s: float = 0.5
+    clear_ratio: float = 0.8
+    hold_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        """Refuse settings that cannot work, naming the setting and its unit."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ParameterError(f"rule setting {f.name} must be a finite number, got {value!r}")
+            if value < 0:
+                raise ParameterError(f"rule setting {f.name} must be >= 0 {_UNITS[f.name]}, got {value}")
+        if not 0 < self.clear_ratio <= 1:
+            raise ParameterError(f"rule setting clear_ratio must be in (0, 1], got {self.clear_ratio}")
+        if self.shimmy_amplitude <= 0 or self.rms_limit <= 0:
+            raise ParameterError("rule settings shimmy_amplitude and rms_limit must be > 0 rad")
+
+
+@dataclass(frozen=True)
+class RuleInfo:
+    """One rule for the documentation: its name, level, condition and the settings it uses."""
+
+    name: str
+    level: Level
+    condition: str
+    settings: tuple[str, ...]
+
+
+RULES = (
+    RuleInfo(
+        "sustained_shimmy",
+        Level.ERROR,
+        "amplitude valid and >= shimmy_amplitude for shimmy_cycles consecutive cycles",
+        ("shimmy_amplitude", "shimmy_cycles"),
+    ),
+    RuleInfo(
+        "rms",
+        Level.ERROR,
+        "band-limited sliding RMS valid and >= rms_limit",
+        ("rms_limit",),
+    ),
+    RuleInfo(
+        "growing",
+        Level.ERROR,
+        "growth rate valid (amplitude above the noise floor), >= growth_rate_limit_1_s and >= "
+        "growth_significance standard deviations, for growth_cycles consecutive cycles",
+        ("growth_rate_limit_1_s", "growth_significance", "growth_cycles"),
+    ),
+    RuleInfo(
+        "linearly_unstable",
+        Level.ERROR,
+        "the map says straight rolling is linearly unstable here",
+        (),
+    ),
+    RuleInfo(
+        "bistable",
+        Level.WARN,
+        "the map's region is bistable: stable straight rolling, but a large enough kick starts shimmy",
+        (),
+    ),
+    RuleInfo(
+        "near_boundary",
+        Level.WARN,
+        "the map's speed margin to another region is <= speed_margin_m_s",
+        ("speed_margin_m_s",),
+    ),
+    RuleInfo(
+        "micro_shimmy",
+        Level.WARN,
+        "amplitude valid (above the noise floor) and < shimmy_amplitude for micro_cycles consecutive cycles",
+        ("shimmy_amplitude", "micro_cycles"),
+    ),
+    RuleInfo(
+        "no_map",
+        Level.WARN,
+        "no valid map, or the operating point is outside the map's grid",
+        (),
+    ),
+)
+
+
+def rules_table(settings: RuleSettings | None = None) -> str:
+    """Return the rules as a Markdown table (rule, level, condition, settings with defaults and units)."""
+    settings = settings or RuleSettings()
+    common = ", ".join(
+        f"`{n}` = {_format(getattr(settings, n))} {_UNITS[n]}" for n in ("clear_ratio", "hold_s")
+    )
+    rows = [
+        "| rule | level | condition | settings (default) |",
+        "|---|---|---|---|",
+    ]
+    for rule in RULES:
+        used = ", ".join(f"`{n}` = {_format(getattr(settings, n))} {_UNITS[n]}" for n in rule.settings) or "-"
+        rows.append(f"| `{rule.name}` | {rule.level.name} | {rule.condition} | {used} |")
+    rows.append("")
+    rows.append(f"Every rule: hysteresis and hold time {common}.")
+    return "\n".join(rows) + "\n"
+
+
+def _format(value: float) -> str:
+    return f"{value:.3g}"
+
+
+@dataclass(frozen=True)
+class Reason:
+    """One raised rule: its name, level and a message; ``held`` once its condition has cleared."""
+
+    rule: str
+    level: Level
+    message: str
+    held: bool = False
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The outcome of one evaluation: level, a message for people, and the raised rules behind it."""
+
+    stamp_ns: int
+    level: Level
+    message: str
+    reasons: tuple[Reason, ...]
+
+
+class _Rule:
+    """State of one rule: counting, raised, and since when cleared."""
+
+    __slots__ = ("cycles", "counting", "raised", "cleared_ns", "message")
+
+    def __init__(self):
+        self.cycles = 0.0
+        self.counting = False
+        self.raised = False
+        self.cleared_ns: int | None = None
+        self.message = ""
+
+
+def _field(answer, key: str):
+    """Return ``answer[key]`` of a mapping or ``answer.key`` of an object (None when missing)."""
+    if isinstance(answer, Mapping):
+        return answer.get(key)
+    return getattr(answer, key, None)
+
+
+def _number(value) -> float | None:
+    """Return a finite float, or None for None, NaN and what is not a number."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _amount(value: float | None, unit: str) -> str:
+    return f"{value:.2g} {unit}" if value is not None else f"an unknown {unit}"
+
+
+class AlarmRules:
+    """Evaluate the rules of :data:`RULES` on a stream of estimates and map answers (see module)."""
+
+    def __init__(self, settings: RuleSettings | None = None):
+        """Start with every rule cleared."""
+        self.settings = settings or RuleSettings()
+        self.reset()
+
+    def reset(self) -> None:
+        """Clear every rule (as after construction)."""
+        self._rules = {rule.name: _Rule() for rule in RULES}
+        self._last_ns: int | None = None
+
+    def evaluate(self, stamp_ns: int, estimate, map_answer=None, map_reason: str = "") -> Verdict:
+        """Return the verdict at ``stamp_ns`` [ns] for the caster-angle ``estimate`` and ``map_answer``.
+
+        ``estimate`` is an :class:`~shimmy_ros.estimation.estimator.Estimate` (or None when there is
+        none yet: the oscillation rules then hold nothing); ``map_answer`` the map's answer at the
+        operating point, or None with ``map_reason`` saying why there is no valid map. Call it at
+        every new estimate: cycles are counted over the time between calls.
+        """
+        st = self.settings
+        stamp_ns = int(stamp_ns)
+        dt = 0.0 if self._last_ns is None else max(stamp_ns - self._last_ns, 0) / _NS
+        self._last_ns = stamp_ns
+        r = st.clear_ratio
+        e = estimate
+        valid = e is not None and bool(e.amplitude_valid) and bool(e.frequency_valid)
+        f = float(e.frequency_hz) if valid else 0.0
+        amplitude = float(e.amplitude) if valid else 0.0
+
+        # oscillation rules, counted over consecutive cycles
+        self._count(
+            "sustained_shimmy",
+            stamp_ns,
+            on=valid and amplitude >= st.shimmy_amplitude,
+            keep=valid and amplitude >= r * st.shimmy_amplitude,
+            cycles=dt * f,
+            needed=st.shimmy_cycles,
+            message=lambda: (
+                f"sustained shimmy: {amplitude:.2g} rad at {f:.3g} Hz for "
+                f"{self._rules['sustained_shimmy'].cycles:.0f} cycles (limit {st.shimmy_amplitude:.2g} rad)"
+            ),
+        )
+        growth_ok = valid and e is not None and bool(e.growth_valid)
+        g = float(e.growth_rate_1_s) if growth_ok else 0.0
+        g_std = float(e.growth_rate_std_1_s) if growth_ok else math.inf
+        g_limit = max(st.growth_rate_limit_1_s, st.growth_significance * g_std) if growth_ok else math.inf
+        self._count(
+            "growing",
+            stamp_ns,
+            on=growth_ok and g >= g_limit,
+            keep=growth_ok and g >= r * g_limit,
+            cycles=dt * f,
+            needed=st.growth_cycles,
+            message=lambda: (
+                f"growing oscillation: amplitude {amplitude:.2g} rad at {f:.3g} Hz growing at "
+                f"{g:.2g} 1/s (doubling in {math.log(2) / g:.2g} s)"
+            ),
+        )
+        self._count(
+            "micro_shimmy",
+            stamp_ns,
+            on=valid and amplitude < st.shimmy_amplitude,
+            keep=valid and amplitude < st.shimmy_amplitude / r,
+            cycles=dt * f,
+            needed=st.micro_cycles,
+            message=lambda: (
+                f"micro-shimmy: sustained {amplitude:.2g} rad at {f:.3g} Hz, below the "
+                f"{st.shimmy_amplitude:.2g} rad shimmy limit"
+            ),
+        )
+        rms_ok = e is not None and bool(e.rms_valid)
+        rms = float(e.rms) if rms_ok else 0.0
+        self._level_rule(
+            "rms",
+            stamp_ns,
+            on=rms_ok and rms >= st.rms_limit,
+            keep=rms_ok and rms >= r * st.rms_limit,
+            message=lambda: f"band-limited RMS {rms:.2g} rad above the {st.rms_limit:.2g} rad limit",
+        )
+
+        # map rules
+        usable = map_answer is not None and bool(_field(map_answer, "inside_grid"))
+        if map_answer is None:
+            no_map = f"no valid map: {map_reason}" if map_reason else "no valid map"
+        else:
+            no_map = "no valid map: the operating point is outside the map's grid"
+        self._level_rule("no_map", stamp_ns, on=not usable, keep=not usable, message=lambda: no_map)
+        region = str(_field(map_answer, "region")) if usable else ""
+        stable = _field(map_answer, "linearly_stable") if usable else None
+        cycle = _number(_field(map_answer, "stable_cycle_amplitude")) if usable else None
+        kick = _number(_field(map_answer, "kick_threshold")) if usable else None
+        unstable = usable and stable is not None and not bool(stable)
+        self._level_rule(
+            "linearly_unstable",
+            stamp_ns,
+            on=unstable,
+            keep=unstable,
+            message=lambda: (
+                f"linearly unstable ({region.replace('_', '-')}): straight rolling is unstable here"
+                + (f", shimmy grows to a {cycle:.2g} rad cycle" if cycle is not None else ", shimmy grows")
+            ),
+        )
+        bistable = usable and region == "bistable"
+        self._level_rule(
+            "bistable",
+            stamp_ns,
+            on=bistable,
+            keep=bistable,
+            message=lambda: (
+                "bistable: straight rolling stable, a kick above "
+                f"{_amount(kick, 'rad/s')} starts {_amount(cycle, 'rad')} shimmy"
+            ),
+        )
+        margin = _number(_field(map_answer, "speed_margin")) if usable else None
+        self._level_rule(
+            "near_boundary",
+            stamp_ns,
+            on=margin is not None and abs(margin) <= st.speed_margin_m_s,
+            keep=margin is not None and abs(margin) <= st.speed_margin_m_s / r,
+            message=lambda: (
+                f"near a region boundary: the region changes {abs(margin):.2g} m/s "
+                f"{'above' if margin > 0 else 'below'} this speed"
+            ),
+        )
+        return self._verdict(stamp_ns, region, stable)
+
+    # ----- state machine -----
+
+    def _count(self, name, stamp_ns, *, on, keep, cycles, needed, message) -> None:
+        """Count consecutive cycles while the condition holds; raise the rule at ``needed`` cycles."""
+        rule = self._rules[name]
+        if rule.counting and keep:
+            rule.cycles += cycles
+        elif on:
+            rule.counting, rule.cycles = True, 0.0
+        else:
+            rule.counting, rule.cycles = False, 0.0
+        self._settle(rule, stamp_ns, rule.counting and rule.cycles >= needed, message)
+
+    def _level_rule(self, name, stamp_ns, *, on, keep, message) -> None:
+        """Raise the rule while its condition holds (``keep``, once raised by ``on``)."""
+        rule = self._rules[name]
+        self._settle(rule, stamp_ns, on or (rule.raised and rule.cleared_ns is None and keep), message)
+
+    def _settle(self, rule: _Rule, stamp_ns: int, holds: bool, message) -> None:
+        if holds:
+            rule.raised, rule.cleared_ns, rule.message = True, None, message()
+        elif rule.raised:
+            if rule.cleared_ns is None:
+                rule.cleared_ns = stamp_ns
+            if stamp_ns - rule.cleared_ns >= self.settings.hold_s * _NS:
+                rule.raised, rule.cleared_ns = False, None
+
+    def _verdict(self, stamp_ns: int, region: str, stable) -> Verdict:
+        levels = {rule.name: rule.level for rule in RULES}
+        reasons = []
+        for name, rule in self._rules.items():
+            if rule.raised:
+                held = rule.cleared_ns is not None
+                text = rule.message
+                if held:
+                    ago = (stamp_ns - rule.cleared_ns) / _NS
+                    text += f" (cleared {ago:.1f} s ago, held for {self.settings.hold_s:.3g} s)"
+                reasons.append(Reason(name, levels[name], text, held))
+        reasons.sort(key=lambda x: (-int(x.level), x.held))
+        level = max((x.level for x in reasons), default=Level.OK)
+        if reasons:
+            message = "; ".join(x.message for x in reasons)
+        else:
+            point = f"straight rolling stable (region {region})" if stable else "operating point stable"
+            message = f"ok: {point}, no sustained oscillation"
+        return Verdict(stamp_ns, level, message, tuple(reasons))
