@@ -289,6 +289,16 @@ def test_constant_or_empty_input_gives_no_oscillation():
         estimator.update_block(stamps[:3], np.zeros(4))
 
 
+def test_samples_are_filtered_between_rare_refits():
+    # the samples held between two refits stay bounded (about one buffer), whatever the interval
+    estimator = OscillationEstimator(EstimatorSettings(sample_rate_hz=FS, refit_interval_s=1000.0))
+    stamps = seconds_to_ns(np.arange(200_000) / FS)
+    for i in range(0, stamps.size, 100):
+        estimator.update_block(stamps[i : i + 100], np.sin(0.1 * np.arange(i, i + 100)))
+    assert estimator.stats.refits == 1
+    assert estimator.stats.grid_samples >= stamps.size - 20_000
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [

@@ -399,6 +399,8 @@ class OscillationEstimator:
         self._n_search = int(round(s.window_periods / s.band_low_hz * self._fs_c))
         self._search_decimation = max(1, int(self._fs_c // (2.0 * f_alias)))
         self._refit_ns = int(round(s.refit_interval_s * _NS))
+        # samples held between refits before they are filtered anyway (a long refit interval)
+        self._max_pending = self._ring.size * self._decimation
         self._max_gap = float(s.max_gap_s)
         self._counts = dict.fromkeys(f.name for f in fields(EstimatorStats))
         self._bandwidths: dict[int, float] = {}
@@ -415,6 +417,7 @@ class OscillationEstimator:
         self._pending_ns: list[int] = []
         self._pending_x: list[float] = []
         self._pending_blocks: list[tuple[np.ndarray, np.ndarray]] = []
+        self._n_pending = 0
         self._estimate = Estimate()
         self._tracked: tuple[_Mode, ...] = ()
 
@@ -453,8 +456,11 @@ class OscillationEstimator:
         self._counts["accepted"] += 1
         self._pending_ns.append(stamp_ns)
         self._pending_x.append(value)
+        self._n_pending += 1
         if stamp_ns >= self._next_refit_ns:
             self.refresh()
+        elif self._n_pending >= self._max_pending:
+            self._drain()
         return self._estimate
 
     def update_block(self, stamps_ns, values) -> Estimate:
@@ -498,10 +504,13 @@ class OscillationEstimator:
             return self._estimate
         self._flush_scalars()
         self._pending_blocks.append((stamps, x))
+        self._n_pending += stamps.size
         self._last_ns = int(stamps[-1])
         self._counts["accepted"] += int(stamps.size)
         if self._last_ns >= self._next_refit_ns:
             self.refresh()
+        elif self._n_pending >= self._max_pending:
+            self._drain()
         return self._estimate
 
     def refresh(self) -> Estimate:
@@ -509,16 +518,21 @@ class OscillationEstimator:
         if self._last_ns is None:
             return self._estimate
         self._next_refit_ns = self._last_ns + self._refit_ns
+        self._drain()
+        self._estimate = self._fit()
+        return self._estimate
+
+    # ----- resampling and filtering -----
+
+    def _drain(self) -> None:
+        """Resample and filter the samples held since the last refit."""
         self._flush_scalars()
         if self._pending_blocks:
             stamps = np.concatenate([b[0] for b in self._pending_blocks])
             x = np.concatenate([b[1] for b in self._pending_blocks])
             self._pending_blocks = []
+            self._n_pending = 0
             self._ingest(stamps, x)
-        self._estimate = self._fit()
-        return self._estimate
-
-    # ----- resampling and filtering -----
 
     def _flush_scalars(self) -> None:
         if self._pending_ns:
