@@ -226,6 +226,7 @@ ROS_MODULES = {
     "test_cli",
     "test_graph_checks",
     "test_main_job",
+    "test_monitor_node",
     "test_nodes_start",
     "test_processes",
     "test_recorder",

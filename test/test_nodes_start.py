@@ -44,11 +44,11 @@ def test_graph_runs_in_one_process_and_returns_its_nodes(tmp_path):
     assert result.names == ["/shimmy_sim", "/shimmy_monitor", "/shimmy_damper", "/shimmy_recorder"]
     sim, monitor, damper, recorder = result.nodes
     print(
-        f"\nTIMING graph 1 s: sim {sim.published}, monitor {monitor.received}, "
+        f"\nTIMING graph 1 s: sim {sim.published}, monitor {monitor.states_received}, "
         f"damper {damper.commands_sent}, recorder {recorder.received}"
     )
     assert sim.published > 100  # 500 Hz for 1 s, allowing for start-up
-    assert monitor.received > 0 and damper.commands_sent > 0 and recorder.received > 0
+    assert monitor.states_received > 0 and damper.commands_sent > 0 and recorder.received > 0
     # The graph's recorder finalised its bag on shutdown, with the sim's configuration in it.
     recorded = read_bag(bag)
     assert recorded.topics["/caster/state"].message_count == recorder.message_counts["/caster/state"] > 100

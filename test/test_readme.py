@@ -16,3 +16,10 @@ def test_python_api_example_runs_and_gives_the_stated_roots():
     assert np.isclose(abs(scope["roots"][0].imag), 48.6, atol=0.05)
     assert scope["xs"].shape == (1000, 3)
     assert np.all(np.isfinite(scope["x"]))
+
+
+def test_readme_rules_table_is_the_rules_in_the_code():
+    from shimmy_ros.estimation.rules import rules_table
+
+    readme = (REPO_ROOT / "README.md").read_text()
+    assert rules_table().strip() in readme

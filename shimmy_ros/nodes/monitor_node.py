@@ -1,46 +1,226 @@
-"""monitor_node: subscribes to the caster state and reports on /diagnostics.
+"""monitor_node: online shimmy estimation of one caster joint and risk flags from the risk map.
 
-Topics: subscribes ``caster/state`` (sensor_msgs/JointState); publishes ``/diagnostics``
-(diagnostic_msgs/DiagnosticArray) once a second with the number of states received.
+Topics (relative; SI units):
+- sub ``caster/state`` (sensor_msgs/JointState): the joint named by ``joint_name`` (position = angle
+  [rad], velocity = rate [rad/s]); other joints are ignored, so it works on a vehicle's
+  ``joint_states`` (remap ``caster/state:=/joint_states``). Stamps are the header's (integer ns).
+- sub ``towing/velocity``: the towing speed [m/s], type by ``speed_msg_type``: ``TwistStamped``
+  (twist.linear.x), ``Twist`` (linear.x) or ``Odometry`` (twist.twist.linear.x).
+- sub ``/parameter_events``: changes of the sim's ``params.*`` (the map's operating point and the
+  parameters the map must have been built for); at start the sim node ``sim_node`` is asked once.
+- pub ``monitor/estimate`` (std_msgs/Float64MultiArray) at ``estimate_rate``: the values of
+  :data:`shimmy_ros.estimation.monitor.ESTIMATE_FIELDS` in that order; ``layout.dim[0].label`` holds
+  the comma-separated names. One array rather than one topic per quantity: the numbers of one instant
+  arrive together (the damper needs level and amplitude of the same estimate), and PlotJuggler and
+  Foxglove plot array elements.
+- pub ``/diagnostics``: one status per joint, ``<node>: shimmy <joint>``, with the rules' level and
+  message and the estimate as key-values, once a second and at once when the level changes.
+
+The estimator and rules are :mod:`shimmy_ros.estimation` (parameters ``estimator.<name>`` and
+``rules.<name>`` for every field of their settings); the map is :class:`shimmy_ros.maps.lookup.MapLookup`
+(``map_file``, or the shipped map of ``model`` and ``parameter_set``). Without a valid map the node
+keeps estimating and says why (WARN "no valid map").
 """
 
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.context import Context
-from sensor_msgs.msg import JointState
+import math
+from dataclasses import fields
 
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterEvent
+from rcl_interfaces.srv import GetParameters
+from rclpy.context import Context
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from shimmy_ros.errors import ShimmyError
+from shimmy_ros.estimation.estimator import EstimatorSettings
+from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, MonitorState
+from shimmy_ros.estimation.rules import RuleSettings
+from shimmy_ros.maps.lookup import MapLookup
+from shimmy_ros.models import create_model
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
-from shimmy_ros.nodes.runner import main_for
+from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
 NODE_NAME = "shimmy_monitor"
+SPEED_TYPES = {"TwistStamped": TwistStamped, "Twist": Twist, "Odometry": Odometry}
+PARAM_PREFIX = "params."
+
+
+def _speed_of(msg) -> float:
+    if isinstance(msg, TwistStamped):
+        return msg.twist.linear.x
+    if isinstance(msg, Odometry):
+        return msg.twist.twist.linear.x
+    return msg.linear.x
+
+
+def _settings(node: ShimmyNode, prefix: str, cls):
+    values = {}
+    for f in fields(cls):
+        default = f.default
+        values[f.name] = node.declare(f"{prefix}.{f.name}", float(default), f"{cls.__name__}.{f.name}")
+    try:
+        return cls(**values)
+    except ShimmyError as exc:
+        raise NodeConfigError(f"{prefix} settings rejected: {exc}") from exc
 
 
 class MonitorNode(ShimmyNode):
-    """Count caster states and publish a diagnostic status about them."""
+    """Estimate the caster's oscillation, judge it with the map, publish estimate and diagnostics."""
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        self.received = 0
-        self.create_subscription(JointState, "caster/state", self._on_state, 100)
+        self.joint = self.declare("joint_name", "caster", "JointState joint to monitor")
+        speed_type = self.declare("speed_msg_type", "TwistStamped", "TwistStamped | Twist | Odometry")
+        if speed_type not in SPEED_TYPES:
+            raise NodeConfigError(
+                f"speed_msg_type must be one of {', '.join(SPEED_TYPES)}, not {speed_type!r}"
+            )
+        model = self.declare("model", "rigid_caster", "model whose map is used")
+        parameter_set = self.declare("parameter_set", "takacs2005_trolley", "its parameter set")
+        map_file = self.declare("map_file", "", "risk map (.nc); empty: config/maps/<model>_<set>.nc")
+        self.sim_node = self.declare("sim_node", "shimmy_sim", "node whose params.* are followed")
+        estimate_rate = self.declare("estimate_rate", 20.0, "rate of monitor/estimate and judging [Hz]")
+        if not (math.isfinite(estimate_rate) and estimate_rate > 0):
+            raise NodeConfigError(f"estimate_rate must be > 0 Hz, not {estimate_rate}")
+        estimator = _settings(self, "estimator", EstimatorSettings)
+        rules = _settings(self, "rules", RuleSettings)
+        try:
+            defaults = create_model(model, parameter_set or None)
+        except (ShimmyError, ValueError, OSError) as exc:
+            raise NodeConfigError(f"model {model!r} / parameter set {parameter_set!r}: {exc}") from exc
+        self.parameters = {n: float(v) for n, v in defaults.p.items()}
+        self.lookup = MapLookup(model, parameter_set, self.parameters, map_file)
+        self.monitor = JointMonitor(estimator, rules)
+        self.speed = self.parameters.get("towing_speed", math.nan)
+        self._speed_from_topic = False  # until a speed message arrives, the sim's params.towing_speed
+        self._pending: tuple[list[int], list[float], list[float]] = ([], [], [])
+        self.states_received = 0
+        self.malformed = 0
+        self.state: MonitorState | None = None
+        self._published_level: int | None = None
+
+        self.estimate_pub = self.create_publisher(Float64MultiArray, "monitor/estimate", QoSProfile(depth=10))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(JointState, "caster/state", self._on_state, 1000)
+        self.create_subscription(SPEED_TYPES[speed_type], "towing/velocity", self._on_speed, 10)
+        self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
+        self._sim_fqn = self.resolve_topic_name(self.sim_node)
+        self._param_client = self.create_client(GetParameters, f"{self._sim_fqn}/get_parameters")
+        self._asked = False
+        self._estimate_msg = Float64MultiArray()
+        self._estimate_msg.layout.dim = [
+            MultiArrayDimension(label=",".join(ESTIMATE_FIELDS), size=len(ESTIMATE_FIELDS), stride=1)
+        ]
+        self.create_timer(1.0 / estimate_rate, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.get_logger().info(f"monitoring {self.resolve_topic_name('caster/state')}")
+        self.get_logger().info(
+            f"monitoring joint '{self.joint}' of {self.resolve_topic_name('caster/state')}; map: "
+            f"{self.lookup.reason or self.lookup.path}"
+        )
+
+    # -- inputs --------------------------------------------------------------------------------
 
     def _on_state(self, msg: JointState) -> None:
-        self.received += 1
+        self.states_received += 1
+        try:
+            i = list(msg.name).index(self.joint)
+            angle = float(msg.position[i])
+            rate = float(msg.velocity[i]) if len(msg.velocity) > i else math.nan
+        except (ValueError, IndexError, TypeError):
+            self.malformed += 1  # not this joint, or arrays shorter than the names
+            return
+        stamps, angles, rates = self._pending
+        stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        angles.append(angle)
+        rates.append(rate)
+
+    def _on_speed(self, msg) -> None:
+        speed = _speed_of(msg)
+        if math.isfinite(speed):
+            self.speed = speed
+            self._speed_from_topic = True
+
+    def _take_parameters(self, params) -> None:
+        changed = {}
+        for p in params:
+            if p.name.startswith(PARAM_PREFIX) and p.value.type == 3:  # PARAMETER_DOUBLE
+                changed[p.name[len(PARAM_PREFIX) :]] = p.value.double_value
+        if changed:
+            self.parameters.update(changed)
+            self.lookup.update_parameters(changed)
+            if "towing_speed" in changed and not self._speed_from_topic:
+                self.speed = changed["towing_speed"]
+
+    def _on_parameter_event(self, event: ParameterEvent) -> None:
+        if event.node == self._sim_fqn:
+            self._take_parameters(list(event.new_parameters) + list(event.changed_parameters))
+
+    def _ask_sim(self) -> None:
+        if self._asked or not self._param_client.service_is_ready():
+            return
+        self._asked = True
+        names = [PARAM_PREFIX + n for n in self.parameters]
+        future = self._param_client.call_async(GetParameters.Request(names=names))
+
+        def done(f) -> None:
+            result = f.result()
+            if result is None:
+                return
+
+            class _P:  # the same shape as a ParameterEvent entry
+                def __init__(self, name, value):
+                    self.name, self.value = name, value
+
+            self._take_parameters([_P(n, v) for n, v in zip(names, result.values, strict=False)])
+
+        future.add_done_callback(done)
+
+    # -- judging and output --------------------------------------------------------------------
+
+    def _on_tick(self) -> None:
+        self._ask_sim()
+        stamps, angles, rates = self._pending
+        if stamps:
+            self._pending = ([], [], [])
+            self.monitor.feed(stamps, angles, rates)
+        answer = self.lookup.answer(towing_speed=self.speed) if math.isfinite(self.speed) else None
+        reason = self.lookup.reason or ("" if answer is not None else "no valid map: towing speed unknown")
+        state = self.monitor.judge(answer, reason, self.speed)
+        if state is None:
+            return
+        self.state = state
+        self._estimate_msg.data = [float(v) for v in state.row()]
+        self.estimate_pub.publish(self._estimate_msg)
+        if int(state.verdict.level) != self._published_level:
+            self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
-        warnings = ([] if self.received else ["no caster state received"]) + self.graph_warnings()
-        status = node_status(
-            self,
-            "caster state",
-            DiagnosticStatus.WARN if warnings else DiagnosticStatus.OK,
-            "; ".join(warnings) or "receiving caster state",
-            {"states_received": str(self.received)},
-        )
+        state = self.state
+        warnings = self.graph_warnings()
+        if state is None:
+            level, message, values = 1, "no caster state received", {}
+        else:
+            level, message, values = int(state.verdict.level), state.verdict.message, state.key_values()
+        stats = self.monitor.angle.stats
+        values = {
+            **values,
+            "states_received": str(self.states_received),
+            "malformed_or_other_joint": str(self.malformed),
+            "samples_dropped": str(stats.dropped),
+            "map_file": str(self.lookup.path),
+        }
+        if warnings:
+            level, message = max(level, 1), "; ".join([message, *warnings])
+        status = node_status(self, f"shimmy {self.joint}", bytes([level]), message, values)
         publish_status(self.diag_pub, status, self.get_clock().now().to_msg())
+        self._published_level = level if state is not None else None
 
 
 def main() -> None:

@@ -43,7 +43,7 @@ from rclpy.context import Context
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from shimmy_ros import __version__
 from shimmy_ros.bag.metadata import qos_profile_dict
@@ -67,6 +67,7 @@ PACKAGE_TOPICS: dict[str, type] = {
     "damper/torque_command": WrenchStamped,
     "towing/velocity": TwistStamped,
     "caster/kick": Float64,
+    "monitor/estimate": Float64MultiArray,
     "/diagnostics": DiagnosticArray,
     "/clock": ClockMsg,
 }

@@ -1,0 +1,160 @@
+"""One monitored caster joint: estimators of its angle and rate, the alarm rules, and what is published.
+
+The monitor node and ``shimmy monitor BAG`` both run this, so a bag gives the estimates and levels the
+live node gave on the same messages. The map answer is passed in (``shimmy_ros.maps.lookup``): this
+module only combines.
+
+The numeric estimate (topic ``monitor/estimate``, CSV columns, JSON keys) is the tuple
+:data:`ESTIMATE_FIELDS`, in that order, SI units in the names; NaN where a value does not exist (no
+valid estimate, no map, no cycle there). ``amplitude_rad`` is half the peak-to-peak caster angle over
+the last estimated period, as the maps and the papers' bifurcation diagrams measure a cycle;
+``fundamental_amplitude_rad`` the estimator's amplitude of the dominant sinusoid. They agree for a
+harmonic motion; a large trolley cycle near 90 degrees is nearly a square wave, whose fundamental is
+4/pi times larger.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from shimmy_ros.estimation.estimator import Estimate, EstimatorSettings, OscillationEstimator
+from shimmy_ros.estimation.rules import AlarmRules, Level, RuleSettings, Verdict
+
+__all__ = ["ESTIMATE_FIELDS", "REGION_CODES", "JointMonitor", "MonitorState"]
+
+ESTIMATE_FIELDS = (
+    "level",
+    "frequency_hz",
+    "amplitude_rad",
+    "fundamental_amplitude_rad",
+    "rate_amplitude_rad_s",
+    "growth_rate_1_s",
+    "rms_rad",
+    "second_frequency_hz",
+    "second_amplitude_rad",
+    "estimate_valid",
+    "region_code",
+    "kick_threshold_rad_s",
+    "unstable_cycle_amplitude_rad",
+    "amplitude_ratio",
+    "speed_margin_m_s",
+    "towing_speed_m_s",
+)
+# region_code: index into this tuple (as in the map files), -1 without a valid map
+REGION_CODES = ("stable", "bistable", "shimmy", "micro_shimmy", "divergent")
+
+
+def _value(answer: Mapping | None, key: str) -> float:
+    if answer is None or answer.get(key) is None:
+        return math.nan
+    return float(answer[key])
+
+
+@dataclass(frozen=True)
+class MonitorState:
+    """What the monitor makes of its joint at one time: estimates, map answer, verdict."""
+
+    stamp_ns: int
+    angle: Estimate
+    rate: Estimate
+    verdict: Verdict
+    map_answer: dict | None
+    map_reason: str
+    towing_speed: float
+    peak_amplitude: float = math.nan
+
+    def row(self) -> tuple[float, ...]:
+        """Return the numeric estimate in the order of :data:`ESTIMATE_FIELDS`."""
+        a, r = self.angle, self.rate
+        unstable = _value(self.map_answer, "unstable_cycle_amplitude")
+        fundamental = a.amplitude if a.amplitude_valid else math.nan
+        amplitude = self.peak_amplitude if math.isfinite(fundamental) else math.nan
+        region = self.map_answer.get("region") if self.map_answer else None
+        return (
+            float(int(self.verdict.level)),
+            a.frequency_hz if a.frequency_valid else math.nan,
+            amplitude,
+            fundamental,
+            r.amplitude if r.amplitude_valid else math.nan,
+            a.growth_rate_1_s if a.growth_valid else math.nan,
+            a.rms if a.rms_valid else math.nan,
+            a.second_frequency_hz if a.second_valid else math.nan,
+            a.second_amplitude if a.second_valid else math.nan,
+            1.0 if (a.frequency_valid and a.amplitude_valid) else 0.0,
+            float(REGION_CODES.index(region)) if region in REGION_CODES else -1.0,
+            _value(self.map_answer, "kick_threshold"),
+            unstable,
+            amplitude / unstable if unstable > 0 and math.isfinite(amplitude) else math.nan,
+            _value(self.map_answer, "speed_margin"),
+            self.towing_speed,
+        )
+
+    def key_values(self) -> dict[str, str]:
+        """Return the diagnostic key-values (numbers formatted, 'nan' where none)."""
+        values = dict(zip(ESTIMATE_FIELDS, self.row(), strict=True))
+        values.pop("level")
+        out = {k: f"{v:.6g}" for k, v in values.items()}
+        out["region"] = (self.map_answer or {}).get("region") or "none"
+        out["map"] = self.map_reason or "valid"
+        return out
+
+
+class JointMonitor:
+    """Estimate one caster joint's oscillation and judge it (see the module docstring).
+
+    Feed samples with :meth:`feed` (integer-nanosecond stamps, angle [rad], rate [rad/s]; bad
+    samples are dropped and counted by the estimators), then :meth:`judge` with the map answer.
+    """
+
+    def __init__(self, estimator: EstimatorSettings | None = None, rules: RuleSettings | None = None) -> None:
+        self.estimator_settings = estimator or EstimatorSettings()
+        self.angle = OscillationEstimator(self.estimator_settings)
+        self.rate = OscillationEstimator(self.estimator_settings)
+        self.rules = AlarmRules(rules or RuleSettings())
+        self.last_stamp_ns: int | None = None
+        # the raw angle of the last slowest period of the band, for the peak-to-peak amplitude
+        keep = int(self.estimator_settings.sample_rate_hz / self.estimator_settings.band_low_hz) + 1
+        self._recent_ns: deque[int] = deque(maxlen=keep)
+        self._recent: deque[float] = deque(maxlen=keep)
+
+    def feed(self, stamps_ns: Sequence[int], angles: Sequence[float], rates: Sequence[float]) -> None:
+        """Add samples (any number, in arrival order)."""
+        if len(stamps_ns) == 0:
+            return
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        self.angle.update_block(stamps, np.asarray(angles, dtype=float))
+        self._recent_ns.extend(int(t) for t in stamps)
+        self._recent.extend(float(x) for x in angles)
+        self.rate.update_block(stamps, np.asarray(rates, dtype=float))
+        self.last_stamp_ns = (
+            int(stamps.max()) if self.last_stamp_ns is None else max(self.last_stamp_ns, int(stamps.max()))
+        )
+
+    def judge(self, map_answer: dict | None, map_reason: str, towing_speed: float) -> MonitorState | None:
+        """Return the state at the last sample's stamp (None before any sample)."""
+        if self.last_stamp_ns is None:
+            return None
+        angle, rate = self.angle.estimate, self.rate.estimate
+        verdict = self.rules.evaluate(self.last_stamp_ns, angle, map_answer, map_reason)
+        return MonitorState(
+            self.last_stamp_ns, angle, rate, verdict, map_answer, map_reason, towing_speed, self._peak(angle)
+        )
+
+    def _peak(self, angle: Estimate) -> float:
+        """Half the peak-to-peak angle over the last estimated period (NaN without a frequency)."""
+        if not (angle.frequency_valid and angle.frequency_hz > 0) or not self._recent:
+            return math.nan
+        stamps = np.fromiter(self._recent_ns, dtype=np.int64, count=len(self._recent_ns))
+        values = np.fromiter(self._recent, dtype=float, count=len(self._recent))
+        ok = np.isfinite(values) & (stamps >= stamps[-1] - int(1e9 / angle.frequency_hz))
+        return 0.5 * float(np.ptp(values[ok])) if ok.any() else math.nan
+
+    @staticmethod
+    def level_name(level: Level | int) -> str:
+        """Return 'OK', 'WARN' or 'ERROR'."""
+        return Level(int(level)).name
