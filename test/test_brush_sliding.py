@@ -187,6 +187,81 @@ def test_ensemble_steps_like_single_systems():
             assert out_e[key][i] == pytest.approx(float(out_s[key]), rel=1e-12, abs=1e-15)
 
 
+# (caster_length, towing_speed, kick): violent shimmy, bistable cycle, near the boundary, micro-shimmy.
+COMPILED_POINTS = [(0.02, 0.35, 0.5), (0.02, 0.14, 0.5), (0.02, 0.108, 0.3), (0.2, 0.6, 0.05)]
+# The compiled and the numpy path differ only in the order of the matrix products' sums and in libm's
+# against numpy's sin/cos (1 ulp each): per step by round-off. Over 10 s on these cycles the states
+# stayed within 5e-14 of their largest value (measured); 1e-9 leaves four decades of margin, while a
+# changed term of the equations moves the states by far more (a 1e-9 change of mu alone moves psi by
+# 2-15 % of its amplitude within 10 s: the friction limit's stick/slip decisions amplify it).
+COMPILED_RTOL = 1e-9
+
+
+def assert_runs_agree(fast, slow):
+    """States (any leading shape) agree to COMPILED_RTOL of the largest psi, omega and q of ``slow``."""
+    for part in (np.s_[..., 0], np.s_[..., 1], np.s_[..., 2:]):
+        scale = np.max(np.abs(slow[part]))
+        np.testing.assert_allclose(fast[part], slow[part], rtol=COMPILED_RTOL, atol=COMPILED_RTOL * scale)
+
+
+def paired_runs(model, x0, seconds=10.0, yaw_torque=0.0):
+    """Step the compiled and the numpy path side by side from ``x0``; return both trajectories."""
+    dt = model.default_time_step
+    fast, slow = [x0], [x0]
+    for _ in range(int(round(seconds / dt))):
+        fast.append(model.step(fast[-1], dt, yaw_torque))
+        slow.append(model.numpy_step(slow[-1], dt, yaw_torque))
+    return np.array(fast), np.array(slow)
+
+
+@pytest.mark.parametrize("length, speed, kick", COMPILED_POINTS)
+def test_compiled_single_system_steps_like_the_numpy_path(length, speed, kick):
+    model = brush(caster_length=length, towing_speed=speed)
+    fast, slow = paired_runs(model, model.apply_yaw_rate_kick(model.initial_state(), kick))
+    assert np.max(np.abs(slow[:, 0])) > 1e-3  # a shimmy run, not straight rolling
+    assert_runs_agree(fast, slow)
+    # advance() (the real-time node, simulate) is the same compiled stepping in one call
+    assert_runs_agree(model.advance(fast[0], model.default_time_step, len(fast) - 1), fast[-1])
+
+
+def test_compiled_ensemble_steps_like_the_numpy_path():
+    length, speed, kick = (np.array(c) for c in zip(*COMPILED_POINTS, strict=True))
+    model = brush(caster_length=length, towing_speed=speed)
+    assert model.substeps(model.default_time_step) == 2  # lock-step: the V = 0.6 member's count for all
+    fast, slow = paired_runs(model, model.apply_yaw_rate_kick(model.initial_state(), kick))
+    assert_runs_agree(fast, slow)
+
+
+def test_compiled_path_covers_damping_linear_kinematics_torques_and_grids():
+    """A 2 x 2 ensemble mixing full and linearised kinematics, tyre damping, per-member torques."""
+    params = {
+        "caster_length": np.array([[0.02, 0.05], [0.1, 0.2]]),
+        "towing_speed": np.array([[0.35, 0.2], [0.6, 1.5]]),  # 4 sub-steps (V = 1.5 m/s)
+        "nonlinear_kinematics": np.array([[1.0, 0.0], [1.0, 0.0]]),
+        "tyre_damping": np.array([[0.0, 50.0], [10.0, 0.0]]),
+        "yaw_damping": 0.1,
+    }
+    torque = np.array([[0.0, 0.1], [-0.2, 0.05]])
+    model = brush(**params)
+    fast, slow = paired_runs(model, model.apply_yaw_rate_kick(model.initial_state(), 0.5), 5.0, torque)
+    assert_runs_agree(fast, slow)
+    for nodes in (6, 64):  # the coarsest grid (padded stencils at both edges) and a fine one
+        model = brush(patch_nodes=nodes, tyre_damping=30.0)
+        fast, slow = paired_runs(model, model.apply_yaw_rate_kick(model.initial_state(), 0.5), 2.0, 0.02)
+        assert_runs_agree(fast, slow)
+
+
+def test_without_numba_the_numpy_path_steps(monkeypatch):
+    from shimmy_ros.integrate import compiled
+
+    model = brush()
+    x0 = model.apply_yaw_rate_kick(model.initial_state(), 0.5)
+    reference = model.advance(x0, 1e-2, 100)
+    monkeypatch.setattr(compiled, "HAVE_NUMBA", False)
+    assert model._compiled(x0, 1e-2, 1, 0.0) is None
+    assert_runs_agree(model.advance(x0, 1e-2, 100), reference)
+
+
 @pytest.mark.parametrize(
     "over, name",
     [

@@ -253,18 +253,16 @@ class _PeriodMap:
 
         A different dt cannot share the ensemble run. The flow f(Phi) (the right-hand side) would be
         free but is not the derivative of the discretised map where bristles are released at a stage:
-        with it Newton converged only linearly. The single system steps about ten times faster than
-        the ensemble (its compiled-like fast path), so both runs cost a fifth of the ensemble's.
+        with it Newton converged only linearly. The single system steps at least as fast per member as
+        the ensemble (brush_sliding: compiled, the whole run in one call of ``advance``; delayed_tyre:
+        its one-system fast path), so both runs cost a small part of the ensemble's.
         """
         one = self._single(param)
         h_t = _FD_STEP * period
         ends = []
         for length in (period, period + h_t):
-            y = np.array(x0, dtype=float)
             dt = length / self.steps
-            for _ in range(self.steps):
-                y = one.step(y, dt)
-            ends.append(y)
+            ends.append(one.advance(np.array(x0, dtype=float), dt, self.steps))
         return (ends[1] - ends[0]) / h_t
 
     def evaluate(self, x0: np.ndarray, period: float, param: float, h: np.ndarray, with_param: bool):

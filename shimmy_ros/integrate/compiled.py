@@ -97,23 +97,28 @@ def rk4_combine(x, dt, k1, k2, k3, k4):
 
 
 def select(cond, a, b):
-    """Return ``a`` where ``cond`` holds, else ``b``, elementwise: np.where on arrays, a branch when compiled.
+    """Return ``a`` where ``cond`` holds, else ``b``, elementwise: np.where on arrays, a branch on scalars.
 
     Both ``a`` and ``b`` are evaluated; unlike arithmetic blending an inf or NaN in the unselected
-    branch does not leak into the result.
+    branch does not leak into the result. A scalar condition (compiled code, or one system on floats
+    in numpy) branches, as ``a if cond else b``.
 
     Parameters
     ----------
     cond : bool or ndarray of bool
         Where to take ``a``.
     a, b : float or ndarray
-        The two branches (broadcast with ``cond``).
+        The two branches (broadcast with an array ``cond``).
 
     Returns
     -------
     float or ndarray
         ``a`` where ``cond``, ``b`` elsewhere.
     """
+    if isinstance(cond, bool | np.bool_):
+        # np.where would turn float branches into 0-d arrays, whose arithmetic costs a microsecond an
+        # operation: the one-system numpy path of brush_sliding's rear zone is float arithmetic.
+        return a if cond else b
     return np.where(cond, a, b)
 
 

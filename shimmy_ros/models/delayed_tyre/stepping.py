@@ -7,7 +7,9 @@ derivatives (the yaw equation and transport PDE of beregi2019brush, eqs (2), (7)
 :class:`~shimmy_ros.models.brush_sliding.BrushSliding`). One step of dt is split into n equal
 sub-steps as the transport needs; an ensemble advances in lock-step with the sub-step count of
 its most demanding member. q is updated in place where a rate array is not needed again: this
-is the inner loop of every simulation of these models.
+is the inner loop of every simulation of these models. The SSP-RK3 stage arithmetic is written once
+(:func:`ssprk3_first`, :func:`ssprk3_second`, :func:`ssprk3_final`): elementwise, it serves this numpy
+loop and the compiled stepper of :mod:`~shimmy_ros.models.brush_sliding.compiled` alike.
 """
 
 from __future__ import annotations
@@ -16,7 +18,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["rk4_linear_propagator", "rk4_substeps", "ssprk3_substeps"]
+from shimmy_ros.integrate.compiled import jitable
+
+__all__ = [
+    "rk4_linear_propagator",
+    "rk4_substeps",
+    "ssprk3_final",
+    "ssprk3_first",
+    "ssprk3_second",
+    "ssprk3_substeps",
+]
 
 
 def rk4_substeps(rates: Callable, project: Callable, psi, om, q, yaw, dt: float, n: int):
@@ -63,27 +74,65 @@ def rk4_substeps(rates: Callable, project: Callable, psi, om, q, yaw, dt: float,
     return psi, om, q
 
 
+@jitable
+def ssprk3_first(x0, h, k):
+    """Return the first SSP-RK3 (Shu-Osher) stage x1 = x0 + h k(x0), before projection.
+
+    Parameters
+    ----------
+    x0 : float or numpy.ndarray
+        State (entry) at the start of the sub-step.
+    h : float
+        Sub-step [s].
+    k : float or numpy.ndarray
+        Rate at ``x0``.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The stage.
+    """
+    return x0 + h * k
+
+
+@jitable
+def ssprk3_second(x0, x1, h, k):
+    """Return the second SSP-RK3 stage x2 = 3/4 x0 + 1/4 (x1 + h k(x1)), before projection.
+
+    Parameters as in :func:`ssprk3_first`; ``x1`` the first stage, ``k`` the rate there.
+    """
+    return 0.75 * x0 + 0.25 * (x1 + h * k)
+
+
+@jitable
+def ssprk3_final(x0, x2, h, k):
+    """Return the end of an SSP-RK3 sub-step x0 / 3 + 2/3 (x2 + h k(x2)), before projection.
+
+    Parameters as in :func:`ssprk3_first`; ``x2`` the second stage, ``k`` the rate there.
+    """
+    return x0 / 3.0 + (2.0 / 3.0) * (x2 + h * k)
+
+
 def ssprk3_substeps(rates: Callable, project: Callable, psi, om, q, yaw, dt: float, n: int):
     """Advance by ``n`` three-stage SSP-RK3 (Shu-Osher) sub-steps of dt / n, projecting after every stage.
 
-    Parameters and return value as in :func:`rk4_substeps`.
+    Parameters and return value as in :func:`rk4_substeps`. q is combined in place, with the sums of
+    the stage functions in the same order (floating-point addition and multiplication commute).
     """
     h = dt / n
     for _ in range(n):
         d1p, d1o, d1q = rates(psi, om, q, yaw)
-        p1, o1 = psi + h * d1p, om + h * d1o
+        p1, o1 = ssprk3_first(psi, h, d1p), ssprk3_first(om, h, d1o)
         d1q *= h
         q1 = project(d1q.__iadd__(q))
         d2p, d2o, d2q = rates(p1, o1, q1, yaw)
-        p2 = 0.75 * psi + 0.25 * (p1 + h * d2p)
-        o2 = 0.75 * om + 0.25 * (o1 + h * d2o)
+        p2, o2 = ssprk3_second(psi, p1, h, d2p), ssprk3_second(om, o1, h, d2o)
         d2q *= h
         d2q += q1
         d2q *= 0.25
         q2 = project(d2q.__iadd__(0.75 * q))
         d3p, d3o, d3q = rates(p2, o2, q2, yaw)
-        psi = psi / 3.0 + (2.0 / 3.0) * (p2 + h * d3p)
-        om = om / 3.0 + (2.0 / 3.0) * (o2 + h * d3o)
+        psi, om = ssprk3_final(psi, p2, h, d3p), ssprk3_final(om, o2, h, d3o)
         d3q *= h
         d3q += q2
         d3q *= 2.0 / 3.0

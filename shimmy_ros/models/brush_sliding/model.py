@@ -39,10 +39,17 @@ below the eigenvalue estimate). Defaults, 20 intervals and 10 ms, come from a co
 10 s trajectories (l = 0.02 m at V = 0.35 and 0.6 (violent), 0.14 (bistable cycle), 0.108 (near the
 boundary); l = 0.2 at 0.6 (micro-shimmy); l = 0.1 at 0.35): amplitude within 0.75 % and frequency
 within 0.45 % of a 192-node, 1.25 ms RK4 reference, and changes below 0.71 % (amplitude) and 0.4 %
-(frequency) when the step is halved and the nodes doubled. One system then steps at about 70x
-real time at V = 0.35 m/s (one sub-step up to V = 0.4 m/s; above that the cost grows with V).
+(frequency) when the step is halved and the nodes doubled. One step of 10 ms is one sub-step up to
+V = 0.4 m/s; above that the cost grows with V.
 Near a boundary the growth rate mu is tiny and the amplitude -mu/delta is sensitive to the
 linear accuracy: use more nodes there (64 in the cone test).
+
+Stepping (:meth:`step`, :meth:`advance`) is compiled by numba for one system and for ensembles
+alike (:mod:`~shimmy_ros.models.brush_sliding.compiled`, looping over the members): under a
+microsecond per sub-step and member at 20 nodes, against about 130 us for one system and 2.5 us per
+member of a 512-member ensemble on the numpy path (:meth:`numpy_step`, the reference and the path
+without numba; the two agree to round-off). The rear zone's arithmetic is shared by both
+(:mod:`~shimmy_ros.models.brush_sliding.rear_zone`), as are the SSP-RK3 stages.
 
 Defaults caster_length = 0.02 m, towing_speed = 0.35 m/s are the paper's Fig 7 violent-shimmy point.
 
@@ -61,55 +68,17 @@ from typing import ClassVar
 
 import numpy as np
 
+from shimmy_ros.integrate import compiled as integrate_compiled
 from shimmy_ros.models.base import Parameter, Signal
+from shimmy_ros.models.brush_sliding.compiled import advance_members, operands
+from shimmy_ros.models.brush_sliding.rear_zone import rear_zone_terms
 from shimmy_ros.models.delayed_tyre import DelayedTyre, contact_patch
 
 __all__ = ["BrushSliding"]
 
 
-def _first_root(f0, f1, f2):
-    """Smallest eta in [0, 1] where f0 + f1 eta + f2 eta^2 falls to 0 (0 if f0 <= 0, 1 if none)."""
-    disc = f1 * f1 - 4.0 * f2 * f0
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    qq = -0.5 * (f1 + np.where(f1 >= 0, sq, -sq))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r1 = np.where(f2 != 0, qq / f2, np.inf)
-        r2 = np.where(qq != 0, f0 / qq, np.inf)
-    real = disc >= 0
-    r1 = np.where(real & (r1 >= 0) & (r1 <= 1), r1, np.inf)
-    r2 = np.where(real & (r2 >= 0) & (r2 <= 1), r2, np.inf)
-    return np.where(f0 <= 0, 0.0, np.minimum(np.minimum(r1, r2), 1.0))
-
-
-def _first_root_float(f0, f1, f2):
-    """Scalar twin of :func:`_first_root`."""
-    if f0 <= 0.0:
-        return 0.0
-    disc = f1 * f1 - 4.0 * f2 * f0
-    eta = 1.0
-    if disc >= 0.0:
-        sq = math.sqrt(disc)
-        qq = -0.5 * (f1 + (sq if f1 >= 0 else -sq))
-        for r in ((qq / f2) if f2 != 0 else math.inf, (f0 / qq) if qq != 0 else math.inf):
-            if 0.0 <= r < eta:
-                eta = r
-    return eta
-
-
-def _zone_terms(e0, e1, e2, s, bc0, bc1, bc2, g0c, g1h, h, eta_fn):
-    """Cell integrals of the rear-zone correction (works on floats and arrays alike)."""
-    f0 = s * e0 - bc0
-    f1 = s * e1 - bc1
-    f2 = s * e2 - bc2
-    eta = eta_fn(f0, f1, f2)
-    c0 = g0c * f0
-    c1 = g0c * f1 + g1h * f0
-    c2 = g0c * f2 + g1h * f1
-    c3 = g1h * f2
-    zone = h * eta * (c0 + eta * (c1 / 2.0 + eta * (c2 / 3.0 + eta * c3 / 4.0)))
-    cell = h * (g0c * (e0 + e1 / 2.0 + e2 / 3.0) + g1h * (e0 / 2.0 + e1 / 3.0 + e2 / 4.0))
-    return cell, zone
-
+# Grid values rear_zone_terms takes, as (array of BrushSliding._flat, offset from j*).
+_ZONE_GRID = (("xn", 1), ("xn", 0), ("b", 1), ("t0", 0), ("t1", 0), ("p0", 1), ("p1", 1))
 
 _BRUSH_DEFAULTS = {
     "caster_length": Parameter(
@@ -219,22 +188,7 @@ class BrushSliding(DelayedTyre):
                 ("p1", self._pb1),
             )
         }
-        n1 = self._n1
-        self._alt_lo, self._alt_hi = n1 + 2, n1 + 2 + n1 - 1
-        self._brush_fast = self._fast and not self._has_damping
-        if self._brush_fast:
-            y = np.empty(self._mat.shape[1])
-            at = np.empty(n1, dtype=bool)
-            self._buf = {
-                "y": y,
-                "dq": y[:n1],
-                "dq_head": y[: n1 - 1],
-                "alt": y[self._alt_lo : self._alt_hi],
-                "at": at,
-                "at_tail": at[1:],
-                "t": np.empty(n1),
-                "m": np.empty(n1, dtype=bool),
-            }
+        self._compiled_ops = None  # built on the first compiled step
 
     # ----------------------------------------------------------------- rear sliding zone
     def rear_zone_correction(self, q, g0, g1):
@@ -242,103 +196,30 @@ class BrushSliding(DelayedTyre):
 
         The rear zone is every node behind the last sticking node j*. In the cell ahead of the zone
         the sticking field is the quadratic through nodes j*, j*-1, j*-2, the sliding part is the
-        exact parabola; the stick/slip point x* is their intersection (closed form). ``q`` has the
+        exact parabola; the stick/slip point x* is their intersection (closed form, brush (32);
+        :func:`~shimmy_ros.models.brush_sliding.rear_zone.rear_zone_terms`). ``q`` has the
         ensemble's shape + (nodes,); returns the ensemble shape (a float for one system).
         """
         n = self.patch.n
-        if self._single:
-            return self._rear_zone_float(q, float(g0), float(g1))
         at = np.abs(q) >= self._bound
         stick = ~at[..., n - 1 :: -1]
-        js = n - 1 - np.argmax(stick, axis=-1)
-        js = np.maximum(js, 2).reshape(-1)
+        js = np.maximum(n - 1 - np.argmax(stick, axis=-1), 2)  # no sticking node: as if j* = n - 1
+        flat = self._flat
+        if self._single:  # Python floats: several times cheaper than arithmetic on 0-d arrays
+            j = int(js)
+            nodes = [q.item(j + o) for o in (0, -1, -2, 1)]
+            grid = [flat[name].item(j + o) for name, o in _ZONE_GRID]
+            return float(rear_zone_terms(*nodes, *grid, self._h_phys, self._nb_s, g0, g1))
+        js = js.reshape(-1)
         shape = q.shape[:-1]
         rows = self._rows
         qf = q.reshape(-1, n + 1)
-        flat = self._flat
-
-        def take(name, offset):  # flat fancy indexing: one gather per array
-            return flat[name][rows, js + offset].reshape(shape)
-
-        p1, p2, p3, qn = (qf[rows, js + o].reshape(shape) for o in (0, -1, -2, 1))
-        e2 = 0.5 * (p1 - 2.0 * p2 + p3)
-        e1 = (p2 - p1) - 3.0 * e2
-        e0 = 3.0 * p1 - 3.0 * p2 + p3
-        xc, xj = take("xn", 1), take("xn", 0)
-        h, nb = self._h_phys, self._nb_s
-        s = np.where(qn > 0, 1.0, np.where(qn < 0, -1.0, np.where(e0 >= 0, 1.0, -1.0)))
-        cell, zone = _zone_terms(
-            e0,
-            e1,
-            e2,
-            s,
-            take("b", 1),
-            -2.0 * nb * xc * h,
-            -nb * h * h,
-            g0 + g1 * xc,
-            g1 * h,
-            h,
-            _first_root,
-        )
-        tail = 0.5 * h * (g0 + g1 * xj) * p1 + s * (g0 * take("t0", 0) + g1 * take("t1", 0))
-        exact_sliding = s * (g0 * take("p0", 1) + g1 * take("p1", 1))
-        return exact_sliding + cell - s * zone - tail
-
-    def _rear_zone_float(self, q, g0, g1, at=None):
-        """Single-system twin of :meth:`rear_zone_correction` in Python floats."""
-        n = self.patch.n
-        if at is None:
-            at = np.abs(q) >= self._bound
-        # Last sticking node ahead of the rear (bytes.rfind is much cheaper than a numpy call here).
-        j = at[:n].tobytes().rfind(b"\x00")
-        j = n - 1 if j < 0 else max(j, 2)  # no sticking node at all: as the vectorised version
-        p1, p2, p3, qn = q.item(j), q.item(j - 1), q.item(j - 2), q.item(j + 1)
-        e2 = 0.5 * (p1 - 2.0 * p2 + p3)
-        e1 = (p2 - p1) - 3.0 * e2
-        e0 = 3.0 * p1 - 3.0 * p2 + p3
-        xc, xj = self._xn.item(j + 1), self._xn.item(j)
-        h, nb = self._h_phys, self._nb_s
-        s = 1.0 if qn > 0 else (-1.0 if qn < 0 else (1.0 if e0 >= 0 else -1.0))
-        # _zone_terms inlined (same formulas) to save Python calls on the real-time path.
-        f0 = s * e0 - self._bound.item(j + 1)
-        f1 = s * e1 + 2.0 * nb * xc * h
-        f2 = s * e2 + nb * h * h
-        eta = _first_root_float(f0, f1, f2)
-        g0c, g1h = g0 + g1 * xc, g1 * h
-        c1 = g0c * f1 + g1h * f0
-        c2 = g0c * f2 + g1h * f1
-        zone = h * eta * (g0c * f0 + eta * (c1 / 2.0 + eta * (c2 / 3.0 + eta * g1h * f2 / 4.0)))
-        cell = h * (g0c * (e0 + e1 / 2.0 + e2 / 3.0) + g1h * (e0 / 2.0 + e1 / 3.0 + e2 / 4.0))
-        tail = 0.5 * h * (g0 + g1 * xj) * p1 + s * (g0 * self._tb0.item(j) + g1 * self._tb1.item(j))
-        exact_sliding = s * (g0 * self._pb0.item(j + 1) + g1 * self._pb1.item(j + 1))
-        return exact_sliding + cell - s * zone - tail
+        # Flat fancy indexing: one gather per array.
+        nodes = [qf[rows, js + o].reshape(shape) for o in (0, -1, -2, 1)]
+        grid = [flat[name][rows, js + o].reshape(shape) for name, o in _ZONE_GRID]
+        return rear_zone_terms(*nodes, *grid, self._h_phys, self._nb_s, g0, g1)
 
     # ----------------------------------------------------------------- dynamics
-    def _rates(self, psi, om, q, yaw):
-        """Rates of the split state; one system with full kinematics takes an inlined fast path."""
-        if not self._brush_fast:
-            return super()._rates(psi, om, q, yaw)
-        # Same equations as the general path (_q_rates + _tyre_torque), fewer numpy calls: the
-        # matrix product and the masks go to preallocated buffers whose views are fixed.
-        n = self._n1 - 1
-        b = self._buf
-        y = np.matmul(q, self._mat, out=b["y"])
-        at = np.greater_equal(np.abs(q, out=b["t"]), self._bound, out=b["at"])
-        np.copyto(b["dq_head"], b["alt"], where=b["at_tail"])
-        tmp = np.multiply(q, -om, out=b["t"])
-        tmp += self._v * math.cos(psi)
-        qdot = b["dq"] * tmp
-        qdot += np.multiply(self._lever, om, out=b["t"])
-        qdot += self._v * math.sin(psi)
-        qdot[0] = -self._lead_relax * q.item(0)
-        mask = np.greater(np.multiply(q, qdot, out=b["t"]), 0.0, out=b["m"])
-        mask &= at
-        np.copyto(qdot, 0.0, where=mask)
-        qdot[n] = 0.0
-        torque = self._ka * (self._a * y.item(n + 1) - self._l * y.item(n + 2))
-        torque += self._k * self._rear_zone_float(q, -self._l, 1.0, at)
-        return om, (torque - self._bt * om + yaw) * self._inv_ja, qdot
-
     def _extra_derivatives(self) -> list[np.ndarray]:
         """Return the fully upwind second-order d/dxi, used at nodes just ahead of a sliding node."""
         return [contact_patch("upwind2", self.patch.n).diff]
@@ -374,6 +255,64 @@ class BrushSliding(DelayedTyre):
         state = np.array(state, copy=True)
         self._project(state[..., 2:])
         return state
+
+    # ----------------------------------------------------------------- stepping
+    def step(self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
+        """Advance by ``dt`` [s] in SSP-RK3 sub-steps; compiled (numba) for one system and ensembles alike.
+
+        The compiled stepper (:mod:`~shimmy_ros.models.brush_sliding.compiled`) loops over the members;
+        it gives the numbers of :meth:`numpy_step` to round-off. An ensemble advances in lock-step
+        with the sub-step count of its most demanding member.
+        """
+        out = self._compiled(x, dt, 1, yaw_torque)
+        return self.numpy_step(x, dt, yaw_torque) if out is None else out
+
+    def advance(
+        self, x: np.ndarray, dt: float, n_steps: int, yaw_torque: np.ndarray | float = 0.0
+    ) -> np.ndarray:
+        """Advance ``n_steps`` steps of ``dt`` [s] at a constant ``yaw_torque`` [N m] (compiled: one call)."""
+        out = self._compiled(x, dt, n_steps, yaw_torque)
+        if out is not None:
+            return out
+        for _ in range(n_steps):
+            x = self.numpy_step(x, dt, yaw_torque)
+        return x
+
+    def numpy_step(self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
+        """Advance by ``dt`` [s] through numpy: the compiled path's reference, and the path without numba."""
+        return super().step(x, dt, yaw_torque)
+
+    def _compiled(self, x, dt, n_steps, yaw_torque) -> np.ndarray | None:
+        """Return the state after ``n_steps`` compiled steps, or None where numpy must step it.
+
+        None without numba and for a state or torque whose shape is not the ensemble's (numpy then
+        broadcasts, or refuses, as it always did).
+        """
+        if not integrate_compiled.HAVE_NUMBA:
+            return None
+        x = np.asarray(x, dtype=float)
+        shape = self.ensemble_shape
+        if x.shape != shape + (self.state_size,):
+            return None
+        m = self._rows.size
+        if isinstance(yaw_torque, float | int):  # the common case, without numpy's broadcasting machinery
+            yaw = np.full(m, float(yaw_torque))
+        else:
+            try:
+                yaw = np.broadcast_to(np.asarray(yaw_torque, dtype=float), shape).reshape(m)
+            except ValueError:
+                return None
+        if self._compiled_ops is None:
+            self._compiled_ops = operands(self)
+        out = advance_members(
+            self._compiled_ops,
+            np.ascontiguousarray(x.reshape(m, self.state_size)),
+            np.ascontiguousarray(yaw),
+            dt,
+            self.substeps(dt),
+            n_steps,
+        )
+        return None if out is None else out.reshape(x.shape)
 
     # ----------------------------------------------------------------- outputs
     def friction_limit(self) -> np.ndarray:
