@@ -8,7 +8,11 @@
   and 2 local workers; peer: the same points run one system at a time with the same kicks (no ensemble),
   the way a per-point simulation sweep does it, timed on a few points and extrapolated (stated).
 
-Run from the project venv: ``python bench/bench_maps.py [--quick]``; writes bench/results/bench_maps.json.
+- Speed-up: a 16 x 8 brush_sliding map with 1 and 2 local workers and on a 2-worker Dask LocalCluster on
+  loopback; ``--map40`` also times the 40 x 40 brush_sliding map (target: under 10 minutes on 2 cores).
+
+Run from the project venv: ``python bench/bench_maps.py [--quick] [--map40]``; writes
+bench/results/bench_maps.json.
 """
 
 from __future__ import annotations
@@ -109,9 +113,53 @@ def bench_build(model_name: str, workers_list, quick: bool) -> dict:
     return out
 
 
+def bench_speedup(model_name: str = "brush_sliding", n_speed: int = 16, n_length: int = 8) -> dict:
+    """Wall time of one build with 1 and 2 local workers and on a 2-worker Dask LocalCluster (loopback)."""
+    from dask.distributed import LocalCluster
+
+    parameter_set = CASES[model_name][0]
+    axes = [GridAxis("towing_speed", 0.05, 1.0, n_speed), GridAxis("caster_length", 0.01, 0.3, n_length)]
+    settings = MapSettings(kick_max=1.0)
+    out = {"model": model_name, "grid": [n_speed, n_length]}
+
+    def timed(**where) -> float:
+        t0 = time.perf_counter()
+        build_map(model_name, axes, parameter_set=parameter_set, settings=settings, quiet=True, **where)
+        return time.perf_counter() - t0
+
+    out["workers_1_s"] = timed(workers=1)
+    out["workers_2_s"] = timed(workers=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
+        out["local_cluster_2_s"] = timed(scheduler=cluster.scheduler_address, workers=2)
+    out["speedup_2_workers"] = out["workers_1_s"] / out["workers_2_s"]
+    out["speedup_local_cluster"] = out["workers_1_s"] / out["local_cluster_2_s"]
+    return out
+
+
+def bench_map_40(workers: int = 2) -> dict:
+    """Time a 40 x 40 brush_sliding map (kicks to 5 %); the target is under 10 minutes on 2 cores."""
+    axes = [GridAxis("towing_speed", 0.05, 1.0, 40), GridAxis("caster_length", 0.01, 0.3, 40)]
+    t0 = time.perf_counter()
+    risk_map = build_map(
+        "brush_sliding", axes, parameter_set="beregi_table1", settings=MapSettings(kick_max=1.0),
+        workers=workers, quiet=True,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    names = risk_map.region_names().ravel()
+    return {
+        "wall_s": wall,
+        "workers": workers,
+        "points_per_s_per_core": 1600 / wall / workers,
+        "target_s": 600.0,
+        "target_met": wall < 600.0,
+        "regions": {n: int((names == n).sum()) for n in sorted(set(names))},
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer samples and models")
+    parser.add_argument("--map40", action="store_true", help="also time the 40 x 40 brush_sliding build")
     args = parser.parse_args()
     result = {"cpu_count": os.cpu_count(), "load_average_start": list(os.getloadavg())}
     result["query"] = bench_query(2000 if args.quick else 20000)
@@ -126,6 +174,12 @@ def main() -> int:
         r = bench_build(name, (1,) if args.quick else (1, 2), args.quick)
         result["build"][name] = r
         print(name, {k: v for k, v in r.items() if k.startswith("workers") or k.startswith("ratio")})
+    if not args.quick:
+        result["speedup"] = bench_speedup()
+        print("speed-up", result["speedup"])
+    if args.map40:
+        result["map_40x40"] = bench_map_40()
+        print("40 x 40", result["map_40x40"])
     result["load_average_end"] = list(os.getloadavg())
     print(write_result("bench_maps", result))
     return 0

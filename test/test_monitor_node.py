@@ -138,3 +138,75 @@ def test_a_model_without_a_map_keeps_estimating_and_warns(make_package_node, pac
     assert spin_until(package_executor, lambda: len(watch.estimates) > 5, timeout=30.0)
     row = dict(zip(ESTIMATE_FIELDS, watch.estimates[-1], strict=True))
     assert row["region_code"] == -1 and row["level"] == 1
+
+
+def _rosbags_bag(path, states: list[bytes], speed: float) -> None:
+    """Write the caster states, as a vehicle's joint_states among other joints, with the rosbags library."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        joints = writer.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=store)
+        odom = writer.add_connection("/cmd_vel_stamped", "geometry_msgs/msg/TwistStamped", typestore=store)
+        for k, data in enumerate(states):
+            msg = deserialize_message(data, JointState)
+            msg.name = ["wheel_left", msg.name[0], "wheel_right"]
+            msg.position = [0.1 * k, msg.position[0], -0.1 * k]
+            msg.velocity = [1.0, msg.velocity[0], -1.0]
+            msg.effort = [0.0, msg.effort[0], 0.0]
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if k % 50 == 0:
+                twist = TwistStamped()
+                twist.header = msg.header
+                twist.twist.linear.x = speed
+                writer.write(odom, stamp, serialize_message(twist))
+            writer.write(joints, stamp, serialize_message(msg))
+
+
+def test_shimmy_monitor_on_a_rosbags_bag_gives_the_live_estimates(
+    make_package_node, package_executor, tmp_path
+):
+    """The live monitor's states, rewritten by another writer with the caster among other joints."""
+    from conftest import run_shimmy
+
+    _graph(make_package_node, "rigid_caster", "takacs2005_trolley", **{"params.towing_speed": 2.0})
+    probe = make_package_node("probe")
+    watch = Watch(probe)
+    raw: list[bytes] = []
+    probe.create_subscription(JointState, "caster/state", raw.append, 10_000, raw=True)
+    kick = probe.create_publisher(Float64, "caster/kick", 10)
+    assert spin_until(
+        package_executor, lambda: watch.first(WARN, "bistable") and kick.get_subscription_count(), 60
+    )
+    kick.publish(Float64(data=15.0))
+    assert spin_until(
+        package_executor, lambda: watch.first(ERROR) is not None and len(raw) > 4000, timeout=60.0
+    )
+    live = dict(zip(ESTIMATE_FIELDS, watch.estimates[-1], strict=True))
+
+    bag = tmp_path / "vehicle"
+    _rosbags_bag(bag, raw, 2.0)
+    shipped = str(MapLookup("rigid_caster", "takacs2005_trolley", {}).path)
+    proc = run_shimmy(
+        "monitor", str(bag), "--joint", "caster", "--set", "caster_length=0.05", "--json",
+        "--map", shipped, "--out", str(tmp_path / "e.csv"),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    out = json.loads(proc.stdout)
+    assert (
+        out["summary"]["state_topic"] == "/joint_states"
+        and out["summary"]["speed_topic"] == "/cmd_vel_stamped"
+    )
+    assert out["summary"]["samples"] == len(raw) and out["summary"]["highest_level"] == "ERROR"
+    assert [lv["level"] for lv in out["levels"]][:2] == ["WARN", "ERROR"]
+    assert "bistable" in out["levels"][0]["message"]
+    offline = {k: out["estimates"][k][-1] for k in ("frequency_hz", "amplitude_rad")}
+    print(f"\nlive {live['frequency_hz']:.4f} Hz {live['amplitude_rad']:.4f} rad; offline {offline}")
+    assert math.isclose(offline["frequency_hz"], live["frequency_hz"], rel_tol=0.01)
+    assert math.isclose(offline["amplitude_rad"], live["amplitude_rad"], rel_tol=0.02)
+    assert (tmp_path / "e.csv").read_text().splitlines()[0].split(",") == ["t", *ESTIMATE_FIELDS]

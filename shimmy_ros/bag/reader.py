@@ -10,7 +10,8 @@ stored (``{}`` if none).
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Iterator
+import warnings
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -120,3 +121,29 @@ def read_bag(directory: str | os.PathLike[str]) -> Bag:
         run_config=run_config,
         metadata=read_metadata_file(directory),
     )
+
+
+def schema_decoders(mcap_path: str | os.PathLike[str]) -> dict[str, Callable[[bytes], Any]]:
+    """Return a decoder per type name, built from the schemas stored in the MCAP file (no ROS needed).
+
+    Works for any rosbag2 MCAP file whose channels carry ros2msg schemas (this package's writer, ``ros2
+    bag record``, the rosbags library).
+    """
+    with warnings.catch_warnings():  # mcap_ros2 warns on import about its deprecated reader example
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from mcap_ros2.decoder import DecoderFactory
+
+    factory = DecoderFactory()
+    with open(mcap_path, "rb") as f:
+        summary = SeekingReader(f).get_summary()
+    decoders: dict[str, Callable[[bytes], Any]] = {}
+    if summary is None:
+        return decoders
+    for channel in summary.channels.values():
+        schema = summary.schemas.get(channel.schema_id)
+        if schema is None or schema.name in decoders:
+            continue
+        decoder = factory.decoder_for(channel.message_encoding, schema)
+        if decoder is not None:
+            decoders[schema.name] = decoder
+    return decoders

@@ -18,6 +18,7 @@ from shimmy_ros.cli import (
     continue_cmd,
     maps_cmd,
     models_cmd,
+    monitor_cmd,
     replay_cmd,
     report_cmd,
     run_cmd,
@@ -42,6 +43,7 @@ SUBCOMMANDS = (
     schedule_cmd,
     run_cmd,
     replay_cmd,
+    monitor_cmd,
     bag_cmd,
     report_cmd,
 )

@@ -58,8 +58,9 @@ def build_map(
     if chunk_points is not None and chunk_points < 1:
         raise ParameterError(f"chunk_points must be >= 1, not {chunk_points}")
     if chunk_points is None:
-        # A step costs about the same for 1 or 64 members (numpy call overhead), so as few chunks as
-        # keep every worker busy, at most 64 points each (resume granularity, load balance).
+        # A chunk pays per bisection round, not per point (numpy's call overhead, compiled loops'
+        # start-up), so as few chunks as keep every worker busy, at most 64 points each (resume
+        # granularity, load balance).
         chunk_points = int(np.clip(np.ceil(total / max(workers, 1)), 1, 64))
     # The chunk size fixes which points a checkpoint file holds: part of the key.
     what = f"risk_fields {__version__} chunks of {chunk_points} " + json.dumps(

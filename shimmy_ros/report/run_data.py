@@ -14,20 +14,14 @@ receive jitter and counts simulated seconds (equal to wall seconds only at a rea
 from __future__ import annotations
 
 import os
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.reader import SeekingReader
 
-from shimmy_ros.bag.reader import Bag, read_bag
-
-with warnings.catch_warnings():  # mcap_ros2 warns on import about its deprecated reader example
-    warnings.simplefilter("ignore", DeprecationWarning)
-    from mcap_ros2.decoder import DecoderFactory
+from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
 
 DIAGNOSTIC_LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")
 CASTER_JOINT = "caster"
@@ -185,24 +179,6 @@ def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def _schema_decoders(mcap_path: Path) -> dict[str, Callable[[bytes], Any]]:
-    """Return a decoder per type name, built from the schemas stored in the MCAP file."""
-    factory = DecoderFactory()
-    with open(mcap_path, "rb") as f:
-        summary = SeekingReader(f).get_summary()
-    decoders = {}
-    if summary is None:
-        return decoders
-    for channel in summary.channels.values():
-        schema = summary.schemas.get(channel.schema_id)
-        if schema is None or schema.name in decoders:
-            continue
-        decoder = factory.decoder_for(channel.message_encoding, schema)
-        if decoder is not None:
-            decoders[schema.name] = decoder
-    return decoders
-
-
 class _StateCollector:
     def __init__(self) -> None:
         self.t, self.stamp, self.angle, self.rate, self.effort = [], [], [], [], []
@@ -326,7 +302,7 @@ def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
     }
     for topic, role in role_of.items():
         collectors[topic] = makers[role]()
-    decoders = _schema_decoders(bag.mcap_path) if collectors else {}
+    decoders = schema_decoders(bag.mcap_path) if collectors else {}
     origin = bag.start_ns or 0
     for msg in bag.messages():
         t_s = (msg.log_time_ns - origin) * 1e-9
