@@ -119,7 +119,7 @@ def test_map_file_round_trip_refusals_and_queries(brush_map, tmp_path):
 
 
 def test_a_killed_build_resumes_with_the_same_command_without_recomputing_finished_chunks(tmp_path):
-    """SIGKILL a ``shimmy maps build`` after some chunks; the same command finishes it.
+    """Ctrl-C, then SIGKILL, a ``shimmy maps build`` after some chunks; the same command finishes it.
 
     The resumed result equals an uninterrupted build (bit for bit: the same computation per chunk),
     and its log says how many chunks came from the checkpoint.
@@ -131,22 +131,31 @@ def test_a_killed_build_resumes_with_the_same_command_without_recomputing_finish
         "--grid", f"caster_length=0.03:0.08:{n_points}", "--kick-max", "10", "--chunk-points", "1",
         "--checkpoint", str(store), "--json", "--out", str(tmp_path / "map.nc"),
     ]  # fmt: skip
-    build = subprocess.Popen(
-        [sys.executable, "-m", "shimmy_ros.cli.main", *command],
-        cwd=REPO_ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        deadline = time.monotonic() + 120.0
-        while len(list(store.rglob("chunk_*[0-9].npz"))) < 2 and build.poll() is None:
-            assert time.monotonic() < deadline, "no two chunks within 120 s"
-            time.sleep(0.05)  # polling the file system: no event to wait on
-        build.send_signal(signal.SIGKILL)
-    finally:
-        build.communicate(timeout=30)
-    assert build.returncode == -signal.SIGKILL, "the build finished before it could be killed"
+
+    def chunks() -> int:
+        return len(list(store.rglob("chunk_*[0-9].npz")))
+
+    for sig, after in ((signal.SIGINT, 1), (signal.SIGKILL, 2)):
+        build = subprocess.Popen(
+            [sys.executable, "-m", "shimmy_ros.cli.main", *command],
+            cwd=REPO_ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            deadline = time.monotonic() + 120.0
+            while chunks() < after and build.poll() is None:
+                assert time.monotonic() < deadline, f"no {after} chunks within 120 s"
+                time.sleep(0.05)  # polling the file system: no event to wait on
+            build.send_signal(sig)
+        finally:
+            _, err = build.communicate(timeout=60)
+        if sig == signal.SIGINT:
+            assert build.returncode == 130, err
+            assert "interrupted; finished chunks are kept" in err and "Traceback" not in err
+        else:
+            assert build.returncode == -signal.SIGKILL, "the build finished before it could be killed"
     done = len(list(store.rglob("chunk_*[0-9].npz")))
     assert 2 <= done < n_points
 

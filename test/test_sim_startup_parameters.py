@@ -184,7 +184,7 @@ def test_dash_p_on_the_graph_is_what_its_bag_records(make_node, executor, tmp_pa
     assert "stepping rigid_caster (takacs2005_trolley) at 500 Hz" in err
     assert f"towing speed {SPEED_MPS:g} m/s" in err
     assert "damper mode off" in err and "answering /caster/state" in err
-    assert "monitoring /caster/state" in err
+    assert "monitoring joint 'caster' of /caster/state" in err
     assert f"into {bag}" in err
     stored = read_bag(bag).run_config
     assert stored["parameters"]["caster_length"] == pytest.approx(UNSTABLE_LENGTH_M)
