@@ -5,8 +5,8 @@
   (linear) asked the same points one at a time, as a user without this package would; both answer the
   same interpolated kick threshold (checked).
 - Build: grid points per second per core of ``build_map`` for each caster model on a small grid, with 1
-  and 2 local workers; peer: the same points run one system at a time with the same kicks (no ensemble),
-  the way a per-point simulation sweep does it, timed on a few points and extrapolated (stated).
+  and 2 local workers; peer: the same build with one grid point per chunk (no ensemble), the way a
+  sweep of per-point simulations does it.
 
 - Speed-up: a 16 x 8 brush_sliding map with 1 and 2 local workers and on a 2-worker Dask LocalCluster on
   loopback; ``--map40`` also times the 40 x 40 brush_sliding map (target: under 10 minutes on 2 cores).
@@ -26,9 +26,7 @@ from peer_compare import write_result
 
 from shimmy_ros.analysis.sweep import GridAxis
 from shimmy_ros.maps import MapQuery, MapSettings, RiskMap, build_map
-from shimmy_ros.maps.compute import _kick_runs, risk_fields
 from shimmy_ros.maps.risk_map import FIELDS
-from shimmy_ros.models import create_model
 
 CASES = {
     "rigid_caster": ("takacs2005_trolley", GridAxis("caster_length", 0.03, 0.07, 8), 10.0),
@@ -95,20 +93,13 @@ def bench_build(model_name: str, workers_list, quick: bool) -> dict:
         )
         wall = time.perf_counter() - t0
         out[f"workers_{workers}"] = {"wall_s": wall, "points_per_s_per_core": axis.n / wall / workers}
-    # Peer: one system at a time, the first round of kicks only (a lower bound of its cost).
-    base = create_model(model_name, parameter_set)
-    ensemble = base.with_params(**{axis.name: axis.values[:2]})
-    fields = risk_fields(ensemble, settings)  # for the run duration the map uses
-    period = 2 * np.pi / max(float(np.nanmin(fields["omega"])), 1e-9)
-    duration = float(np.clip(settings.periods * period, settings.min_duration, settings.max_duration))
-    kicks = settings.kick_max * np.geomspace(1 / 256, 1, settings.first_kicks)
+    # Peer: the same map one grid point at a time (chunks of one point: no ensemble), as a sweep of
+    # per-point simulations does it; same settings, same fields.
     t0 = time.perf_counter()
-    one = base.with_params(**{axis.name: np.array([axis.values[0]])})
-    for k in kicks[: 2 if quick else 4]:
-        _kick_runs(one, np.array([k]), duration, 2 * period)
-    per_run = (time.perf_counter() - t0) / (2 if quick else 4)
-    out["peer"] = "the same kick runs one system at a time (first round of kicks only, extrapolated)"
-    out["peer_points_per_s"] = 1.0 / (per_run * settings.first_kicks)
+    build_map(model_name, [axis], parameter_set=parameter_set, settings=settings, chunk_points=1, quiet=True)
+    peer_wall = time.perf_counter() - t0
+    out["peer"] = "the same build one grid point per chunk (no ensemble), 1 worker"
+    out["peer_points_per_s"] = axis.n / peer_wall
     out["ratio_ours_w1_over_peer"] = out["workers_1"]["points_per_s_per_core"] / out["peer_points_per_s"]
     return out
 

@@ -165,6 +165,44 @@ if numba is not None:
         return impl
 
 
+def package_source_key(package_name: str, *extra_modules) -> str | None:
+    """Return the SHA-256 of the source of a package's modules and ``extra_modules``; None if unreadable.
+
+    The disk-cache key of a compiled function that inlines them: numba's own cache checks only the
+    file of the function it compiles, so an edit to an inlined module would otherwise go unseen.
+    """
+    import hashlib
+    import importlib
+    import inspect
+    import pkgutil
+
+    package = importlib.import_module(package_name)
+    names = sorted(info.name for info in pkgutil.iter_modules(package.__path__, package_name + "."))
+    digest = hashlib.sha256()
+    try:
+        for module in (package, *map(importlib.import_module, names), *extra_modules):
+            digest.update(module.__name__.encode() + b"\0" + inspect.getsource(module).encode())
+    except (OSError, TypeError):  # no source shipped: compile without the disk cache
+        return None
+    return digest.hexdigest()
+
+
+def njit_with_source_cache(plain: Callable, keyed: Callable[[str], Callable], key: str | None, **options):
+    """Compile ``keyed(key)`` with numba's disk cache, else ``plain`` without it; None without numba.
+
+    ``keyed(key)`` returns ``plain`` wrapped in a closure that references ``key``, so the key is a
+    closure cell and part of numba's cache index (see :func:`package_source_key`).
+    """
+    if numba is None:
+        return None
+    if key is not None:
+        try:
+            return numba.njit(keyed(key), cache=True, **options)
+        except RuntimeError:  # pragma: no cover - no writable cache location
+            pass
+    return numba.njit(plain, **options)
+
+
 @cache
 def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
     """Return ``steps(x, p, u, dt, n) -> x_new``: n RK4 steps of ``kernel``, compiled; None without numba.

@@ -19,11 +19,7 @@ per node, and the trapezoid weights of the moment and the force.
 
 from __future__ import annotations
 
-import hashlib
-import importlib
-import inspect
 import math
-import pkgutil
 from functools import cache
 
 import numpy as np
@@ -236,16 +232,8 @@ def _advance_members(x, P, N, start, weights, wq, yaw, dt, nsub, n_steps):
 
 
 def _source_key() -> str | None:
-    """Return the SHA-256 of the source of every module the compiled stepper inlines; None if unreadable."""
-    package = importlib.import_module(__package__)
-    names = sorted(info.name for info in pkgutil.iter_modules(package.__path__, __package__ + "."))
-    digest = hashlib.sha256()
-    try:
-        for module in (package, *map(importlib.import_module, names), stepping, integrate_compiled):
-            digest.update(module.__name__.encode() + b"\0" + inspect.getsource(module).encode())
-    except (OSError, TypeError):  # no source shipped: compile without the disk cache
-        return None
-    return digest.hexdigest()
+    """Return the disk-cache key: the source of this package and of what the compiled code inlines."""
+    return integrate_compiled.package_source_key(__package__, stepping, integrate_compiled)
 
 
 def _keyed(source_key: str):
@@ -261,16 +249,9 @@ def _keyed(source_key: str):
 @cache
 def _compiled_advance():
     """Return :func:`_advance_members` compiled (from numba's disk cache if fresh); None without numba."""
-    numba = integrate_compiled.numba
-    if numba is None:
-        return None
-    key = _source_key()
-    if key is not None:
-        try:
-            return numba.njit(_keyed(key), cache=True, error_model="numpy")
-        except RuntimeError:  # pragma: no cover - no writable cache location
-            pass
-    return numba.njit(_advance_members, error_model="numpy")
+    return integrate_compiled.njit_with_source_cache(
+        _advance_members, _keyed, _source_key(), error_model="numpy"
+    )
 
 
 def advance_members(

@@ -7,10 +7,6 @@ records states for :func:`~shimmy_ros.models.towed_wheel.run.run_with_modes`.
 
 from __future__ import annotations
 
-import hashlib
-import importlib
-import inspect
-import pkgutil
 from functools import cache
 
 import numpy as np
@@ -80,16 +76,8 @@ def _single_run(x, p, u, dt, n, step0, record_every, t_roll, events, xs, coulomb
 
 
 def _source_key() -> str | None:
-    """Return the SHA-256 of the source of every module the compiled run inlines; None if unreadable."""
-    package = importlib.import_module(__package__)
-    names = sorted(info.name for info in pkgutil.iter_modules(package.__path__, __package__ + "."))
-    digest = hashlib.sha256()
-    try:
-        for module in (package, *map(importlib.import_module, names), integrate_compiled):
-            digest.update(module.__name__.encode() + b"\0" + inspect.getsource(module).encode())
-    except (OSError, TypeError):  # no source shipped: compile without the disk cache
-        return None
-    return digest.hexdigest()
+    """Return the disk-cache key: the source of this package and of what the compiled code inlines."""
+    return integrate_compiled.package_source_key(__package__, integrate_compiled)
 
 
 def _keyed(source_key: str):
@@ -105,16 +93,7 @@ def _keyed(source_key: str):
 @cache
 def _compiled_single_run():
     """Return :func:`_single_run` compiled by numba (from the disk cache if fresh), None without numba."""
-    numba = integrate_compiled.numba
-    if numba is None:
-        return None
-    key = _source_key()
-    if key is not None:
-        try:
-            return numba.njit(_keyed(key), cache=True)
-        except RuntimeError:  # pragma: no cover - no writable cache location
-            pass
-    return numba.njit(_single_run)
+    return integrate_compiled.njit_with_source_cache(_single_run, _keyed, _source_key())
 
 
 def _run_compiled(p, coulomb, buf, x, dt, n, u, step0=0, record_every=0, t_roll=0.0, xs=_NO_RECORDS):
