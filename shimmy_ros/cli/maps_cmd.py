@@ -25,7 +25,10 @@ def _build(args: argparse.Namespace) -> int:
     checkpoint = args.checkpoint or args.out + ".partial"
     try:
         risk_map = _build_map(args, build_map, axes, fixed, settings, checkpoint)
-    except KeyboardInterrupt:
+    except BaseException as exc:
+        # Ctrl-C inside compiled code that called back into Python surfaces as other errors caused by it
+        if not _caused_by_interrupt(exc):
+            raise
         print(
             f"shimmy maps build: interrupted; finished chunks are kept in {checkpoint}: "
             "the same command resumes",
@@ -43,6 +46,15 @@ def _build(args: argparse.Namespace) -> int:
     summary = {"written": args.out, "model": risk_map.model, "grid": list(risk_map.shape), "regions": counts}
     print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out}: regions {counts}")
     return 0
+
+
+def _caused_by_interrupt(exc: BaseException | None) -> bool:
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
 
 
 def _build_map(args, build_map, axes, fixed, settings, checkpoint):
