@@ -86,7 +86,9 @@ def test_bistable_point_warns_before_the_kick_and_a_large_kick_raises_error(
     assert spin_until(package_executor, lambda: watch.first(WARN, "bistable") is not None, timeout=60.0)
     # the sim's speed reaches the monitor from the sim's parameters
     assert spin_until(
-        package_executor, lambda: watch.estimates and watch.estimates[-1][-1] == 2.0, timeout=20.0
+        package_executor,
+        lambda: watch.estimates and math.isclose(watch.estimates[-1][-1], 2.0, rel_tol=1e-12),
+        timeout=20.0,
     )
     warned = watch.first(WARN, "bistable") - watch.first_state
     print(f"\nTIMING monitor first state -> WARN bistable {warned:.2f} s")
@@ -94,7 +96,8 @@ def test_bistable_point_warns_before_the_kick_and_a_large_kick_raises_error(
     assert "kick above" in next(m for lv, m, _ in watch.statuses if lv == WARN)
     assert watch.labels.split(",") == list(ESTIMATE_FIELDS)
     row = dict(zip(ESTIMATE_FIELDS, watch.estimates[-1], strict=True))
-    assert row["level"] == 1 and row["region_code"] == 1 and row["towing_speed_m_s"] == 2.0
+    assert row["level"] == 1 and row["region_code"] == 1
+    assert math.isclose(row["towing_speed_m_s"], 2.0, rel_tol=1e-12)  # the sim's parameter, passed on
     assert watch.first(ERROR) is None
 
     assert spin_until(package_executor, lambda: kick.get_subscription_count() > 0, timeout=20.0)
