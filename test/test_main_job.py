@@ -63,6 +63,7 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
         "tyre_wrench",
         "damper_torque",
         "diagnostics",
+        "monitor",
         "stability_chart",
     }
     for path in report["figures"].values():

@@ -83,7 +83,9 @@ def write_brush_bag(bag_dir, run_config=BRUSH_CONFIG) -> dict[str, int]:
     from geometry_msgs.msg import TwistStamped, WrenchStamped
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+
+    from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS
 
     types = {
         "/caster/state": "sensor_msgs/msg/JointState",
@@ -93,6 +95,7 @@ def write_brush_bag(bag_dir, run_config=BRUSH_CONFIG) -> dict[str, int]:
         "/caster/kick": "std_msgs/msg/Float64",
         "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
         "/clock": "rosgraph_msgs/msg/Clock",
+        "/monitor/estimate": "std_msgs/msg/Float64MultiArray",
     }
     counts = dict.fromkeys(types, 0)
     events = []  # (log time ns, topic, message)
@@ -129,6 +132,18 @@ def write_brush_bag(bag_dir, run_config=BRUSH_CONFIG) -> dict[str, int]:
             stamp(tw, ns)
             tw.twist.linear.x = 0.13 + 0.02 * t / DURATION_S
             events.append((ns + LATENCY_NS, "/towing/velocity", tw))
+        if i % 25 == 0:  # the monitor's estimate at 20 Hz: WARN for the first second, then OK
+            estimate = Float64MultiArray(data=[math.nan] * len(ESTIMATE_FIELDS))
+            estimate.layout.dim = [
+                MultiArrayDimension(label=",".join(ESTIMATE_FIELDS), size=len(ESTIMATE_FIELDS), stride=1)
+            ]
+            values = {
+                "level": 1.0 if t < 1.0 else 0.0,
+                "frequency_hz": FREQ_HZ,
+                "amplitude_rad": AMPLITUDE_RAD,
+            }
+            estimate.data = [values.get(name, math.nan) for name in ESTIMATE_FIELDS]
+            events.append((ns + LATENCY_NS, "/monitor/estimate", estimate))
         if i % STATE_HZ == 0:  # 1 Hz diagnostics
             sim_level = DiagnosticStatus.WARN if abs(t - WARN_AT_S) < 1e-9 else DiagnosticStatus.OK
             arr = DiagnosticArray()
@@ -238,6 +253,10 @@ def test_summary_numbers_match_what_was_written(brush_report):
     assert (diag[MONITOR_STATUS]["max_level_name"], diag[MONITOR_STATUS]["reports"]) == ("OK", 10)
     kicks = [v for k in summary["kicks"] for v in (k["t_s"], k["kick_rad_s"])]
     assert kicks == pytest.approx([v for kick in KICKS for v in kick], abs=1e-9)
+    # the monitor's estimates: WARN for the first second (20 estimates of 50 ms), then OK
+    spent = summary["panel_values"]["monitor"]["monitor_time_at_level_s"]
+    assert spent["WARN"] == pytest.approx(1.0, abs=1e-6) and spent["ERROR"] < 1e-12
+    assert spent["OK"] == pytest.approx(DURATION_S - 1.0 - 0.05, abs=1e-6)  # up to the last estimate
     assert summary["towing_speed_mps"]["min"] == pytest.approx(0.13)
     md = result.summary_md.read_text()
     for text in ("report_test_brush", "brush_sliding", "beregi_table1", "/caster/state", SIM_STATUS, "WARN"):
@@ -307,7 +326,7 @@ def test_trolley_chart_boundary_at_the_critical_caster_length_and_skipped_panels
     for path in result.figures.values():
         assert_png_with_content(path)
     reasons = result.skipped
-    assert set(reasons) == {"tyre_wrench", "damper_torque", "diagnostics"}
+    assert set(reasons) == {"tyre_wrench", "damper_torque", "diagnostics", "monitor"}
     assert "caster/tyre_wrench" in reasons["tyre_wrench"]
     assert "damper/torque_command" in reasons["damper_torque"]
     assert "diagnostics" in reasons["diagnostics"]
@@ -398,7 +417,8 @@ def test_cli_prints_the_paths_written_and_json(tmp_path, capsys):
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out["figures"]) == {"caster_state", "caster_spectrogram", "stability_chart"}
-    assert set(out["skipped"]) == {"tyre_wrench", "damper_torque", "diagnostics"} and out["failed"] == {}
+    assert set(out["skipped"]) == {"tyre_wrench", "damper_torque", "diagnostics", "monitor"}
+    assert out["failed"] == {}
     assert json.loads(Path(out["summary_json"]).read_text())["run"]["model"] == "rigid_caster"
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "CasterStatePanel",
     "DamperPanel",
     "DiagnosticsPanel",
+    "MonitorPanel",
     "Panel",
     "RunningOscillation",
     "SpectrogramPanel",
@@ -312,11 +313,57 @@ class DiagnosticsPanel(Panel):
         return fig
 
 
+class MonitorPanel(Panel):
+    """The monitor's level, frequency and amplitude (from ``monitor/estimate``) under the caster angle."""
+
+    name = "monitor"
+    file_name = "monitor.png"
+    title = "Shimmy monitor"
+
+    def skip_reason(self, run: RunData) -> str | None:
+        """Need the monitor's estimates and the caster state."""
+        if run.monitor is None:
+            return run.missing("monitor_estimate")
+        return None if run.state is not None and len(run.state) else run.missing("state")
+
+    def render(self, run: RunData):
+        """Draw, and return the time [s] the monitor spent at each level."""
+        m = run.monitor
+        level = m.columns["level"]
+        dt = np.diff(np.append(m.t_s, m.t_s[-1]))
+        spent = {n: float(dt[level == i].sum()) for i, n in enumerate(DIAGNOSTIC_LEVEL_NAMES[:3])}
+        return self.draw(run), {"monitor_time_at_level_s": spent}
+
+    def draw(self, run: RunData, figure=None):
+        """Caster angle with the estimated amplitude envelope, the frequency, and the level."""
+        fig = figure_or_new(figure, (10, 7))
+        s, m = run.state, run.monitor
+        ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True, height_ratios=(3, 2, 1))
+        ax1.plot(s.t_s, s.angle_rad, lw=0.6, color="tab:blue", label="caster angle")
+        amplitude = m.columns["amplitude_rad"]
+        ax1.plot(m.t_s, amplitude, lw=1.2, color="tab:red", label="monitor amplitude (half peak-to-peak)")
+        ax1.plot(m.t_s, -amplitude, lw=1.2, color="tab:red")
+        ax1.set_ylabel("caster angle [rad]")
+        ax1.legend(loc="lower right", fontsize=8)
+        mark_kicks(run, (ax1, ax2, ax3))
+        ax2.plot(m.t_s, m.columns["frequency_hz"], lw=1.0, color="tab:green")
+        ax2.set_ylabel("frequency [Hz]")
+        ax3.step(m.t_s, m.columns["level"], where="post", lw=1.2, color="black")
+        ax3.set_yticks(range(3), list(DIAGNOSTIC_LEVEL_NAMES[:3]))
+        ax3.set_ylim(-0.5, 2.5)
+        ax3.set_xlabel("time since bag start [s]")
+        for ax in (ax1, ax2, ax3):
+            ax.grid(True, alpha=0.3)
+        fig.suptitle(f"{self.title} ({run.roles['monitor_estimate']})")
+        return fig
+
+
 DEFAULT_PANELS: tuple[Panel, ...] = (
     CasterStatePanel(),
     SpectrogramPanel(),
     TyreWrenchPanel(),
     DamperPanel(),
     DiagnosticsPanel(),
+    MonitorPanel(),
     StabilityChartPanel(),
 )

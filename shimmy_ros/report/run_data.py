@@ -34,6 +34,7 @@ TOPIC_ROLES = {
     "towing_velocity": ("towing/velocity", "geometry_msgs/msg/TwistStamped"),
     "kick": ("caster/kick", "std_msgs/msg/Float64"),
     "diagnostics": ("diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+    "monitor_estimate": ("monitor/estimate", "std_msgs/msg/Float64MultiArray"),
 }
 
 
@@ -97,6 +98,18 @@ class ScalarSeries:
 
 
 @dataclass(frozen=True)
+class EstimateSeries:
+    """The monitor's numeric estimates over time: one column per label of the recorded layout."""
+
+    t_s: np.ndarray
+    columns: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        """Return the number of estimates."""
+        return self.t_s.size
+
+
+@dataclass(frozen=True)
 class DiagnosticSeries:
     """Levels (0 OK, 1 WARN, 2 ERROR, 3 STALE) and messages of one status name over time."""
 
@@ -130,6 +143,7 @@ class RunData:
     towing_speed: ScalarSeries | None = None
     kicks: ScalarSeries | None = None
     diagnostics: dict[str, DiagnosticSeries] = field(default_factory=dict)
+    monitor: EstimateSeries | None = None
 
     def topic_rate_hz(self, topic: str) -> float | None:
         """Mean rate of ``topic`` [Hz]: (count - 1) / (last - first receive time); None below 2 messages."""
@@ -264,6 +278,27 @@ class _DiagnosticCollector:
         }
 
 
+class _EstimateCollector:
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.rows: list[list[float]] = []
+        self.labels: list[str] = []
+
+    def add(self, t_s: float, msg: Any) -> None:
+        labels = msg.layout.dim[0].label.split(",") if msg.layout.dim else []
+        if not labels or len(labels) != len(msg.data) or (self.labels and labels != self.labels):
+            return  # not the monitor's layout
+        self.labels = labels
+        self.t.append(t_s)
+        self.rows.append([float(v) for v in msg.data])
+
+    def result(self) -> EstimateSeries | None:
+        if not self.t:
+            return None
+        table = np.asarray(self.rows, dtype=float)
+        return EstimateSeries(np.asarray(self.t), {name: table[:, i] for i, name in enumerate(self.labels)})
+
+
 def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
     """Decode ``bag`` (a :class:`Bag` or a bag directory) into :class:`RunData`.
 
@@ -298,6 +333,7 @@ def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
         "damper_command": _WrenchCollector,
         "towing_velocity": lambda: _ScalarCollector(lambda m: m.twist.linear.x),
         "kick": lambda: _ScalarCollector(lambda m: m.data),
+        "monitor_estimate": _EstimateCollector,
         "diagnostics": _DiagnosticCollector,
     }
     for topic, role in role_of.items():
@@ -335,4 +371,5 @@ def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
     data.towing_speed = result("towing_velocity")
     data.kicks = result("kick")
     data.diagnostics = result("diagnostics") or {}
+    data.monitor = result("monitor_estimate")
     return data
