@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 
+import pytest
 from conftest import spin_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.parameter import Parameter
@@ -213,3 +214,15 @@ def test_shimmy_monitor_on_a_rosbags_bag_gives_the_live_estimates(
     assert math.isclose(offline["frequency_hz"], live["frequency_hz"], rel_tol=0.01)
     assert math.isclose(offline["amplitude_rad"], live["amplitude_rad"], rel_tol=0.02)
     assert (tmp_path / "e.csv").read_text().splitlines()[0].split(",") == ["t", *ESTIMATE_FIELDS]
+
+
+def test_towing_speed_is_read_from_twist_twist_stamped_and_odometry():
+    from geometry_msgs.msg import Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+
+    from shimmy_ros.estimation.monitor import towing_speed_of
+
+    twist, stamped, odometry = Twist(), TwistStamped(), Odometry()
+    twist.linear.x, stamped.twist.linear.x, odometry.twist.twist.linear.x = 1.5, 2.5, 3.5
+    speeds = [towing_speed_of(m) for m in (twist, stamped, odometry)]
+    assert speeds == pytest.approx([1.5, 2.5, 3.5], rel=1e-12)

@@ -25,7 +25,7 @@ import numpy as np
 from shimmy_ros.estimation.estimator import Estimate, EstimatorSettings, OscillationEstimator
 from shimmy_ros.estimation.rules import AlarmRules, Level, RuleSettings, Verdict
 
-__all__ = ["ESTIMATE_FIELDS", "REGION_CODES", "JointMonitor", "MonitorState"]
+__all__ = ["ESTIMATE_FIELDS", "REGION_CODES", "JointMonitor", "MonitorState", "towing_speed_of"]
 
 ESTIMATE_FIELDS = (
     "level",
@@ -47,6 +47,16 @@ ESTIMATE_FIELDS = (
 )
 # region_code: index into this tuple (as in the map files), -1 without a valid map
 REGION_CODES = ("stable", "bistable", "shimmy", "micro_shimmy", "divergent")
+
+
+def towing_speed_of(msg) -> float:
+    """Return linear.x [m/s] of a Twist, TwistStamped (``twist``) or Odometry (``twist.twist``) message.
+
+    Duck-typed, so rclpy messages and ones decoded from a bag without ROS are read alike.
+    """
+    twist = getattr(msg, "twist", msg)
+    twist = getattr(twist, "twist", twist)
+    return float(twist.linear.x)
 
 
 def _value(answer: Mapping | None, key: str) -> float:

@@ -20,7 +20,7 @@ import numpy as np
 from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
 from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.estimation.estimator import EstimatorSettings
-from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor
+from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, towing_speed_of
 from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.maps.risk_map import read_map
@@ -29,14 +29,6 @@ __all__ = ["BagMonitorResult", "monitor_bag"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 SPEED_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/Twist", "nav_msgs/msg/Odometry")
-
-
-def _speed(type_name: str, msg) -> float:
-    if type_name.endswith("TwistStamped"):
-        return float(msg.twist.linear.x)
-    if type_name.endswith("Odometry"):
-        return float(msg.twist.twist.linear.x)
-    return float(msg.linear.x)
 
 
 @dataclass
@@ -177,7 +169,7 @@ def monitor_bag(
     for message in bag.messages(topics):
         decoded = decoders[types[message.topic]](message.data)
         if message.topic != state_topic:
-            value = _speed(types[message.topic], decoded)
+            value = towing_speed_of(decoded)
             if math.isfinite(value):
                 speed = value
             continue

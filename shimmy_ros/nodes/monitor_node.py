@@ -30,7 +30,7 @@ from dataclasses import fields
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterEvent
+from rcl_interfaces.msg import ParameterEvent, ParameterType
 from rcl_interfaces.srv import GetParameters
 from rclpy.context import Context
 from rclpy.qos import QoSProfile
@@ -39,7 +39,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.estimation.estimator import EstimatorSettings
-from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, MonitorState
+from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, MonitorState, towing_speed_of
 from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.models import create_model
@@ -50,14 +50,6 @@ from shimmy_ros.nodes.runner import NodeConfigError, main_for
 NODE_NAME = "shimmy_monitor"
 SPEED_TYPES = {"TwistStamped": TwistStamped, "Twist": Twist, "Odometry": Odometry}
 PARAM_PREFIX = "params."
-
-
-def _speed_of(msg) -> float:
-    if isinstance(msg, TwistStamped):
-        return msg.twist.linear.x
-    if isinstance(msg, Odometry):
-        return msg.twist.twist.linear.x
-    return msg.linear.x
 
 
 def _settings(node: ShimmyNode, prefix: str, cls):
@@ -142,16 +134,17 @@ class MonitorNode(ShimmyNode):
         rates.append(rate)
 
     def _on_speed(self, msg) -> None:
-        speed = _speed_of(msg)
+        speed = towing_speed_of(msg)
         if math.isfinite(speed):
             self.speed = speed
             self._speed_from_topic = True
 
-    def _take_parameters(self, params) -> None:
+    def _take_parameters(self, named_values) -> None:
+        """Take (name, rcl_interfaces ParameterValue) pairs of the sim's parameters."""
         changed = {}
-        for p in params:
-            if p.name.startswith(PARAM_PREFIX) and p.value.type == 3:  # PARAMETER_DOUBLE
-                changed[p.name[len(PARAM_PREFIX) :]] = p.value.double_value
+        for name, value in named_values:
+            if name.startswith(PARAM_PREFIX) and value.type == ParameterType.PARAMETER_DOUBLE:
+                changed[name[len(PARAM_PREFIX) :]] = value.double_value
         if changed:
             self.parameters.update(changed)
             self.lookup.update_parameters(changed)
@@ -160,7 +153,9 @@ class MonitorNode(ShimmyNode):
 
     def _on_parameter_event(self, event: ParameterEvent) -> None:
         if event.node == self._sim_fqn:
-            self._take_parameters(list(event.new_parameters) + list(event.changed_parameters))
+            self._take_parameters(
+                (p.name, p.value) for p in [*event.new_parameters, *event.changed_parameters]
+            )
 
     def _ask_sim(self) -> None:
         if self._asked or not self._param_client.service_is_ready():
@@ -171,14 +166,8 @@ class MonitorNode(ShimmyNode):
 
         def done(f) -> None:
             result = f.result()
-            if result is None:
-                return
-
-            class _P:  # the same shape as a ParameterEvent entry
-                def __init__(self, name, value):
-                    self.name, self.value = name, value
-
-            self._take_parameters([_P(n, v) for n, v in zip(names, result.values, strict=False)])
+            if result is not None:
+                self._take_parameters(zip(names, result.values, strict=False))
 
         future.add_done_callback(done)
 
