@@ -96,6 +96,11 @@ _TRACK_RATIO = 0.1  # a second mode sets the window from a tenth of the first's 
 _MIN_WINDOW_PERIODS = 1.5  # a mode with fewer periods in the window is not resolved
 _MIN_SEPARATION_CYCLES = 1.0  # two modes need a frequency difference of this many cycles per window
 _PENCIL_EFFICIENCY = 2.0  # growth-rate scatter over the Cramer-Rao bound, measured at 2-25 Hz: 1.9-2.2
+# A mode damped or growing within max_damping_ratio (0.3 at most) changes its RMS over half a period
+# by e^(pi * 0.3 / sqrt(1 - 0.09)) = 2.7 times at most: a rise of 4 times is a kick, not growth.
+_ONSET_RATIO = 4.0
+_ONSET_MIN_BLOCK = 16  # samples: the RMS of 16 samples of noise rises 4 times in about 1e-6 of the blocks
+_ONSET_LEVEL = 0.25  # the onset is the first sample above this fraction of the peak after the rise
 _NS = 1_000_000_000
 
 
@@ -707,7 +712,9 @@ class OscillationEstimator:
     def _fit(self) -> Estimate:
         self._counts["refits"] += 1
         ring = self._ring
-        n_avail = min(ring.count, ring.size)
+        # only what came since the (re)start or the last onset: a kick's quiet past is no evidence
+        since_start = int(round((self._t_last_c - self._t_start) * self._fs_c)) + 1
+        n_avail = min(ring.count, ring.size, since_start)
         stamp_ns = self._origin + int(round(self._t_last_c * _NS))
         band = self._rms_ring.last(self._n_rms)
         rms = float(math.sqrt(band @ band / band.size)) if band.size else math.nan
@@ -731,6 +738,13 @@ class OscillationEstimator:
         if not freqs:
             self._tracked = ()
             return Estimate(**base)
+        # the tracked modes are the oscillation; a fresh search's weaker peaks may be noise
+        onset = self._onset(wide, min(m.frequency_hz for m in self._tracked) if self._tracked else freqs[0])
+        if onset is not None:
+            wide = wide[onset:]
+            n_avail = wide.size
+            if n_avail < _MIN_POINTS:
+                return Estimate(**base)
         d1, k = self._window(freqs, n_avail)
         y = wide[wide.size - k * d1 :]
         if d1 > 1:
@@ -744,7 +758,10 @@ class OscillationEstimator:
         self._tracked = tuple(m for m in valid[:2] if m.amplitude >= _TRACK_RATIO * valid[0].amplitude)
         if not modes:
             return Estimate(**base, window_s=window_s)
-        dom = valid[0] if valid else modes[0]
+        # The largest mode is the motion, valid or not yet: a harmonic of a large, young cycle that
+        # has had its periods already must not pass for the oscillation (0.004 rad at 4 Hz read
+        # for a 0.5 rad cycle at 0.65 Hz a second after a kick).
+        dom = modes[0]
         second = next((m for m in valid if m is not dom and _distinct(m, dom)), None)
         if second is None:
             second = next((m for m in modes if m is not dom and _distinct(m, dom)), None)
@@ -775,6 +792,42 @@ class OscillationEstimator:
             window_s=window_s,
         )
 
+    def _onset(self, wide: np.ndarray, f_hz: float) -> int | None:
+        """Return the index in ``wide`` where an oscillation set in at once (a kick), or None.
+
+        The RMS over a half period of the mode rising ``_ONSET_RATIO`` times above every half
+        period of the last half period of ``band_low_hz`` is more than any oscillating mode does
+        (see the constant): a kick or a kerb. (The look back that long keeps a slower oscillation's
+        zero crossings, seen in blocks of a faster mode or of noise, from counting as quiet.) The
+        periods seen then restart there (validity needs ``min_periods`` after it) and the fit
+        window starts there too: a window reaching back into the quiet before a kick is fitted as
+        growth by any exponential model (a decaying kick response read +0.5 1/s).
+        """
+        half = max(_ONSET_MIN_BLOCK, int(round(0.5 * self._fs_c / f_hz)))
+        n_blocks = wide.size // half
+        if n_blocks < 2:
+            return None
+        seg = wide[wide.size - n_blocks * half :].reshape(n_blocks, half)
+        rms = np.sqrt(np.einsum("ij,ij->i", seg, seg) / half)
+        look = max(1, int(math.ceil(0.5 * self._fs_c / self.settings.band_low_hz / half)))
+        before = np.maximum.accumulate(rms[:-1])  # the loudest block before each, from the start...
+        if n_blocks - 1 >= look:  # ...or within the look back
+            before[look - 1 :] = np.lib.stride_tricks.sliding_window_view(rms[:-1], look).max(axis=1)
+        floor = self.settings.noise_floor / math.sqrt(2.0)  # the RMS of a sinusoid at the floor
+        loud = rms[1:]
+        risen = (loud >= _ONSET_RATIO * np.maximum(before, floor)) & (loud >= floor) & (loud > 0)
+        rises = np.flatnonzero(risen)
+        if rises.size == 0:
+            return None
+        j = int(rises[-1])  # the last quiet block; the rise is in block j + 1
+        start = wide.size - (n_blocks - j) * half
+        pair = np.abs(wide[start : start + 2 * half])
+        onset = start + int(np.argmax(pair >= _ONSET_LEVEL * pair[half:].max()))
+        t_onset = self._t_last_c - (wide.size - 1 - onset) / self._fs_c
+        if t_onset > self._t_start:
+            self._t_start = t_onset
+        return onset
+
     def _noise_bandwidth(self, d1: int) -> float:
         """Return the integral [Hz] of the chain's squared gain (decimating by ``d1``) to half the input rate.
 
@@ -799,8 +852,10 @@ class OscillationEstimator:
             return []
         while True:
             z = pencil.poles(order)
-            # a pole at 0 (a subspace with nothing in it) is no mode
+            # a pole at 0 (a subspace with nothing in it) is no mode, nor one growing e^50 within the
+            # window (it fits an edge, and its powers overflow the least-squares fits)
             z = z[np.isfinite(z) & (np.abs(z) > 1e-6)]
+            z = z[np.log(np.abs(z)) * k < 50.0]
             if z.size == 0:
                 return []
             s = np.log(z) * fs_fit
@@ -813,7 +868,9 @@ class OscillationEstimator:
             # both poles of an in-band pair count as oscillating, the upper one carries the mode
             real = np.abs(z.imag) <= 1e-9 * mag
             in_band = (f >= 0.95 * st.band_low_hz) & (f <= 1.05 * st.band_high_hz)
-            oscillating = ~real & (zeta <= st.max_damping_ratio) & in_band
+            # growing faster than max_damping_ratio is no oscillation either: a kick's onset, and
+            # such poles overflow the refit's energy sums (|z| ** k)
+            oscillating = ~real & (np.abs(zeta) <= st.max_damping_ratio) & in_band
             ranked = [int(i) for i in np.argsort(-rough) if oscillating[i] and z[i].imag > 0]
             if not ranked:
                 return []
@@ -831,7 +888,7 @@ class OscillationEstimator:
         # Transients (real, slow or heavily damped poles: the filters' start-up, a drift) stay in
         # the refit; poles above the band stay out, with the noise they fit (see _refit).
         transients = np.flatnonzero(
-            ~oscillating & (real | (zeta > st.max_damping_ratio) | (f < st.band_low_hz))
+            ~oscillating & (real | (np.abs(zeta) > st.max_damping_ratio) | (f < st.band_low_hz))
         )
         known = z[transients]
         if t_seen < self._high_settle_s:
