@@ -472,23 +472,64 @@ def test_a_significantly_growing_oscillation_is_an_error():
     assert all(v.level < Level.ERROR for v in slow)
 
 
-def test_the_band_limited_rms_above_its_limit_is_an_error():
+def test_the_band_limited_rms_above_its_limit_for_six_cycles_is_an_error():
     rules = AlarmRules()
     limit = rules.settings.rms_limit
-    assert rules.evaluate(0, oscillation(rms=1.2 * limit), STABLE).level == Level.ERROR
-    assert rules.evaluate(NS, oscillation(rms=0.9 * limit), STABLE).level == Level.ERROR
-    verdicts = run(rules, oscillation(rms=0.5 * limit), STABLE, 4.0, start=2.0)
+    # a weak fundamental (micro-shimmy by amplitude) in a band whose RMS is above the limit
+    verdicts = run(rules, oscillation(1e-3, rms=1.2 * limit), STABLE, 1.0, start=0.0)
+    assert [v.level for v in verdicts] == [Level.OK] * 6 + [Level.ERROR] * 4
+    assert verdicts[-1].reasons[0].rule == "rms" and "band-limited RMS" in verdicts[-1].message
+    assert rules.evaluate(NS, oscillation(1e-3, rms=0.9 * limit), STABLE).level == Level.ERROR
+    verdicts = run(rules, oscillation(1e-3, rms=0.5 * limit), STABLE, 4.0, start=2.0)
     assert verdicts[0].level == Level.ERROR and verdicts[0].reasons[0].held
-    assert verdicts[-1].level == Level.OK
+    assert verdicts[-1].level < Level.ERROR
+    # without a valid oscillation to count cycles of, the RMS alone raises nothing
+    assert all(
+        v.level == Level.OK
+        for v in run(AlarmRules(), oscillation(None, rms=limit * 10), STABLE, 2.0, start=0.0)
+    )
+
+
+def test_a_decaying_response_raises_no_shimmy_rule():
+    """A kick's response above every limit that dies out (significantly) is no shimmy."""
+    st = RuleSettings()
+    dying = oscillation(10 * st.shimmy_amplitude, f=10.0, growth=-0.5, growth_std=0.05, rms=10 * st.rms_limit)
+    verdicts = run(AlarmRules(), dying, STABLE, 3.0, start=0.0)
+    assert all(v.level == Level.OK for v in verdicts)
+    # the same response decaying within its scatter is not known to die out: sustained
+    unsure = oscillation(10 * st.shimmy_amplitude, f=10.0, growth=-0.5, growth_std=0.5, rms=10 * st.rms_limit)
+    assert run(AlarmRules(), unsure, STABLE, 1.0, start=0.0)[-1].level == Level.ERROR
+
+
+def test_past_the_unstable_cycle_of_a_bistable_point_is_an_error_unless_damped_below_the_cycle():
+    rules = AlarmRules()
+    # the map: unstable cycle 0.04 rad, stable 0.21 rad. Below the unstable cycle: the bistable WARN.
+    below = rules.evaluate(0, oscillation(0.03, f=1.0), BISTABLE)
+    assert below.level == Level.WARN
+    past = rules.evaluate(NS // 10, oscillation(0.05, f=1.0), BISTABLE)
+    assert past.level == Level.ERROR and past.reasons[0].rule == "past_unstable_cycle"
+    assert "0.04 rad unstable cycle" in past.message and "0.21 rad shimmy cycle" in past.message
+    # above the stable cycle and decaying onto it (a large kick): still shimmy
+    onto = rules.evaluate(2 * NS // 10, oscillation(0.4, f=1.0, growth=-0.3), BISTABLE)
+    assert "past_unstable_cycle" in [r.rule for r in onto.reasons] and not onto.reasons[0].held
+    # decaying clearly below the stable cycle (a damper engaged): cleared, held, then the WARN,
+    # and it stays cleared while the estimate's decay is not always significant...
+    damped = run(rules, oscillation(0.1, f=1.0, growth=-0.3), BISTABLE, 1.0, start=1.0)
+    assert damped[0].reasons[0].held
+    wobbly = run(rules, oscillation(0.1, f=1.0, growth=-0.01), BISTABLE, 4.0, start=2.0)
+    assert wobbly[-1].level == Level.WARN and [r.rule for r in wobbly[-1].reasons] == ["bistable"]
+    # ...until the amplitude rises again
+    rising = rules.evaluate(7 * NS, oscillation(0.13, f=1.0), BISTABLE)
+    assert rising.level == Level.ERROR and rising.reasons[0].rule == "past_unstable_cycle"
 
 
 def test_the_level_is_the_highest_raised_rule():
     rules = AlarmRules()
     assert rules.evaluate(0, None, BISTABLE).level == Level.WARN
-    verdict = rules.evaluate(NS // 10, oscillation(rms=1.0), BISTABLE)
+    verdict = rules.evaluate(NS // 10, oscillation(0.05, f=1.0), BISTABLE)
     assert verdict.level == Level.ERROR
-    assert [r.rule for r in verdict.reasons] == ["rms", "bistable"]  # highest level first
-    assert verdict.message.startswith("band-limited RMS")
+    assert [r.rule for r in verdict.reasons] == ["past_unstable_cycle", "bistable"]  # highest level first
+    assert verdict.message.startswith("shimmy starting")
 
 
 def test_bad_rule_settings_are_refused():
@@ -510,3 +551,16 @@ def test_the_rules_table_lists_every_rule_and_setting_with_its_default():
     for f in dataclasses.fields(RuleSettings):
         assert f"`{f.name}` = {getattr(RuleSettings(), f.name):.3g}" in table
     assert "`hold_s` = 10 s" in rules_table(RuleSettings(hold_s=10.0))
+
+
+def test_a_map_reason_that_says_no_valid_map_is_not_said_twice():
+    verdict = AlarmRules().evaluate(0, None, None, "no valid map: no map file config/maps/x.nc")
+    assert verdict.message == "no valid map: no map file config/maps/x.nc"
+
+
+def test_a_bag_result_without_any_verdict_summarises_to_nothing():
+    from shimmy_ros.estimation.offline import BagMonitorResult
+
+    summary = BagMonitorResult("caster", "/joint_states", None, "").summary()
+    assert summary["level_changes"] == 0 and summary["highest_level"] is None
+    assert summary["time_at_level_s"] == {"OK": 0.0, "WARN": 0.0, "ERROR": 0.0}

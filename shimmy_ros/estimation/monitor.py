@@ -127,8 +127,8 @@ class JointMonitor:
         self.rate = OscillationEstimator(self.estimator_settings)
         self.rules = AlarmRules(rules or RuleSettings())
         self.last_stamp_ns: int | None = None
-        # the raw angle of the last slowest period of the band, for the peak-to-peak amplitude
-        keep = int(self.estimator_settings.sample_rate_hz / self.estimator_settings.band_low_hz) + 1
+        # the raw angle of the last two slowest periods of the band, for the peak-to-peak amplitudes
+        keep = int(2 * self.estimator_settings.sample_rate_hz / self.estimator_settings.band_low_hz) + 1
         self._recent_ns: deque[int] = deque(maxlen=keep)
         self._recent: deque[float] = deque(maxlen=keep)
 
@@ -150,19 +150,33 @@ class JointMonitor:
         if self.last_stamp_ns is None:
             return None
         angle, rate = self.angle.estimate, self.rate.estimate
-        verdict = self.rules.evaluate(self.last_stamp_ns, angle, map_answer, map_reason)
+        peak, before = self._peaks(angle)
+        ratio = peak / before if before > 0 else math.nan
+        verdict = self.rules.evaluate(
+            self.last_stamp_ns,
+            angle,
+            map_answer,
+            map_reason,
+            cycle_ratio=ratio if math.isfinite(ratio) else None,
+        )
         return MonitorState(
-            self.last_stamp_ns, angle, rate, verdict, map_answer, map_reason, towing_speed, self._peak(angle)
+            self.last_stamp_ns, angle, rate, verdict, map_answer, map_reason, towing_speed, peak
         )
 
-    def _peak(self, angle: Estimate) -> float:
-        """Half the peak-to-peak angle over the last estimated period (NaN without a frequency)."""
+    def _peaks(self, angle: Estimate) -> tuple[float, float]:
+        """Half the peak-to-peak angle over the last estimated period and the one before (NaN: none)."""
         if not (angle.frequency_valid and angle.frequency_hz > 0) or not self._recent:
-            return math.nan
+            return math.nan, math.nan
         stamps = np.fromiter(self._recent_ns, dtype=np.int64, count=len(self._recent_ns))
         values = np.fromiter(self._recent, dtype=float, count=len(self._recent))
-        ok = np.isfinite(values) & (stamps >= stamps[-1] - int(1e9 / angle.frequency_hz))
-        return 0.5 * float(np.ptp(values[ok])) if ok.any() else math.nan
+        period = int(1e9 / angle.frequency_hz)
+        ok = np.isfinite(values)
+        last = ok & (stamps >= stamps[-1] - period)
+        before = ok & (stamps < stamps[-1] - period) & (stamps >= stamps[-1] - 2 * period)
+        peak = 0.5 * float(np.ptp(values[last])) if last.any() else math.nan
+        # the period before only when the buffer reaches back that far
+        full = stamps[0] <= stamps[-1] - 2 * period + period // 20
+        return peak, (0.5 * float(np.ptp(values[before])) if before.any() and full else math.nan)
 
     @staticmethod
     def level_name(level: Level | int) -> str:

@@ -56,7 +56,7 @@ class BagMonitorResult:
         """Return counts and the time [s] spent at each level."""
         spent = {"OK": 0.0, "WARN": 0.0, "ERROR": 0.0}
         end = self.times[-1] if self.times else 0.0
-        for this, following in zip(self.levels, [*self.levels[1:], None], strict=True):
+        for this, following in zip(self.levels, [*self.levels[1:], None][: len(self.levels)], strict=True):
             stop = following["t"] if following else end
             spent[this["level"]] += max(stop - this["t"], 0.0)
         return {

@@ -68,7 +68,8 @@ class RuleSettings:
       default is the RMS of a ``shimmy_amplitude`` sinusoid.
     - ``growth_rate_limit_1_s`` [1/s]: least envelope growth rate for a growing oscillation, which
       must also exceed ``growth_significance`` standard deviations of its estimate for
-      ``growth_cycles`` consecutive cycles.
+      ``growth_cycles`` consecutive cycles. Mirrored, it says when an oscillation is *decaying*
+      (a rate below minus that limit): a kick's response dying out raises none of the shimmy rules.
     - ``micro_cycles``: consecutive cycles of a valid oscillation below ``shimmy_amplitude`` for the
       micro-shimmy WARN.
     - ``speed_margin_m_s`` [m/s]: an operating point closer than this to a region boundary (along the
@@ -117,14 +118,15 @@ RULES = (
     RuleInfo(
         "sustained_shimmy",
         Level.ERROR,
-        "amplitude valid and >= shimmy_amplitude for shimmy_cycles consecutive cycles",
+        "amplitude valid and >= shimmy_amplitude for shimmy_cycles consecutive cycles, not decaying",
         ("shimmy_amplitude", "shimmy_cycles"),
     ),
     RuleInfo(
         "rms",
         Level.ERROR,
-        "band-limited sliding RMS valid and >= rms_limit",
-        ("rms_limit",),
+        "band-limited sliding RMS valid and >= rms_limit for shimmy_cycles consecutive cycles of a valid "
+        "oscillation, not decaying",
+        ("rms_limit", "shimmy_cycles"),
     ),
     RuleInfo(
         "growing",
@@ -132,6 +134,13 @@ RULES = (
         "growth rate valid (amplitude above the noise floor), >= growth_rate_limit_1_s and >= "
         "growth_significance standard deviations, for growth_cycles consecutive cycles",
         ("growth_rate_limit_1_s", "growth_significance", "growth_cycles"),
+    ),
+    RuleInfo(
+        "past_unstable_cycle",
+        Level.ERROR,
+        "at a bistable point, amplitude valid and >= the map's unstable-cycle amplitude (beyond it the "
+        "motion grows to the shimmy cycle), unless decaying below the stable cycle (damping the map lacks)",
+        (),
     ),
     RuleInfo(
         "linearly_unstable",
@@ -154,7 +163,8 @@ RULES = (
     RuleInfo(
         "micro_shimmy",
         Level.WARN,
-        "amplitude valid (above the noise floor) and < shimmy_amplitude for micro_cycles consecutive cycles",
+        "amplitude valid (above the noise floor) and < shimmy_amplitude for micro_cycles consecutive cycles, "
+        "not decaying",
         ("shimmy_amplitude", "micro_cycles"),
     ),
     RuleInfo(
@@ -253,14 +263,20 @@ class AlarmRules:
         """Clear every rule (as after construction)."""
         self._rules = {rule.name: _Rule() for rule in RULES}
         self._last_ns: int | None = None
+        self._damped_floor: float | None = None  # [rad] least amplitude since seen damped below the cycle
 
-    def evaluate(self, stamp_ns: int, estimate, map_answer=None, map_reason: str = "") -> Verdict:
+    def evaluate(
+        self, stamp_ns: int, estimate, map_answer=None, map_reason: str = "", cycle_ratio: float | None = None
+    ) -> Verdict:
         """Return the verdict at ``stamp_ns`` [ns] for the caster-angle ``estimate`` and ``map_answer``.
 
         ``estimate`` is an :class:`~shimmy_ros.estimation.estimator.Estimate` (or None when there is
         none yet: the oscillation rules then hold nothing); ``map_answer`` the map's answer at the
-        operating point, or None with ``map_reason`` saying why there is no valid map. Call it at
-        every new estimate: cycles are counted over the time between calls.
+        operating point, or None with ``map_reason`` saying why there is no valid map.
+        ``cycle_ratio`` is the last period's peak-to-peak amplitude over the one before's, when
+        known: a drop below ``clear_ratio`` in one period is decaying whatever the growth estimate
+        (which a non-smooth decay, no exponential, leaves insignificant). Call it at every new
+        estimate: cycles are counted over the time between calls.
         """
         st = self.settings
         stamp_ns = int(stamp_ns)
@@ -272,12 +288,20 @@ class AlarmRules:
         f = float(e.frequency_hz) if valid else 0.0
         amplitude = float(e.amplitude) if valid else 0.0
 
+        growth_ok = valid and e is not None and bool(e.growth_valid)
+        g = float(e.growth_rate_1_s) if growth_ok else 0.0
+        g_std = float(e.growth_rate_std_1_s) if growth_ok else math.inf
+        g_limit = max(st.growth_rate_limit_1_s, st.growth_significance * g_std) if growth_ok else math.inf
+        # A kick's response above the limits that dies out is no shimmy: significantly decaying
+        # is the mirror of significantly growing.
+        decaying = (growth_ok and g <= -g_limit) or (valid and cycle_ratio is not None and cycle_ratio < r)
+
         # oscillation rules, counted over consecutive cycles
         self._count(
             "sustained_shimmy",
             stamp_ns,
-            on=valid and amplitude >= st.shimmy_amplitude,
-            keep=valid and amplitude >= r * st.shimmy_amplitude,
+            on=valid and amplitude >= st.shimmy_amplitude and not decaying,
+            keep=valid and amplitude >= r * st.shimmy_amplitude and not decaying,
             cycles=dt * f,
             needed=st.shimmy_cycles,
             message=lambda: (
@@ -285,10 +309,6 @@ class AlarmRules:
                 f"{self._rules['sustained_shimmy'].cycles:.0f} cycles (limit {st.shimmy_amplitude:.2g} rad)"
             ),
         )
-        growth_ok = valid and e is not None and bool(e.growth_valid)
-        g = float(e.growth_rate_1_s) if growth_ok else 0.0
-        g_std = float(e.growth_rate_std_1_s) if growth_ok else math.inf
-        g_limit = max(st.growth_rate_limit_1_s, st.growth_significance * g_std) if growth_ok else math.inf
         self._count(
             "growing",
             stamp_ns,
@@ -304,8 +324,8 @@ class AlarmRules:
         self._count(
             "micro_shimmy",
             stamp_ns,
-            on=valid and amplitude < st.shimmy_amplitude,
-            keep=valid and amplitude < st.shimmy_amplitude / r,
+            on=valid and amplitude < st.shimmy_amplitude and not decaying,
+            keep=valid and amplitude < st.shimmy_amplitude / r and not decaying,
             cycles=dt * f,
             needed=st.micro_cycles,
             message=lambda: (
@@ -315,18 +335,27 @@ class AlarmRules:
         )
         rms_ok = e is not None and bool(e.rms_valid)
         rms = float(e.rms) if rms_ok else 0.0
-        self._level_rule(
+        self._count(
             "rms",
             stamp_ns,
-            on=rms_ok and rms >= st.rms_limit,
-            keep=rms_ok and rms >= r * st.rms_limit,
-            message=lambda: f"band-limited RMS {rms:.2g} rad above the {st.rms_limit:.2g} rad limit",
+            on=valid and rms_ok and rms >= st.rms_limit and not decaying,
+            keep=valid and rms_ok and rms >= r * st.rms_limit and not decaying,
+            cycles=dt * f,
+            needed=st.shimmy_cycles,
+            message=lambda: (
+                f"band-limited RMS {rms:.2g} rad above the {st.rms_limit:.2g} rad limit for "
+                f"{self._rules['rms'].cycles:.0f} cycles at {f:.3g} Hz"
+            ),
         )
 
         # map rules
         usable = map_answer is not None and bool(_field(map_answer, "inside_grid"))
         if map_answer is None:
-            no_map = f"no valid map: {map_reason}" if map_reason else "no valid map"
+            # the map's own reasons already say "no valid map: ..."
+            if map_reason.startswith("no valid map"):
+                no_map = map_reason
+            else:
+                no_map = f"no valid map: {map_reason}" if map_reason else "no valid map"
         else:
             no_map = "no valid map: the operating point is outside the map's grid"
         self._level_rule("no_map", stamp_ns, on=not usable, keep=not usable, message=lambda: no_map)
@@ -346,6 +375,28 @@ class AlarmRules:
             ),
         )
         bistable = usable and region == "bistable"
+        separatrix = _number(_field(map_answer, "unstable_cycle_amplitude")) if bistable else None
+        # Between the two cycles the mapped system grows (above the stable one it decays onto it);
+        # decaying clearly below the stable cycle means damping the map does not know of (a damper
+        # engaged): not shimmy, until the amplitude rises again (1 / clear_ratio above its least
+        # since), since a non-smooth decay reads as significant only now and then.
+        if valid and decaying and (cycle is None or amplitude < r * cycle):
+            self._damped_floor = (
+                amplitude if self._damped_floor is None else min(self._damped_floor, amplitude)
+            )
+        elif self._damped_floor is not None and (not valid or amplitude >= self._damped_floor / r):
+            self._damped_floor = None
+        damped_below = self._damped_floor is not None
+        self._level_rule(
+            "past_unstable_cycle",
+            stamp_ns,
+            on=valid and separatrix is not None and amplitude >= separatrix and not damped_below,
+            keep=valid and separatrix is not None and amplitude >= r * separatrix and not damped_below,
+            message=lambda: (
+                f"shimmy starting: {amplitude:.2g} rad at {f:.3g} Hz is past the map's {separatrix:.2g} rad "
+                f"unstable cycle, beyond which it grows to the {_amount(cycle, 'rad')} shimmy cycle"
+            ),
+        )
         self._level_rule(
             "bistable",
             stamp_ns,
