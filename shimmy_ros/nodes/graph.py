@@ -10,7 +10,6 @@ import sys
 from collections.abc import Callable, Sequence
 
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from shimmy_ros.config_paths import config_dir
 from shimmy_ros.nodes.damper_node import DamperNode
@@ -30,16 +29,11 @@ def graph_factories() -> list[NodeFactory]:
         made["sim"] = SimNode(context=context)
         return made["sim"]
 
-    def monitor(context):
-        # the sim's model and set: the map to look up follows what the sim runs
-        model = [Parameter("model", value=made["sim"].model_name)]
-        model.append(Parameter("parameter_set", value=made["sim"].parameter_set))
-        return MonitorNode(context=context, parameter_overrides=model)
-
     def recorder(context):
         return RecorderNode(context=context, run_config=made["sim"].run_config)
 
-    return [sim, monitor, DamperNode, recorder]
+    # the monitor asks the sim for its model and set: its map follows what the sim runs
+    return [sim, MonitorNode, DamperNode, recorder]
 
 
 def graph_arguments(args: Sequence[str] | None) -> list[str]:

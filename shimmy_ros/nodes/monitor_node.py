@@ -7,7 +7,8 @@ Topics (relative; SI units):
 - sub ``towing/velocity``: the towing speed [m/s], type by ``speed_msg_type``: ``TwistStamped``
   (twist.linear.x), ``Twist`` (linear.x) or ``Odometry`` (twist.twist.linear.x).
 - sub ``/parameter_events``: changes of the sim's ``params.*`` (the map's operating point and the
-  parameters the map must have been built for); at start the sim node ``sim_node`` is asked once.
+  parameters the map must have been built for); at start the sim node ``sim_node`` is asked for its
+  model and parameter set (unless ``model`` is given: a vehicle without a sim), then its ``params.*``.
 - pub ``monitor/estimate`` (std_msgs/Float64MultiArray) at ``estimate_rate``: the values of
   :data:`shimmy_ros.estimation.monitor.ESTIMATE_FIELDS` in that order; ``layout.dim[0].label`` holds
   the comma-separated names. One array rather than one topic per quantity: the numbers of one instant
@@ -19,12 +20,14 @@ Topics (relative; SI units):
 The estimator and rules are :mod:`shimmy_ros.estimation` (parameters ``estimator.<name>`` and
 ``rules.<name>`` for every field of their settings); the map is :class:`shimmy_ros.maps.lookup.MapLookup`
 (``map_file``, or the shipped map of ``model`` and ``parameter_set``). Without a valid map the node
-keeps estimating and says why (WARN "no valid map").
+keeps estimating and says why (WARN "no valid map"). The towing speed is unknown (so is the operating
+point) until a ``towing/velocity`` message or the sim's ``params.towing_speed`` arrives.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import fields
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -74,24 +77,36 @@ class MonitorNode(ShimmyNode):
             raise NodeConfigError(
                 f"speed_msg_type must be one of {', '.join(SPEED_TYPES)}, not {speed_type!r}"
             )
-        model = self.declare("model", "rigid_caster", "model whose map is used")
-        parameter_set = self.declare("parameter_set", "takacs2005_trolley", "its parameter set")
-        map_file = self.declare("map_file", "", "risk map (.nc); empty: config/maps/<model>_<set>.nc")
-        self.sim_node = self.declare("sim_node", "shimmy_sim", "node whose params.* are followed")
+        model = self.declare("model", "", "model whose map is used; empty: the sim's (asked from sim_node)")
+        parameter_set = self.declare("parameter_set", "", "its parameter set; with model empty: the sim's")
+        self.map_file = self.declare("map_file", "", "risk map (.nc); empty: config/maps/<model>_<set>.nc")
+        self.sim_node = self.declare("sim_node", "shimmy_sim", "node whose model and params.* are followed")
         estimate_rate = self.declare("estimate_rate", 20.0, "rate of monitor/estimate and judging [Hz]")
         if not (math.isfinite(estimate_rate) and estimate_rate > 0):
             raise NodeConfigError(f"estimate_rate must be > 0 Hz, not {estimate_rate}")
+        self.startup_wait = self.declare(
+            "startup_wait", 3.0, "wall time [s] for the sim's answer and the speed before judging without"
+        )
+        if not (math.isfinite(self.startup_wait) and self.startup_wait >= 0):
+            raise NodeConfigError(f"startup_wait must be >= 0 s, not {self.startup_wait}")
         estimator = _settings(self, "estimator", EstimatorSettings)
         rules = _settings(self, "rules", RuleSettings)
-        try:
-            defaults = create_model(model, parameter_set or None)
-        except (ShimmyError, ValueError, OSError) as exc:
-            raise NodeConfigError(f"model {model!r} / parameter set {parameter_set!r}: {exc}") from exc
-        self.parameters = {n: float(v) for n, v in defaults.p.items()}
-        self.lookup = MapLookup(model, parameter_set, self.parameters, map_file)
+        self.parameters: dict[str, float] = {}
+        self.lookup: MapLookup | None = None
+        self._sim_fqn = self.resolve_topic_name(self.sim_node)
+        if model:
+            try:
+                self._use_model(model, parameter_set)
+            except (ShimmyError, ValueError, OSError) as exc:
+                raise NodeConfigError(f"model {model!r} / parameter set {parameter_set!r}: {exc}") from exc
+        self._no_model = (
+            f"no valid map: the model is not known until {self._sim_fqn} answers (no sim: set the "
+            "parameters model and parameter_set)"
+        )
         self.monitor = JointMonitor(estimator, rules)
-        self.speed = self.parameters.get("towing_speed", math.nan)
-        self._speed_from_topic = False  # until a speed message arrives, the sim's params.towing_speed
+        # [m/s] from towing/velocity, else the sim's params.towing_speed; unknown until either arrives
+        self.speed = math.nan
+        self._speed_from_topic = False
         self._pending: tuple[list[int], list[float], list[float]] = ([], [], [])
         self.states_received = 0
         self.malformed = 0
@@ -103,19 +118,30 @@ class MonitorNode(ShimmyNode):
         self.create_subscription(JointState, "caster/state", self._on_state, 1000)
         self.create_subscription(SPEED_TYPES[speed_type], "towing/velocity", self._on_speed, 10)
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
-        self._sim_fqn = self.resolve_topic_name(self.sim_node)
         self._param_client = self.create_client(GetParameters, f"{self._sim_fqn}/get_parameters")
         self._asked = False
         self._estimate_msg = Float64MultiArray()
         self._estimate_msg.layout.dim = [
             MultiArrayDimension(label=",".join(ESTIMATE_FIELDS), size=len(ESTIMATE_FIELDS), stride=1)
         ]
+        self._started = time.monotonic()
         self.create_timer(1.0 / estimate_rate, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f"monitoring joint '{self.joint}' of {self.resolve_topic_name('caster/state')}; map: "
-            f"{self.lookup.reason or self.lookup.path}"
+            f"{self._map_text()}"
         )
+
+    def _use_model(self, model: str, parameter_set: str) -> None:
+        """Take the model's parameter values and find its map (raises ShimmyError for a bad model)."""
+        defaults = create_model(model, parameter_set or None)
+        self.parameters = {n: float(v) for n, v in defaults.p.items()}
+        self.lookup = MapLookup(model, parameter_set, self.parameters, self.map_file)
+
+    def _map_text(self) -> str:
+        if self.lookup is None:
+            return self._no_model
+        return self.lookup.reason or str(self.lookup.path)
 
     # -- inputs --------------------------------------------------------------------------------
 
@@ -145,7 +171,7 @@ class MonitorNode(ShimmyNode):
         for name, value in named_values:
             if name.startswith(PARAM_PREFIX) and value.type == ParameterType.PARAMETER_DOUBLE:
                 changed[name[len(PARAM_PREFIX) :]] = value.double_value
-        if changed:
+        if changed and self.lookup is not None:
             self.parameters.update(changed)
             self.lookup.update_parameters(changed)
             if "towing_speed" in changed and not self._speed_from_topic:
@@ -158,16 +184,36 @@ class MonitorNode(ShimmyNode):
             )
 
     def _ask_sim(self) -> None:
+        """Ask the sim for its model and set (when not given), then once for its ``params.*``."""
         if self._asked or not self._param_client.service_is_ready():
             return
         self._asked = True
-        names = [PARAM_PREFIX + n for n in self.parameters]
+        if self.lookup is None:
+            names = ["model", "parameter_set"]
+        else:
+            names = [PARAM_PREFIX + n for n in self.parameters]
         future = self._param_client.call_async(GetParameters.Request(names=names))
 
         def done(f) -> None:
             result = f.result()
-            if result is not None:
+            if result is None:
+                return
+            if self.lookup is not None:
                 self._take_parameters(zip(names, result.values, strict=False))
+                return
+            model, parameter_set = (v.string_value for v in result.values)
+            if not model:
+                self._no_model = f"no valid map: {self._sim_fqn} names no model"
+                return
+            try:
+                self._use_model(model, parameter_set)
+            except (ShimmyError, ValueError, OSError) as exc:
+                self._no_model = f"no valid map: the sim's model {model!r} / set {parameter_set!r}: {exc}"
+                return
+            self.get_logger().info(
+                f"following {self._sim_fqn}: {model} / {parameter_set}; map: {self._map_text()}"
+            )
+            self._asked = False  # next tick: its params.*
 
         future.add_done_callback(done)
 
@@ -179,8 +225,15 @@ class MonitorNode(ShimmyNode):
         if stamps:
             self._pending = ([], [], [])
             self.monitor.feed(stamps, angles, rates)
-        answer = self.lookup.answer(towing_speed=self.speed) if math.isfinite(self.speed) else None
-        reason = self.lookup.reason or ("" if answer is not None else "no valid map: towing speed unknown")
+        if self.lookup is None:
+            answer, reason = None, self._no_model
+        else:
+            known = math.isfinite(self.speed)
+            answer = self.lookup.answer(towing_speed=self.speed) if known else None
+            unknown = "" if answer is not None else "no valid map: towing speed unknown"
+            reason = self.lookup.reason or unknown
+        if self._waiting():
+            return  # a verdict without the operating point would flash a WARN at every start
         state = self.monitor.judge(answer, reason, self.speed)
         if state is None:
             return
@@ -190,10 +243,17 @@ class MonitorNode(ShimmyNode):
         if int(state.verdict.level) != self._published_level:
             self._publish_diagnostics()
 
+    def _waiting(self) -> bool:
+        """Tell whether the model or the towing speed may still arrive (within ``startup_wait``)."""
+        unknown = self.lookup is None or not math.isfinite(self.speed)
+        return unknown and time.monotonic() - self._started < self.startup_wait
+
     def _publish_diagnostics(self) -> None:
         state = self.state
         warnings = self.graph_warnings()
-        if state is None:
+        if state is None and self.states_received and self._waiting():
+            level, message, values = 3, "starting: waiting for the sim's model and towing speed", {}
+        elif state is None:
             level, message, values = 1, "no caster state received", {}
         else:
             level, message, values = int(state.verdict.level), state.verdict.message, state.key_values()
@@ -203,7 +263,7 @@ class MonitorNode(ShimmyNode):
             "states_received": str(self.states_received),
             "malformed_or_other_joint": str(self.malformed),
             "samples_dropped": str(stats.dropped),
-            "map_file": str(self.lookup.path),
+            "map_file": str(self.lookup.path) if self.lookup is not None else "",
         }
         if warnings:
             level, message = max(level, 1), "; ".join([message, *warnings])
