@@ -59,6 +59,13 @@ class Scenario:
         """Return the scenario as plain data (what a bag stores to reproduce the run)."""
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, data: dict) -> Scenario:
+        """Return the scenario of :meth:`as_dict`'s data (e.g. read back from a bag's run configuration)."""
+        keys = ("speed_profile", "impulses", "damper")
+        pairs = {k: tuple(tuple(e) for e in data.get(k) or ()) for k in keys}
+        return cls(**(dict(data) | pairs))
+
     def speed_at(self, t: float) -> float | None:
         """Return the towing speed [m/s] at ``t`` [s], or None without a profile."""
         if not self.speed_profile:
@@ -115,23 +122,71 @@ def load_scenario(path: str | Path) -> Scenario:
     )
 
 
-def phase_summary(scenario: Scenario, t: np.ndarray, angle: np.ndarray) -> list[dict]:
-    """Summarise the caster angle [rad] per phase: peak, and amplitude over the phase's last second."""
+LEVEL_NAMES = ("OK", "WARN", "ERROR")  # the monitor's levels (diagnostic_msgs/DiagnosticStatus numbers)
+
+
+def phase_summary(
+    scenario: Scenario,
+    t: np.ndarray,
+    angle: np.ndarray,
+    monitor: tuple[np.ndarray, np.ndarray] | None = None,
+) -> list[dict]:
+    """Summarise the caster angle [rad] per phase: peak, and amplitude over the phase's last second.
+
+    ``monitor`` (simulated times [s], levels 0-2) adds per phase the time [s] at each monitor level,
+    the highest level and the level at the phase's end (:func:`phase_levels`).
+    """
     bounds = scenario.phase_bounds()
+    levels = phase_levels(bounds, *monitor) if monitor is not None else None
     phases = []
-    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
+    for i, (start, end) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
         inside = (t >= start) & (t < end)
         if not np.any(inside):
             continue
         tail = inside & (t >= max(start, end - 1.0))
         if not np.any(tail):
             tail = inside
-        phases.append(
+        phase = {
+            "start_s": round(start, 6),
+            "end_s": round(end, 6),
+            "peak_abs_caster_angle_rad": float(np.max(np.abs(angle[inside]))),
+            "final_amplitude_rad": float(0.5 * (np.max(angle[tail]) - np.min(angle[tail]))),
+        }
+        if levels is not None:
+            phase.update(levels[i])
+        phases.append(phase)
+    return phases
+
+
+def phase_levels(bounds: list[float], t: np.ndarray, level: np.ndarray) -> list[dict]:
+    """Return per phase (between consecutive ``bounds`` [s]) the monitor's levels over time.
+
+    ``t`` [s] and ``level`` (0 OK, 1 WARN, 2 ERROR) are the monitor's verdicts in time order, each
+    holding until the next; time before the first verdict counts as no level. Per phase:
+    ``monitor_time_at_level_s`` {OK, WARN, ERROR}, ``monitor_highest_level`` and
+    ``monitor_level_at_end`` (names; None without a verdict in or before the phase).
+    """
+    t = np.asarray(t, dtype=float)
+    level = np.asarray(level, dtype=float)
+    ok = np.isfinite(t) & np.isfinite(level)
+    t, level = t[ok], level[ok].astype(int)
+    out = []
+    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
+        # the verdict holding at each moment of [start, end): the last one at or before it
+        edges = np.concatenate(([start], t[(t > start) & (t < end)], [end]))
+        held = np.searchsorted(t, edges[:-1], side="right") - 1
+        spent = dict.fromkeys(LEVEL_NAMES, 0.0)
+        seen = []
+        for j, width in zip(held, np.diff(edges), strict=True):
+            if j >= 0:
+                name = LEVEL_NAMES[min(max(level[j], 0), 2)]
+                spent[name] += float(width)
+                seen.append(level[j])
+        out.append(
             {
-                "start_s": round(start, 6),
-                "end_s": round(end, 6),
-                "peak_abs_caster_angle_rad": float(np.max(np.abs(angle[inside]))),
-                "final_amplitude_rad": float(0.5 * (np.max(angle[tail]) - np.min(angle[tail]))),
+                "monitor_time_at_level_s": {k: round(v, 6) for k, v in spent.items()},
+                "monitor_highest_level": LEVEL_NAMES[max(seen)] if seen else None,
+                "monitor_level_at_end": LEVEL_NAMES[level[held[-1]]] if seen else None,
             }
         )
-    return phases
+    return out

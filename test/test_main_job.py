@@ -17,7 +17,8 @@ from rosbags.typesys import Stores, get_typestore
 def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_path):
     wall = time.monotonic()
     proc = subprocess.run(
-        [sys.executable, "-m", "shimmy_ros.cli.main", "run", "--duration", "10", "--output", str(tmp_path)],
+        # the scenario's own 20 s: the monitor needs a few periods after each event to say what it is
+        [sys.executable, "-m", "shimmy_ros.cli.main", "run", "--output", str(tmp_path)],
         env=node_subprocess_env(),
         capture_output=True,
         text=True,
@@ -35,7 +36,7 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
     )
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert (tmp_path / "caster_angle.csv").is_file()
-    assert summary["model"] == "brush_sliding" and summary["sim_time_s"] >= 10.0
+    assert summary["model"] == "brush_sliding" and summary["sim_time_s"] >= 20.0
     # Every message published on a recorded topic is in the bag, read by two third-party readers.
     assert published["/caster/state"] == summary["nodes"]["/shimmy_sim"]["published"] >= 5000
     assert summary["recorded"] == published and summary["recorder_error"] is None
@@ -81,3 +82,20 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
     assert shimmy["final_amplitude_rad"] > 0.15  # the large kick ends on the shimmy cycle, damper off
     assert damped["final_amplitude_rad"] < 0.1 * shimmy["final_amplitude_rad"]  # suppressed
     assert [e.get("damper", {}).get("mode") for e in summary["events"] if "damper" in e] == ["passive"]
+    # The monitor's story, phase by phase (levels of monitor/estimate as the driver received them).
+    at_end = [p["monitor_level_at_end"] for p in summary["phases"]]
+    spent = [p["monitor_time_at_level_s"] for p in summary["phases"]]
+    print(f"TIMING main job monitor levels at phase ends {at_end}, time at levels {spent}")
+    # bistable point: WARN from the start, and the small kick (below the map's threshold) is no shimmy
+    assert quiet["monitor_highest_level"] == "WARN" and small_kick["monitor_highest_level"] == "WARN"
+    assert spent[0]["WARN"] > 0.5 * (quiet["end_s"] - quiet["start_s"]) and spent[1]["ERROR"] == 0.0
+    # the large kick: ERROR within the phase, still at its end (the cycle persists, damper off)
+    assert shimmy["monitor_level_at_end"] == "ERROR" and spent[2]["ERROR"] > 1.0
+    # the damper suppresses it: back to WARN (still a bistable point) before the run ends
+    assert damped["monitor_level_at_end"] == "WARN" and spent[3]["WARN"] > 1.0
+    # the report, from the bag, says the same per phase (its clock: the states' receive times)
+    for live, from_bag in zip(summary["phases"], numbers["phases"], strict=True):
+        assert live["monitor_level_at_end"] == from_bag["monitor_level_at_end"]
+        for level, seconds in live["monitor_time_at_level_s"].items():
+            assert abs(from_bag["monitor_time_at_level_s"][level] - seconds) < 0.5, (live, from_bag)
+    assert "## Phases of the scenario" in (tmp_path / "report" / "summary.md").read_text()

@@ -2,7 +2,8 @@
 
 It follows the sim's simulated time, publishes ``towing/velocity`` (geometry_msgs/TwistStamped) and
 ``caster/kick`` (std_msgs/Float64), switches the damper's parameters at the scenario's times and
-records the caster angle from ``caster/state`` for the run summary.
+records the caster angle from ``caster/state`` and the monitor's level from ``monitor/estimate`` for
+the run summary.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 
 from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.nodes.damper_node import DamperNode
@@ -53,6 +54,8 @@ class ScenarioDriver(Node):
         self.speed_pub = self.create_publisher(TwistStamped, "towing/velocity", 10)
         self.kick_pub = self.create_publisher(Float64, "caster/kick", 10)
         self.create_subscription(JointState, "caster/state", self._on_state, QoSProfile(depth=1000))
+        self.levels: list[tuple[float, float]] = []  # (simulated time [s], monitor level) at arrival
+        self.create_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 100)
         self._last_speed: float | None = None
         self.create_timer(0.01, self._on_timer)
 
@@ -65,6 +68,11 @@ class ScenarioDriver(Node):
         i = list(msg.name).index("caster")
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.samples.append(((stamp_ns - self.sim.clock_origin_ns) * 1e-9, msg.position[i]))
+
+    def _on_estimate(self, msg: Float64MultiArray) -> None:
+        names = msg.layout.dim[0].label.split(",") if msg.layout.dim else []
+        if "level" in names and len(msg.data) == len(names):
+            self.levels.append((self.sim.stepper.sim_time, msg.data[names.index("level")]))
 
     def _on_timer(self) -> None:
         t = self.sim.stepper.sim_time
@@ -90,6 +98,11 @@ class ScenarioDriver(Node):
     def recorded(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the recorded (simulated time [s], caster angle [rad]) samples."""
         data = np.array(self.samples) if self.samples else np.zeros((0, 2))
+        return data[:, 0], data[:, 1]
+
+    def monitor_levels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the monitor's levels (0 OK, 1 WARN, 2 ERROR) by simulated time [s] of arrival."""
+        data = np.array(self.levels) if self.levels else np.zeros((0, 2))
         return data[:, 0], data[:, 1]
 
 

@@ -25,6 +25,7 @@ from shimmy_ros.analysis.oscillation import dominant_frequency, steady_amplitude
 from shimmy_ros.bag.reader import Bag
 from shimmy_ros.report.panels import DEFAULT_PANELS, Panel
 from shimmy_ros.report.run_data import RunData, level_name, load_run_data
+from shimmy_ros.scenario import Scenario, phase_summary
 
 TAIL_FRACTION = 0.25
 SUMMARY_MD = "summary.md"
@@ -62,6 +63,24 @@ def _num(x: Any) -> Any:
         return None
     x = float(x)
     return x if np.isfinite(x) else None
+
+
+def _phases(run: RunData) -> list[dict]:
+    """Per phase of the run's scenario: caster angle and the monitor's levels (empty without them).
+
+    Phase times are simulated seconds since the first caster state (the scenario's clock, within one
+    publishing period); the monitor's verdicts are placed on it through the states' receive times.
+    """
+    data = run.run_config.get("scenario")
+    s, m = run.state, run.monitor
+    if not data or s is None or len(s) < 2:
+        return []
+    scenario = Scenario.from_dict(data)
+    sim_t = s.sim_t_s - s.sim_t_s[0]
+    monitor = None
+    if m is not None and len(m) and "level" in m.columns:
+        monitor = (np.interp(m.t_s, s.t_s, sim_t), m.columns["level"])
+    return phase_summary(scenario, sim_t, s.angle_rad, monitor=monitor)
 
 
 def summarize(run: RunData) -> dict[str, Any]:
@@ -124,6 +143,7 @@ def summarize(run: RunData) -> dict[str, Any]:
             {"t_s": float(t), "kick_rad_s": float(k)}
             for t, k in zip(run.kicks.t_s, run.kicks.value, strict=True)
         ]
+    summary["phases"] = _phases(run)
     for name, d in run.diagnostics.items():
         top = int(d.level.max())
         first = int(np.argmax(d.level == top))
@@ -186,6 +206,22 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     if summary["towing_speed_mps"]:
         v = summary["towing_speed_mps"]
         lines.append(f"- towing speed: {_fmt(v['min'])} .. {_fmt(v['max'])} m/s (last {_fmt(v['last'])})")
+    if summary["phases"]:
+        lines += [
+            "",
+            "## Phases of the scenario",
+            "",
+            "| from [s] | to [s] | peak angle [rad] | final amplitude [rad] | monitor: OK / WARN / ERROR [s] "
+            "| at end |",
+            "|---:|---:|---:|---:|---|---|",
+        ]
+        for ph in summary["phases"]:
+            spent = ph.get("monitor_time_at_level_s")
+            levels = " / ".join(f"{spent[k]:.2f}" for k in ("OK", "WARN", "ERROR")) if spent else "—"
+            lines.append(
+                f"| {ph['start_s']:.2f} | {ph['end_s']:.2f} | {ph['peak_abs_caster_angle_rad']:.3g} | "
+                f"{ph['final_amplitude_rad']:.3g} | {levels} | {_fmt(ph.get('monitor_level_at_end'))} |"
+            )
     lines += ["", "## Diagnostics", ""]
     if not summary["diagnostics"]:
         lines.append("No diagnostics in the bag.")
