@@ -90,6 +90,17 @@ def test_noise_alone_has_no_order_and_a_floor_at_the_noise_level():
     assert np.all(floors > 1e-3) and np.all(floors < 2e-2)
 
 
+def test_lines_far_below_the_strongest_order_are_not_present_in_a_clean_record():
+    """Without noise the floor is round-off: a line 80 dB under the strongest is beyond the dynamic range."""
+    stamps, x, rotation = synthetic({5: 1.0, 2: 1e-4, 3: 1e-2}, noise=0.0)
+    analysis = analyse_harmonics(stamps, x, rotation)
+    assert sorted(o.order for o in analysis.present()) == [3, 5]
+    second = next(o for o in analysis.orders if o.order == 2)
+    assert second.significance_db > 20.0 and not second.present
+    wide = analyse_harmonics(stamps, x, rotation, settings=HarmonicSettings(dynamic_range_db=100.0))
+    assert sorted(o.order for o in wide.present()) == [2, 3, 5]
+
+
 def test_out_of_order_repeated_and_non_finite_samples_are_dropped_and_counted():
     stamps, x, rotation = synthetic({2: 0.3}, noise=0.02)
     rng = np.random.default_rng(5)

@@ -69,9 +69,11 @@ def _harmonics(args: argparse.Namespace) -> int:
             f"  mode {mode.name}: f_n {mode.natural_frequency_hz:.2f} Hz, zeta {mode.damping_ratio:.4f}, "
             f"band {lo:.2f}-{hi:.2f} Hz"
         )
-    print(" order  frequency_hz  amplitude     floor         significance_db  present  resonant")
+    print(" order  frequency_hz     amplitude         floor  significance_db  present  resonant")
     for o in analysis.orders:
         where = f"{o.mode} ({o.band_fraction:.0%} of windows)" if o.resonant else "no"
+        if o.nearest_mode is not None:
+            where += f"; nearest {o.nearest_mode}, detuning {o.detuning:+.2f} half-bandwidths"
         print(
             f"{o.order:6d}  {o.frequency_hz:12.2f}  {o.amplitude:12.5g}  {o.floor:12.5g}  "
             f"{o.significance_db:15.1f}  {'yes' if o.present else 'no':7s}  {where}"

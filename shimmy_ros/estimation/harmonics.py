@@ -27,7 +27,9 @@ Steps, per run of samples without a gap (longer than ``max_gap_s``) or a standst
    power; ``significance_db`` = 20 log10(amplitude / floor). An order is *present* at
    ``significance_db`` >= ``min_significance_db`` (default 10 dB: for white noise in a single
    window the chance that a bin exceeds its neighbourhood's median by 10 dB is exp(-10 ln 2) = 1e-3,
-   smaller with more windows) and amplitude >= ``noise_floor``.
+   smaller with more windows), amplitude >= ``noise_floor`` and no more than ``dynamic_range_db``
+   (60 dB) below the strongest order: the spline's error (-64 dB at 8 samples per period) and the
+   transient of a record's start put lines that weak between the orders of a clean simulated record.
 
 Resonance band of a mode with characteristic root lambda = -sigma + j omega_d (the model's own
 linearisation, :meth:`WheelsetRumbling.vertical_mode_roots`): the mode's pole term
@@ -46,7 +48,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -160,6 +162,7 @@ class HarmonicSettings:
     - ``window_revolutions``: revolutions per DFT window; the order resolution is its inverse.
     - ``min_significance_db`` [dB]: least amplitude over floor of a present order.
     - ``noise_floor`` [channel unit]: amplitudes below it are never present.
+    - ``dynamic_range_db`` [dB]: orders further below the strongest one are never present.
     - ``max_gap_s`` [s]: a longer gap between two samples splits the record.
     - ``min_rotation_hz`` [Hz]: slower rotation (standstill) splits the record.
     """
@@ -168,6 +171,7 @@ class HarmonicSettings:
     window_revolutions: int = 16
     min_significance_db: float = 10.0
     noise_floor: float = 0.0
+    dynamic_range_db: float = 60.0
     max_gap_s: float = 0.05
     min_rotation_hz: float = 0.1
 
@@ -186,7 +190,7 @@ class HarmonicSettings:
                 f"harmonic setting window_revolutions must be >= 4 (the floor needs bins between orders), "
                 f"got {self.window_revolutions}"
             )
-        for name in ("max_gap_s", "min_rotation_hz"):
+        for name in ("max_gap_s", "min_rotation_hz", "dynamic_range_db"):
             if getattr(self, name) <= 0:
                 raise ParameterError(f"harmonic setting {name} must be > 0, got {getattr(self, name)}")
         if self.noise_floor < 0:
@@ -437,25 +441,31 @@ def analyse_harmonics(
                 significance = 20.0 * math.log10(amplitude / floor)
             else:
                 significance = math.inf
-            present = significance >= settings.min_significance_db and amplitude >= settings.noise_floor
             freqs = n * track_rotation[use]
             found.append(
-                _judge(
-                    HarmonicOrder(
-                        order=int(n),
-                        frequency_hz=float(freqs.mean()),
-                        frequency_min_hz=float(freqs.min()),
-                        frequency_max_hz=float(freqs.max()),
-                        amplitude=amplitude,
-                        floor=floor,
-                        significance_db=significance,
-                        present=bool(present),
-                        windows=int(use.sum()),
-                    ),
-                    freqs,
-                    tuple(modes),
+                HarmonicOrder(
+                    order=int(n),
+                    frequency_hz=float(freqs.mean()),
+                    frequency_min_hz=float(freqs.min()),
+                    frequency_max_hz=float(freqs.max()),
+                    amplitude=amplitude,
+                    floor=floor,
+                    significance_db=significance,
+                    present=significance >= settings.min_significance_db
+                    and amplitude >= settings.noise_floor,
+                    windows=int(use.sum()),
                 )
             )
+        strongest = max((o.amplitude for o in found if o.present), default=0.0)
+        least = strongest * 10.0 ** (-settings.dynamic_range_db / 20.0)
+        found = [
+            _judge(
+                replace(o, present=o.present and o.amplitude >= least),
+                o.order * track_rotation[usable[:, o.order - 1]],
+                tuple(modes),
+            )
+            for o in found
+        ]
     return HarmonicAnalysis(
         found,
         tuple(modes),
@@ -478,15 +488,13 @@ def _judge(order: HarmonicOrder, freqs: np.ndarray, modes: tuple[WheelsetMode, .
     fractions = [float(np.mean(np.abs(m.detuning(freqs)) <= 1.0)) for m in modes]
     best = int(np.argmax(fractions))
     inside = fractions[best] > 0
-    return HarmonicOrder(
-        **{f.name: getattr(order, f.name) for f in fields(order)}
-        | {
-            "resonant": bool(order.present and inside),
-            "mode": modes[best].name if inside else None,
-            "band_fraction": fractions[best],
-            "nearest_mode": modes[nearest].name,
-            "detuning": detunings[nearest],
-        }
+    return replace(
+        order,
+        resonant=bool(order.present and inside),
+        mode=modes[best].name if inside else None,
+        band_fraction=fractions[best],
+        nearest_mode=modes[nearest].name,
+        detuning=detunings[nearest],
     )
 
 
