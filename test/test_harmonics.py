@@ -84,10 +84,11 @@ def test_noise_alone_has_no_order_and_a_floor_at_the_noise_level():
     analysis = analyse_harmonics(stamps, x, rotation, PAPER_MODES)
     assert analysis.present() == [] and analysis.resonant() == []
     assert "no harmonic" in analysis.verdict()
-    # white noise of variance s^2 at rate fs, resampled to 80 points per rev and Hann-windowed over 16 revs:
-    # a bin's mean power is s^2 (points per window / fs_angle ...); check the floor's order of magnitude
+    # a tone with the power of a Hann-windowed noise bin: 2 sigma sqrt(sum w^2) / sum w = 2 sigma sqrt(1.5/N),
+    # N = 16 revolutions x 80 points (one angle point per sample or so, the noise passes through the spline)
+    expected = 2 * 0.1 * math.sqrt(1.5 / (16 * 80))
     floors = np.array([o.floor for o in analysis.orders])
-    assert np.all(floors > 1e-3) and np.all(floors < 2e-2)
+    np.testing.assert_allclose(floors, expected, rtol=0.25)
 
 
 def test_lines_far_below_the_strongest_order_are_not_present_in_a_clean_record():
@@ -133,6 +134,13 @@ def test_orders_above_a_quarter_of_the_sample_rate_are_left_out():
     assert analysis.left_out() == [6, 7, 8, 9, 10] and [o.order for o in analysis.orders] == [1, 2, 3, 4, 5]
     assert sorted(o.order for o in analysis.present()) == [2, 5]
     assert analysis.as_dict()["left_out"] == [6, 7, 8, 9, 10]
+
+
+def test_a_record_shorter_than_a_window_says_so():
+    stamps, x, rotation = synthetic({1: 1.0}, duration_s=0.5)  # 7.5 revolutions
+    analysis = analyse_harmonics(stamps, x, rotation)
+    assert analysis.orders == [] and analysis.left_out() == list(range(1, 11))
+    assert "no window of 16 revolutions" in analysis.verdict()
 
 
 def test_float_stamps_and_bad_settings_are_refused():

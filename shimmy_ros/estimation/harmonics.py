@@ -255,7 +255,7 @@ class HarmonicAnalysis:
         return sorted((o for o in self.orders if o.present), key=lambda o: -o.significance_db)
 
     def left_out(self) -> list[int]:
-        """Return the orders up to ``max_order`` not analysed (above 0.25 of the sample rate throughout)."""
+        """Return the orders up to ``max_order`` not analysed: no window, or above 0.25 of the sample rate."""
         done = {o.order for o in self.orders}
         return [n for n in range(1, int(self.settings.max_order) + 1) if n not in done]
 
@@ -266,6 +266,8 @@ class HarmonicAnalysis:
     def verdict(self) -> str:
         """Return one line a person understands: the orders found and which is resonant with which mode."""
         found = self.present()
+        if self.track_t_s.size == 0:
+            return f"no window of {self.settings.window_revolutions} revolutions without a gap in the record"
         if not found:
             return "no harmonic of the wheel rotation above the floor"
         names = ", ".join(
