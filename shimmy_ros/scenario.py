@@ -11,6 +11,10 @@ A scenario file (config/scenarios/*.yaml) holds::
     damper: [[t, {mode: ..., ...}], ...]   # damper_node parameters switched at t
 
 Scaling the duration scales every time in it, so a shorter run keeps the same story.
+
+:func:`play_offline` plays a scenario without ROS on the sim node's own stepping (the
+:class:`~shimmy_ros.integrate.RealTimeStepper` and start-up settings of ``sim_node``), as fast as it
+computes, and returns what ``caster/state`` would have carried.
 """
 
 from __future__ import annotations
@@ -23,6 +27,16 @@ import numpy as np
 import yaml
 
 from shimmy_ros.config_paths import config_dir
+from shimmy_ros.control.damper import DamperController, DamperSettings
+from shimmy_ros.errors import ParameterError
+from shimmy_ros.integrate import RealTimeStepper, SimSettings
+from shimmy_ros.models import create_model
+
+# The sim checks the model's validity once per catch-up call (1 to 50 periods; the check can cost as much
+# as the step); offline it is checked every this many periods.
+VALIDITY_CHECK_PERIODS = 10
+# The scenario driver sends a new towing speed when it moved by this much; each one rebuilds the model.
+SPEED_RESOLUTION_M_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -135,3 +149,133 @@ def phase_summary(scenario: Scenario, t: np.ndarray, angle: np.ndarray) -> list[
             }
         )
     return phases
+
+
+@dataclass(frozen=True)
+class PlayedScenario:
+    """One joint's samples of an offline play, one per publish period as ``caster/state`` has them.
+
+    ``stamps_ns`` are integer nanoseconds of simulated time (the first sample one period after 0, as the
+    sim publishes after each period); angle [rad or m], rate [rad/s or m/s], the towing speed [m/s]
+    and the king-pin torque [N m] applied over the period that ends at each stamp.
+    """
+
+    joint: str
+    stamps_ns: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    towing_speed: np.ndarray
+    yaw_torque: np.ndarray
+    publish_rate_hz: float
+    time_step_s: float
+    stopped_reason: str = ""
+
+    @property
+    def t(self) -> np.ndarray:
+        """Return the stamps as seconds."""
+        return self.stamps_ns * 1e-9
+
+
+def graph_parameters(node: str) -> dict:
+    """Return the ``ros__parameters`` of ``node`` (``shimmy_sim``, ``shimmy_damper``) in config/graph.yaml."""
+    data = yaml.safe_load((config_dir() / "graph.yaml").read_text()) or {}
+    return dict((data.get(f"/**/{node}") or {}).get("ros__parameters") or {})
+
+
+def _damper_settings(base: dict, entry: dict) -> DamperSettings:
+    """Return the damper settings of one scenario entry over the graph's damper parameters."""
+    known = set(DamperSettings.__dataclass_fields__)
+    values = {k: v for k, v in {**base, **entry}.items() if k in known}
+    unknown = sorted(set(entry) - known)
+    if unknown or values.get("mode", "off") == "scheduled":
+        raise ParameterError(
+            f"offline play takes damper entries of mode off, passive or active, with "
+            f"{', '.join(sorted(known))}; got {entry} (a schedule file needs the graph: shimmy run)"
+        )
+    settings = DamperSettings(**{k: str(v) if k == "mode" else float(v) for k, v in values.items()})
+    try:
+        settings.validate()
+    except ValueError as exc:
+        raise ParameterError(f"damper entry {entry}: {exc}") from exc
+    return settings
+
+
+def play_offline(
+    scenario: Scenario,
+    publish_rate_hz: float | None = None,
+    time_step_s: float = 0.0,
+    joint: str = "",
+    speed_resolution_m_s: float = SPEED_RESOLUTION_M_S,
+) -> PlayedScenario:
+    """Play ``scenario`` on the model's own stepping, no ROS: speed profile, kicks and damper switches.
+
+    What the graph of ``shimmy run`` does, at the sim's publishing rate (config/graph.yaml unless
+    given) and without the wall clock. At the start of each period the towing speed is set when it
+    moved by ``speed_resolution_m_s`` (as the scenario driver does; each change rebuilds the model,
+    which dominates the cost of a ramp), and the kicks due are applied. The damper answers each
+    published state with a torque held over the next period (``control.damper``, the graph's damper
+    parameters under the scenario's entries). ``joint`` defaults to ``caster``, or the model's first
+    joint. A state leaving the model's validity freezes, as in the sim (checked every
+    :data:`VALIDITY_CHECK_PERIODS` periods).
+    """
+    sim = graph_parameters("shimmy_sim")
+    rate = float(publish_rate_hz if publish_rate_hz is not None else sim.get("publish_rate", 500.0))
+    settings = SimSettings(
+        publish_rate=rate, time_step=float(time_step_s), initial_caster_angle=scenario.initial_caster_angle
+    )
+    overrides = dict(scenario.overrides)
+    start_speed = scenario.speed_at(0.0)
+    if start_speed is not None:
+        overrides["towing_speed"] = start_speed
+    model = create_model(scenario.model, scenario.parameter_set or None, overrides, scenario.options)
+    joints = {j[0]: j for j in model.joints}
+    joint = joint or ("caster" if "caster" in joints else model.joints[0][0])
+    if joint not in joints:
+        raise ParameterError(f"{scenario.model} has no joint '{joint}'; its joints: {', '.join(joints)}")
+    _, pos_name, vel_name = joints[joint]
+    pos = model.state_index(pos_name)
+    vel = None if vel_name is None else model.state_index(vel_name)
+
+    dt, steps = settings.stepping(model.default_time_step)
+    initial = {"caster_angle": settings.initial_caster_angle} if "caster_angle" in model.state_names() else {}
+    model.checked_initial_state(**initial)
+    stepper = RealTimeStepper(model, dt, steps, initial)
+    damper_base = graph_parameters("shimmy_damper")
+    first = [s for t, s in scenario.damper if t == 0.0]
+    controller = DamperController(_damper_settings(damper_base, first[-1] if first else {}))
+    switches = [(t, s) for t, s in scenario.damper if t > 0.0]
+    impulses = list(scenario.impulses)
+
+    n = int(math.floor(scenario.duration / stepper.period + 1e-9))
+    out = np.full((4, n), np.nan)  # position, velocity, speed, torque
+    speed = float(model.p["towing_speed"])
+    torque = 0.0
+    for k in range(n):
+        t = stepper.sim_time
+        wanted = scenario.speed_at(t)
+        if wanted is not None and abs(wanted - speed) >= speed_resolution_m_s:
+            speed = wanted
+            stepper.set_model(stepper.model.with_params(towing_speed=speed))
+        while impulses and impulses[0][0] <= t + 1e-12:
+            stepper.kick(impulses.pop(0)[1])
+        while switches and switches[0][0] <= t + 1e-12:
+            controller = controller.with_settings(_damper_settings(damper_base, switches.pop(0)[1]), None)
+        stepper.advance_period(torque)
+        if k % VALIDITY_CHECK_PERIODS == VALIDITY_CHECK_PERIODS - 1:
+            stepper.check_validity()
+        x = stepper.state
+        rate_now = math.nan if vel is None else float(x[vel])
+        out[:, k] = (x[pos], rate_now, speed, torque)
+        command = controller.on_state(stepper.sim_time, float(x[pos]), rate_now, speed)
+        torque = 0.0 if command is None else command
+    return PlayedScenario(
+        joint=joint,
+        stamps_ns=np.round((np.arange(n) + 1) * stepper.period * 1e9).astype(np.int64),
+        position=out[0],
+        velocity=out[1],
+        towing_speed=out[2],
+        yaw_torque=out[3],
+        publish_rate_hz=rate,
+        time_step_s=dt,
+        stopped_reason=stepper.stopped_reason,
+    )
