@@ -3,9 +3,9 @@ description: >
   Caster on the elastic (delayed) tyre of the thesis (ch. 3, parameter set takacs2005_tyre from
   sec. 3.2.4 and Table 2: l = 0.023 m, 2a = 0.119 m, relative tyre damping D = 0.02) towed at a
   constant 0.1 m/s, just below the treadmill's minimum speed 0.1389 m/s, where straight rolling is
-  linearly unstable. At 0.1 m/s it is weakly stable (rightmost roots about -0.10 +- 12.3j and
-  -0.52 +- 3.3j 1/s) and the model, linear in the tyre deformation with no sliding, has no cycle:
-  each kick rings down slowly at about 1.96 Hz.
+  linearly unstable. At 0.1 m/s it is weakly stable (rightmost roots about -0.10 +- 12.3j,
+  -0.52 +- 3.3j and -0.74 +- 9.1j 1/s) and the model, linear in the tyre deformation with no sliding,
+  has no cycle: each kick rings down slowly at about 1.96 Hz once the other modes have died out.
 duration: 20.0                # s
 model: delayed_tyre
 parameter_set: takacs2005_tyre

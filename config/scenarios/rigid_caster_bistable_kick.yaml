@@ -5,7 +5,7 @@ description: >
   l_cr = 0.046 m of eq (87), towed at 5 m/s (the speed of Figs 29-31) slowing to 4.5 m/s. Straight
   rolling is linearly stable but the Hopf bifurcation is subcritical (the bistable situation of
   Figs 54-55): a small kick decays slowly, a large one grows into violent shimmy of about 1.5 rad at
-  about 2.5 Hz (a near-square wave) that persists with the damper off.
+  about 2.6 Hz (a near-square wave) that persists with the damper off.
 duration: 20.0                # s
 model: rigid_caster
 parameter_set: takacs2005_trolley
