@@ -382,6 +382,17 @@ def test_a_bistable_point_warns_how_large_a_kick_starts_shimmy():
     )
 
 
+def test_a_bistable_point_without_a_kick_threshold_says_which_angle_starts_shimmy():
+    # the trolley's cycles near 90 degrees: no kick within the map's range reaches them
+    verdict = AlarmRules().evaluate(0, None, BISTABLE | {"kick_threshold": None, "angle_threshold": 0.45})
+    assert verdict.message == (
+        "bistable: straight rolling stable, no kick within the map's range starts shimmy, an angle above "
+        "0.45 rad starts 0.21 rad shimmy"
+    )
+    neither = AlarmRules().evaluate(0, None, BISTABLE | {"kick_threshold": None})
+    assert neither.message.endswith("a large enough disturbance starts 0.21 rad shimmy")
+
+
 def test_a_map_answer_may_be_a_dataclass():
     @dataclasses.dataclass(frozen=True)
     class Answer:

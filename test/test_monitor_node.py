@@ -65,22 +65,27 @@ class Watch:
         return None
 
 
-def _graph(make_package_node, model, parameter_set, **sim):
+def _graph(make_package_node, model, parameter_set, follow=False, **sim):
+    """Start a sim and a monitor: told the model and set, or (``follow``) finding them from the sim."""
     sim_node = make_package_node(
         SimNode,
         parameter_overrides=params(model=model, parameter_set=parameter_set, publish_clock=False, **sim),
     )
-    monitor = make_package_node(
-        MonitorNode, parameter_overrides=params(model=model, parameter_set=parameter_set)
-    )
+    told = [] if follow else params(model=model, parameter_set=parameter_set)
+    monitor = make_package_node(MonitorNode, parameter_overrides=told)
     return sim_node, monitor
 
 
 def test_bistable_point_warns_before_the_kick_and_a_large_kick_raises_error(
     make_package_node, package_executor
 ):
-    """The trolley at 2 m/s, l = 0.05 m: bistable on its map (a kick above about 7 rad/s starts shimmy)."""
-    _graph(make_package_node, "rigid_caster", "takacs2005_trolley", **{"params.towing_speed": 2.0})
+    """The trolley at 2 m/s, l = 0.05 m: bistable on its map (a kick above about 7 rad/s starts shimmy).
+
+    The monitor is not told the model: it asks the sim, and the WARN naming the kick is that map's.
+    """
+    _graph(
+        make_package_node, "rigid_caster", "takacs2005_trolley", follow=True, **{"params.towing_speed": 2.0}
+    )
     probe = make_package_node("probe")
     watch = Watch(probe)
     kick = probe.create_publisher(Float64, "caster/kick", 10)

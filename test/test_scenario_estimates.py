@@ -201,23 +201,7 @@ def check(end: float, ref: Reference, est: dict) -> None:
         assert abs(est["growth_rate_1_s"] - ref.growth_rate_1_s) <= tol, at
 
 
-@pytest.mark.parametrize(
-    "model",
-    [
-        pytest.param(
-            m,
-            marks=pytest.mark.xfail(
-                raises=OverflowError,
-                strict=True,
-                reason="OscillationEstimator._refit raises OverflowError (r2**k) on the aperiodic return "
-                "after the 5 rad/s kick at 10 s",
-            ),
-        )
-        if m == "towed_wheel"
-        else m
-        for m in DEFAULT_SCENARIOS
-    ],
-)
+@pytest.mark.parametrize("model", list(DEFAULT_SCENARIOS))
 def test_online_estimates_converge_to_the_offline_reference(model):
     ends = phase_ends(DEFAULT_SCENARIOS[model])
     compared = [(end, ref, est) for end, ref, est in ends if math.isfinite(ref.frequency_hz)]

@@ -247,6 +247,20 @@ def _number(value) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _bistable_message(kick: float | None, angle: float | None, cycle: float | None) -> str:
+    """Say how large a disturbance starts shimmy: a kick [rad/s], else an initial angle [rad]."""
+    shimmy = f"{_amount(cycle, 'rad')} shimmy"
+    if kick is not None:
+        start = f"a kick above {kick:.2g} rad/s starts {shimmy}"
+    elif angle is not None:
+        start = (
+            f"no kick within the map's range starts shimmy, an angle above {angle:.2g} rad starts {shimmy}"
+        )
+    else:
+        start = f"a large enough disturbance starts {shimmy}"
+    return f"bistable: straight rolling stable, {start}"
+
+
 def _amount(value: float | None, unit: str) -> str:
     return f"{value:.2g} {unit}" if value is not None else f"an unknown {unit}"
 
@@ -402,10 +416,7 @@ class AlarmRules:
             stamp_ns,
             on=bistable,
             keep=bistable,
-            message=lambda: (
-                "bistable: straight rolling stable, a kick above "
-                f"{_amount(kick, 'rad/s')} starts {_amount(cycle, 'rad')} shimmy"
-            ),
+            message=lambda: _bistable_message(kick, _number(_field(map_answer, "angle_threshold")), cycle),
         )
         margin = _number(_field(map_answer, "speed_margin")) if usable else None
         self._level_rule(
