@@ -14,3 +14,6 @@
     torque_limit: 10.0           # N m
     torque_rate_limit: 1000.0    # N m/s
     watchdog_timeout: 0.1        # s
+/**/shimmy_monitor:
+  ros__parameters:
+    estimator.sample_rate_hz: 500.0   # Hz: the sim's publish_rate (the estimator's uniform grid)
