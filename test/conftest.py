@@ -227,6 +227,7 @@ ROS_MODULES = {
     "test_graph_checks",
     "test_main_job",
     "test_monitor_node",
+    "test_monitor_processes",
     "test_nodes_start",
     "test_processes",
     "test_recorder",
