@@ -31,19 +31,20 @@ from shimmy_ros.models import create_model
 OK, WARN, ERROR = (int(x[0]) for x in (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR))
 
 # Start-up of three monitors, then three sims, on two cores: imports, the map, the models' compiled
-# kernels, discovery. Measured 6.7-15.7 s until the monitors were up and 11.7-23.8 s until every first
-# level was in on a machine loaded 4-9 times over its two cores by other work, 15.7-27.8 s and
-# 25.8-45.1 s with one CPU hog beside the test on top of that.
+# kernels, discovery. Measured 3.7-15.7 s until the monitors were up and 7.6-27.0 s until every first
+# level was in (whole module 12.6-38.5 s) on this machine loaded 3-9 times over its two cores by other
+# work; 15.7-27.8 s and 25.8-45.1 s (module 36-70 s) with one CPU hog beside the test on top of that.
 STARTUP_TIMEOUT_S = 90.0
-# Latencies measured over 13 runs (9 without, 4 with one CPU hog `python3 -c "while True: pass"` beside
-# the test, the machine loaded 4-11 times over by other work throughout):
-#   first caster state -> WARN bistable naming the kick threshold: -0.37 to 0.06 s (negative: the
-#     monitor saw the sim before the probe did); 1.21 s once with the pair started together, the sim's
-#     speed reaching the monitor after its first state (the message then changes at the next 1 Hz status)
-#   first caster state -> OK (stable point): 0.01-0.06 s
-#   first caster state -> WARN no valid map: 0.01-0.72 s (the monitor discovering the sim's publisher)
-#   kick -> ERROR: 0.27-0.66 s (growth, RMS or sustained-shimmy rule, whichever is first)
-# The bounds leave room above those: the first level within 1 s of the periodic status plus discovery,
+# Latencies over 31 runs (23 without, 8 with one CPU hog `python3 -c "while True: pass"` beside the
+# test; other work loaded the machine 3-11 times over throughout). Negative: the monitor saw the sim
+# before the probe did, the probe's first state being the reference.
+#   first caster state -> WARN bistable naming the kick threshold: -0.37 to 0.53 s (1.21 s once in an
+#     earlier form of this test that started sim and monitor together: the sim's speed reached the
+#     monitor after its first state, and the message names the threshold from the next 1 Hz status)
+#   first caster state -> OK (stable point): -0.43 to 0.06 s
+#   first caster state -> WARN no valid map: -0.61 to 0.72 s (the monitor discovering the sim's publisher)
+#   kick -> ERROR: 0.27-0.66 s (growth, RMS or sustained-shimmy rule, whichever fires first)
+# The bounds leave room above those: the first level within the 1 s periodic status plus discovery,
 # and an ERROR even if only the slowest rule fired (six cycles of the 2.5 Hz shimmy, 2.4 s, after the
 # estimator's window of a few periods).
 FIRST_LEVEL_LIMIT_S = 5.0
