@@ -31,13 +31,14 @@ from shimmy_ros.models import create_model
 OK, WARN, ERROR = (int(x[0]) for x in (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR))
 
 # Start-up of three monitors, then three sims, on two cores: imports, the map, the models' compiled
-# kernels, discovery. Measured 3.7-15.7 s until the monitors were up and 7.6-27.0 s until every first
-# level was in (whole module 12.6-38.5 s) on this machine loaded 3-9 times over its two cores by other
-# work; 15.7-27.8 s and 25.8-45.1 s (module 36-70 s) with one CPU hog beside the test on top of that.
+# kernels, discovery. Measured with other work on the machine throughout (load average 3-11 over its
+# two cores): until the monitors were up / every first level was in / the module's wall time,
+# 9.7-15.7 / 13.8-23.8 / 19.9-32.0 s with no CPU hog (`python3 -c "while True: pass"`) beside the
+# test, 3.7-15.7 / 7.6-27.0 / 12.6-38.5 s with one, 15.7-27.8 / 25.7-45.1 / 36-70 s with two.
 STARTUP_TIMEOUT_S = 90.0
-# Latencies over 31 runs (23 without, 8 with one CPU hog `python3 -c "while True: pass"` beside the
-# test; other work loaded the machine 3-11 times over throughout). Negative: the monitor saw the sim
-# before the probe did, the probe's first state being the reference.
+# Latencies over 34 runs (11 with no CPU hog beside the test, 15 with one, 8 with two; no trend with
+# the hogs). Negative: the monitor saw the sim before the probe did, the probe's first state being
+# the reference.
 #   first caster state -> WARN bistable naming the kick threshold: -0.37 to 0.53 s (1.21 s once in an
 #     earlier form of this test that started sim and monitor together: the sim's speed reached the
 #     monitor after its first state, and the message names the threshold from the next 1 Hz status)
