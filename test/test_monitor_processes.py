@@ -1,8 +1,10 @@
 """sim_node and monitor_node as separate processes, started as a user starts them: levels on the wire.
 
-Each case is one sim process and one monitor process in their own namespace, both given the model and
-parameter set with ``-p`` (the monitor's ``model`` and ``parameter_set``, as the README documents: it
-opens the shipped map of that pair and follows the sim's ``params.*`` across processes). A probe node
+Each case is one sim process and one monitor process in their own namespace, the sim given the model
+and parameter set with ``-p``. The bistable case's monitor is given neither: it asks the sim process for
+them (the default, README); the others are given them with ``-p`` (as on a vehicle without a sim).
+Either way the monitor opens the shipped map of that pair and follows the sim's ``params.*`` across
+processes. A probe node
 here, on the package's executor, watches ``/diagnostics`` and ``monitor/estimate``, and publishes the
 towing speed and the kick. The three cases run side by side, so the module's wall time is about one
 start-up rather than three. Latencies are wall times at the probe, from the first caster state it
@@ -64,6 +66,7 @@ class Case:
     model: str
     parameter_set: str
     sim_args: tuple[str, ...] = ()
+    follow: bool = False  # the monitor finds the model and set from the sim
     procs: list[subprocess.Popen] = field(default_factory=list)
     # (level, message, key-values, arrival wall time [s]) of the monitor's status
     statuses: list[tuple[int, str, dict[str, str], float]] = field(default_factory=list)
@@ -77,7 +80,8 @@ class Case:
                 "-p", f"parameter_set:={self.parameter_set}")  # fmt: skip
 
     def start_monitor(self) -> None:
-        self.procs.append(start_node_process("shimmy_ros.nodes.monitor_node", *self._args()))
+        args = ("--ros-args", "-r", f"__ns:={self.ns}") if self.follow else self._args()
+        self.procs.append(start_node_process("shimmy_ros.nodes.monitor_node", *args))
 
     def start_sim(self) -> None:
         # One clock source or none (README, several casters): these sims share the test's domain.
@@ -166,6 +170,7 @@ def test_separate_processes_bistable_warns_then_errors_stable_is_ok_no_map_warns
         "rigid_caster",
         "takacs2005_trolley",
         ("-p", f"params.towing_speed:={BISTABLE_SPEED_M_S}"),
+        follow=True,
     )
     stable = Case("/mp_stable", "creep_tyre", "creep_brush_table1")
     no_map = Case("/mp_no_map", "towed_wheel", "towed_wheel_figs9_11")

@@ -85,7 +85,7 @@ class MonitorNode(ShimmyNode):
         if not (math.isfinite(estimate_rate) and estimate_rate > 0):
             raise NodeConfigError(f"estimate_rate must be > 0 Hz, not {estimate_rate}")
         self.startup_wait = self.declare(
-            "startup_wait", 3.0, "wall time [s] for the sim's answer and the speed before judging without"
+            "startup_wait", 3.0, "wall time [s] after the first state for the sim's answer and the speed"
         )
         if not (math.isfinite(self.startup_wait) and self.startup_wait >= 0):
             raise NodeConfigError(f"startup_wait must be >= 0 s, not {self.startup_wait}")
@@ -124,7 +124,7 @@ class MonitorNode(ShimmyNode):
         self._estimate_msg.layout.dim = [
             MultiArrayDimension(label=",".join(ESTIMATE_FIELDS), size=len(ESTIMATE_FIELDS), stride=1)
         ]
-        self._started = time.monotonic()
+        self._first_state_wall: float | None = None  # [s] monotonic, when the first state arrived
         self.create_timer(1.0 / estimate_rate, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
@@ -147,6 +147,8 @@ class MonitorNode(ShimmyNode):
 
     def _on_state(self, msg: JointState) -> None:
         self.states_received += 1
+        if self._first_state_wall is None:
+            self._first_state_wall = time.monotonic()
         try:
             i = list(msg.name).index(self.joint)
             angle = float(msg.position[i])
@@ -195,8 +197,9 @@ class MonitorNode(ShimmyNode):
         future = self._param_client.call_async(GetParameters.Request(names=names))
 
         def done(f) -> None:
-            result = f.result()
-            if result is None:
+            result = f.result() if f.exception() is None else None
+            if result is None or len(result.values) != len(names):
+                self._asked = False  # no answer (the sim went away): ask again once it is back
                 return
             if self.lookup is not None:
                 self._take_parameters(zip(names, result.values, strict=False))
@@ -244,9 +247,10 @@ class MonitorNode(ShimmyNode):
             self._publish_diagnostics()
 
     def _waiting(self) -> bool:
-        """Tell whether the model or the towing speed may still arrive (within ``startup_wait``)."""
+        """Tell whether the model or the speed may still come (``startup_wait`` after the first state)."""
         unknown = self.lookup is None or not math.isfinite(self.speed)
-        return unknown and time.monotonic() - self._started < self.startup_wait
+        first = self._first_state_wall
+        return unknown and (first is None or time.monotonic() - first < self.startup_wait)
 
     def _publish_diagnostics(self) -> None:
         state = self.state
