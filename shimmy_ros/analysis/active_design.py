@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +78,7 @@ class GainTable:
     speeds: tuple[float, ...]  # m/s, strictly increasing
     angle_gains: tuple[float, ...]  # N m/rad
     rate_gains: tuple[float, ...]  # N m s/rad
-    provenance: dict
+    provenance: dict = field(default_factory=dict)
 
     def __post_init__(self):
         """Check the table is usable (ParameterError naming what is wrong)."""
@@ -564,6 +564,7 @@ def design_gains(
         raise ParameterError(f"max_gain_norm must be a finite number > 0 N m/rad, got {max_gain_norm}")
     if directions < 3:
         raise ParameterError(f"directions must be >= 3, got {directions}")
+    linear_plant(model)  # refuses a model the law does not apply to, before any speed
     speeds = [float(v) for v in speeds]
     if not speeds or any(not (math.isfinite(v) and v > 0) for v in speeds):
         raise ParameterError(f"speeds must be finite and > 0 m/s, got {speeds}")

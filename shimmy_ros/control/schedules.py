@@ -38,42 +38,45 @@ class MapDampingSchedule:
       axis at the other axes' values stands in: conservative within what the map knows, though such
       a point may need more than any value the map holds.
 
-    Refused with :class:`~shimmy_ros.errors.ParameterError` and the reason: a lookup without a valid
-    map, a map without a ``towing_speed`` axis, a field that is not a damping, a safety factor that is
-    not a finite number > 0, and a line of the map (other axes' values) with no finite value of the
-    field at all. :meth:`damping_at` raises the same when the lookup's parameters have since moved to
-    values the map was not built for (the map then says nothing about this wheel).
+    Refused at once with :class:`~shimmy_ros.errors.ParameterError`: a field that is not a damping, a
+    safety factor that is not a finite number > 0, a map without a ``towing_speed`` axis. What depends on
+    the lookup's current parameters is refused when asked, by :meth:`damping_at` with the reason: a
+    lookup without a valid map (none, or ``None``: the damper node builds the schedule before it knows
+    the sim's model, and a map built for other parameters becomes valid once the sim's parameters
+    arrive), and a line of the map (the other axes' values) without any finite value of the field.
     """
 
-    def __init__(self, lookup: MapLookup, field: str = "required_damping", safety_factor: float = 1.5):
-        """Check the lookup, field and factor; see the class docstring for what is refused."""
+    def __init__(self, lookup: MapLookup | None, field: str = "required_damping", safety_factor: float = 1.5):
+        """Check the field, factor and the map's axes; see the class docstring for what is refused."""
         if field not in DAMPING_FIELDS:
             raise ParameterError(f"field must be one of {', '.join(DAMPING_FIELDS)}, got '{field}'")
-        if not (
-            isinstance(safety_factor, int | float) and math.isfinite(safety_factor) and safety_factor > 0
-        ):
+        number = isinstance(safety_factor, int | float) and not isinstance(safety_factor, bool)
+        if not (number and math.isfinite(safety_factor) and safety_factor > 0):
             raise ParameterError(f"safety_factor must be a finite number > 0, got {safety_factor!r}")
-        if lookup.map is None or lookup.reason:
-            raise ParameterError(f"no map to schedule the damping from: {lookup.reason or 'no map'}")
-        axes = {a.name: a for a in lookup.map.axes}
-        if "towing_speed" not in axes:
-            raise ParameterError(
-                f"{lookup.path} has no towing_speed axis (axes: {', '.join(axes)}): nothing to schedule over"
-            )
         self.lookup = lookup
         self.field = field
         self.safety_factor = float(safety_factor)
-        speed_axis = axes["towing_speed"]
-        self.speed_range = (float(speed_axis.lo), float(speed_axis.hi))  # m/s, the clamping ends
-        self._grid_speeds = [float(v) for v in speed_axis.values]
+        self.speed_range: tuple[float, float] | None = None  # m/s, the clamping ends (None without a map)
+        self._grid_speeds: list[float] = []
         self._fallback: dict[tuple, float] = {}  # largest finite value per line of the other axes
-        self._line_fallback()  # refuse at once a line with no finite value
+        risk_map = None if lookup is None else lookup.map
+        if risk_map is not None:
+            axes = {a.name: a for a in risk_map.axes}
+            if "towing_speed" not in axes:
+                raise ParameterError(
+                    f"{lookup.path} has no towing_speed axis (axes: {', '.join(axes)}): no speed to follow"
+                )
+            speed_axis = axes["towing_speed"]
+            self.speed_range = (float(speed_axis.lo), float(speed_axis.hi))
+            self._grid_speeds = [float(v) for v in speed_axis.values]
 
     @property
     def own_damping(self) -> float:
-        """The model's own yaw damping [N m s/rad], which the damper adds to."""
-        own = self.lookup.parameters.get("yaw_damping", self.lookup.map.parameters.get("yaw_damping", 0.0))
-        return float(own)
+        """The model's own yaw damping [N m s/rad], which the damper adds to (0 without a lookup)."""
+        if self.lookup is None:
+            return 0.0
+        mapped = self.lookup.map.parameters.get("yaw_damping", 0.0) if self.lookup.map is not None else 0.0
+        return float(self.lookup.parameters.get("yaw_damping", mapped))
 
     def _line_key(self) -> tuple:
         return tuple(
@@ -83,9 +86,11 @@ class MapDampingSchedule:
         )
 
     def _answer(self, speed: float) -> dict:
-        answer = self.lookup.answer(towing_speed=speed)
+        valid = self.lookup is not None and self.speed_range is not None
+        answer = self.lookup.answer(towing_speed=speed) if valid else None
         if answer is None:
-            raise ParameterError(f"no map to schedule the damping from: {self.lookup.reason or 'no map'}")
+            reason = "no lookup" if self.lookup is None else self.lookup.reason or "no map"
+            raise ParameterError(f"map schedule: no map to schedule the damping from: {reason}")
         return answer
 
     def _line_fallback(self) -> float:
@@ -97,7 +102,7 @@ class MapDampingSchedule:
             if not finite:
                 where = ", ".join(f"{name} = {value}" for name, value in key) or "its only line"
                 raise ParameterError(
-                    f"{self.lookup.path} has no value of {self.field} at any speed at {where} "
+                    f"map schedule: {self.lookup.path} has no value of {self.field} at any speed at {where} "
                     "(outside its grid, or more than its damping_max everywhere)"
                 )
             self._fallback[key] = max(finite)
@@ -105,7 +110,7 @@ class MapDampingSchedule:
 
     def total_damping_at(self, speed: float) -> float:
         """Return the map's field [N m s/rad] at ``speed`` [m/s] (clamped to the speed axis), own included."""
-        lo, hi = self.speed_range
+        lo, hi = self.speed_range or (0.0, math.inf)
         v = min(max(abs(float(speed)), lo), hi)
         value = self._answer(v)[self.field]
         if value is None or not math.isfinite(value):
