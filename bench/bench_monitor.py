@@ -16,7 +16,8 @@ One run (about 4 min) measures, prints and writes bench/results/monitor.json:
    fraction of one core; two caster signals: quiet (noise only) and 8 Hz shimmy. Every node process
    runs with OPENBLAS_NUM_THREADS=1 (the estimator's docstring asks for it); so does this process.
    Then a cProfile of the monitor's core (JointMonitor.feed + judge + the map lookup, no ROS) on
-   the same signals at 20 ticks per second: where the time goes.
+   the same signals at 20 ticks per second: where the time goes; the same parts timed without the
+   profiler; and the CPU per call of the node's JointState callback (``_on_state``, in this process).
 3. Detection latency: exponentially growing oscillations (2, 8 and 25 Hz, growth rate f / 4 per
    second, i.e. a quarter neper per period) from white noise of 1e-4 rad at 500 Hz (the acceptance
    test's sampling), five seeds each; the noise floor is the amplitude at 20 dB SNR (A^2/2 over the
@@ -721,6 +722,35 @@ def node_cpu(kind: str) -> dict:
     return out
 
 
+def on_state_cost(calls: int = 20000) -> dict:
+    """CPU per call [us] of MonitorNode._on_state (joint look-up, stamp, appends) on a six-joint message.
+
+    In this process, the node not spun: the per-message Python work of the monitor on top of what
+    rclpy's receiving costs (the peer's callback only counts).
+    """
+    from bench_node_graph import ros_session
+    from sensor_msgs.msg import JointState
+
+    from shimmy_ros.nodes.monitor_node import MonitorNode
+
+    with ros_session("events") as (context, _executor, add):
+        node = add(MonitorNode(context=context, namespace="/bm_on_state"))
+        msg = JointState()
+        msg.name = list(JOINTS)
+        msg.position = [0.0] * len(JOINTS)
+        msg.velocity = [0.0] * len(JOINTS)
+        best = math.inf
+        for _ in range(3):
+            node._pending = ([], [], [])
+            c0 = time.process_time()
+            for k in range(calls):
+                msg.header.stamp.nanosec = k * 1000
+                node._on_state(msg)
+            best = min(best, time.process_time() - c0)
+    us = best / calls * 1e6
+    return {"us_per_call": round(us, 3), "core_fraction_at_1khz": round(us * NODE_RATE_HZ / 1e6, 5)}
+
+
 def core_profile(kind: str, seconds: float = 30.0) -> dict:
     """Profile JointMonitor.feed + judge + the map lookup at 20 ticks/s on 1 kHz data (no ROS)."""
     import io
@@ -823,6 +853,7 @@ def main() -> None:
     nodes = {kind: node_cpu(kind) for kind in ("quiet", "shimmy")}
     print("   core profile ...", flush=True)
     profiles = {kind: core_profile(kind) for kind in ("quiet", "shimmy")}
+    on_state = on_state_cost()
     result = {
         "peer": "ScipyWindowPeer (this script): periodogram peak + hilbert log-envelope line on the "
         "last 3 periods, refit every 50 ms; node CPU peer: a receive-only rclpy node",
@@ -834,6 +865,7 @@ def main() -> None:
         "node_cpu_1khz": nodes,
         "node_cpu_target_fraction": CPU_TARGET,
         "core_profile_1khz": profiles,
+        "monitor_on_state_callback": on_state,
         "detection": {
             "sample_rate_hz": DETECTION_FS_HZ,
             "noise_rad": NOISE_RAD,
@@ -885,6 +917,11 @@ def print_summary(r: dict) -> None:
         print(f"  core only ({kind}): {p['cpu_fraction_core_no_profiler']} of a core, {parts}")
         for row in p["top_tottime"][:6]:
             print(f"      {row['tottime_ms_per_s']:8.3f} ms/s {row['calls_per_s']:6d}/s  {row['function']}")
+    cb = r["monitor_on_state_callback"]
+    print(
+        f"  MonitorNode._on_state: {cb['us_per_call']} us per message "
+        f"({cb['core_fraction_at_1khz']} of a core at 1 kHz)"
+    )
     print("\ndetection (periods from the noise-floor crossing to the growing ERROR; median |error| %):")
     for key, e in r["detection"]["summary"].items():
         for name in ("ours", "peer"):
