@@ -78,6 +78,7 @@ from scipy import signal, special
 
 from shimmy_ros.errors import ParameterError
 from shimmy_ros.estimation.pencil import MatrixPencil, least_squares_amplitudes
+from shimmy_ros.estimation.ring import RingBuffer
 
 __all__ = ["Estimate", "EstimatorSettings", "EstimatorStats", "OscillationEstimator", "seconds_to_ns"]
 
@@ -250,37 +251,6 @@ class _Mode:
     valid: bool
 
 
-class _Ring:
-    """The last ``size`` samples of a stream, readable as one contiguous view."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self._data = np.zeros(2 * size)
-        self._end = 0
-        self.count = 0  # samples written since the last clear (may exceed size)
-
-    def clear(self) -> None:
-        self._end = 0
-        self.count = 0
-
-    def extend(self, values: np.ndarray) -> None:
-        n = values.size
-        if n >= self.size:
-            self._data[: self.size] = values[-self.size :]
-            self._end = self.size
-        else:
-            if self._end + n > self._data.size:
-                self._data[: self.size - n] = self._data[self._end - self.size + n : self._end]
-                self._end = self.size - n
-            self._data[self._end : self._end + n] = values
-            self._end += n
-        self.count += n
-
-    def last(self, n: int) -> np.ndarray:
-        n = min(n, self.count, self.size)
-        return self._data[self._end - n : self._end]
-
-
 def _block_mean(x: np.ndarray, d: int) -> np.ndarray:
     """Return the means of consecutive blocks of ``d`` samples (``x.size`` a multiple of ``d``)."""
     return np.add.reduce(x.reshape(-1, d), axis=1) * (1.0 / d)
@@ -398,8 +368,8 @@ class OscillationEstimator:
         self._high_poles = np.log(signal.sos2zpk(self._high.sos)[1]) * self._fs_c
         self._high_settle_s = 7.0 / float(np.min(np.abs(self._high_poles.real)))
         longest = max(s.window_periods / s.band_low_hz, s.rms_window_s)
-        self._ring = _Ring(int(math.ceil(1.1 * longest * self._fs_c)) + _MIN_POINTS)
-        self._rms_ring = _Ring(int(math.ceil(s.rms_window_s * self._fs_c)) + 1)
+        self._ring = RingBuffer(int(math.ceil(1.1 * longest * self._fs_c)) + _MIN_POINTS)
+        self._rms_ring = RingBuffer(int(math.ceil(s.rms_window_s * self._fs_c)) + 1)
         self._n_rms = max(1, int(round(s.rms_window_s * self._fs_c)))
         self._n_search = int(round(s.window_periods / s.band_low_hz * self._fs_c))
         self._search_decimation = max(1, int(self._fs_c // (2.0 * f_alias)))

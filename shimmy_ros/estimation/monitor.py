@@ -16,13 +16,13 @@ harmonic motion; a large trolley cycle near 90 degrees is nearly a square wave, 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from shimmy_ros.estimation.estimator import Estimate, EstimatorSettings, OscillationEstimator
+from shimmy_ros.estimation.ring import RingBuffer
 from shimmy_ros.estimation.rules import AlarmRules, Level, RuleSettings, Verdict
 
 __all__ = ["ESTIMATE_FIELDS", "REGION_CODES", "JointMonitor", "MonitorState", "towing_speed_of"]
@@ -129,8 +129,8 @@ class JointMonitor:
         self.last_stamp_ns: int | None = None
         # the raw angle of the last two slowest periods of the band, for the peak-to-peak amplitudes
         keep = int(2 * self.estimator_settings.sample_rate_hz / self.estimator_settings.band_low_hz) + 1
-        self._recent_ns: deque[int] = deque(maxlen=keep)
-        self._recent: deque[float] = deque(maxlen=keep)
+        self._recent_ns = RingBuffer(keep, dtype=np.int64)
+        self._recent = RingBuffer(keep)
 
     def feed(self, stamps_ns: Sequence[int], angles: Sequence[float], rates: Sequence[float]) -> None:
         """Add samples (any number, in arrival order)."""
@@ -138,8 +138,8 @@ class JointMonitor:
             return
         stamps = np.asarray(stamps_ns, dtype=np.int64)
         self.angle.update_block(stamps, np.asarray(angles, dtype=float))
-        self._recent_ns.extend(int(t) for t in stamps)
-        self._recent.extend(float(x) for x in angles)
+        self._recent_ns.extend(stamps)
+        self._recent.extend(np.asarray(angles, dtype=float))
         self.rate.update_block(stamps, np.asarray(rates, dtype=float))
         self.last_stamp_ns = (
             int(stamps.max()) if self.last_stamp_ns is None else max(self.last_stamp_ns, int(stamps.max()))
@@ -165,10 +165,10 @@ class JointMonitor:
 
     def _peaks(self, angle: Estimate) -> tuple[float, float]:
         """Half the peak-to-peak angle over the last estimated period and the one before (NaN: none)."""
-        if not (angle.frequency_valid and angle.frequency_hz > 0) or not self._recent:
+        if not (angle.frequency_valid and angle.frequency_hz > 0) or not self._recent.count:
             return math.nan, math.nan
-        stamps = np.fromiter(self._recent_ns, dtype=np.int64, count=len(self._recent_ns))
-        values = np.fromiter(self._recent, dtype=float, count=len(self._recent))
+        stamps = self._recent_ns.last(self._recent_ns.size)
+        values = self._recent.last(self._recent.size)
         period = int(1e9 / angle.frequency_hz)
         ok = np.isfinite(values)
         last = ok & (stamps >= stamps[-1] - period)
