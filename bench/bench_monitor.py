@@ -608,8 +608,10 @@ def run_publisher(kind: str, rate_hz: float) -> None:
 class _Receiver:
     """Factory of the peer node (rclpy imported only in the subprocess)."""
 
-    @staticmethod
-    def make(context):
+    raw = False  # True: take the serialized bytes (no deserialization): the floor of receiving in rclpy
+
+    @classmethod
+    def make(cls, context):
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
@@ -618,9 +620,9 @@ class _Receiver:
             """Subscribe to the monitor's topic with its QoS (depth 1000) and count; 1 Hz diagnostics."""
 
             def __init__(self):
-                super().__init__("bench_receiver", context=context)
+                super().__init__("bench_receiver_raw" if cls.raw else "bench_receiver", context=context)
                 self.received = 0
-                self.create_subscription(JointState, "caster/state", self._on, 1000)
+                self.create_subscription(JointState, "caster/state", self._on, 1000, raw=cls.raw)
                 self.pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
                 self.create_timer(1.0, self._diag)
 
@@ -639,10 +641,11 @@ class _Receiver:
         return ReceiveOnlyNode()
 
 
-def run_receiver() -> None:
+def run_receiver(raw: bool = False) -> None:
     """Run the receive-only peer node until SIGINT (the package's runner and executor)."""
     from shimmy_ros.nodes.runner import main_for
 
+    _Receiver.raw = raw
     main_for(_Receiver.make)
 
 
@@ -669,6 +672,7 @@ def node_cpu(kind: str) -> dict:
         ],
         "monitor": [sys.executable, "-m", "shimmy_ros.nodes.monitor_node", "--ros-args", *remap],
         "receiver": [sys.executable, script, "--receiver", "--ros-args", *remap],
+        "receiver_raw": [sys.executable, script, "--receiver-raw", "--ros-args", *remap],
     }
     codes: dict = {}
     with (
@@ -676,7 +680,11 @@ def node_cpu(kind: str) -> dict:
         ros_session("events") as (context, executor, add),
     ):
         probe = add(Node("bench_monitor_probe", context=context))
-        names = {"monitor": f"{ns}/shimmy_monitor", "receiver": f"{ns}/bench_receiver"}
+        names = {
+            "monitor": f"{ns}/shimmy_monitor",
+            "receiver": f"{ns}/bench_receiver",
+            "receiver_raw": f"{ns}/bench_receiver_raw",
+        }
         diag = DiagnosticsProbe(probe, list(names.values()))
         estimates = []
         probe.create_subscription(
@@ -708,6 +716,9 @@ def node_cpu(kind: str) -> dict:
             "cpu_fraction_of_one_core": cpu,
             "monitor_over_receiver": round(cpu["monitor"] / cpu["receiver"], 3) if cpu["receiver"] else None,
             "monitor_minus_receiver": round(cpu["monitor"] - cpu["receiver"], 4),
+            "raw_receiver_over_receiver": round(cpu["receiver_raw"] / cpu["receiver"], 3)
+            if cpu["receiver"]
+            else None,
             "monitor_states_per_s": diag.rate(names["monitor"], "states_received", win),
             "receiver_states_per_s": diag.rate(names["receiver"], "states_received", win),
             "monitor_samples_dropped_in_window": diag.delta(names["monitor"], "samples_dropped", win),
@@ -753,8 +764,7 @@ def on_state_cost(calls: int = 20000) -> dict:
 
 def core_profile(kind: str, seconds: float = 30.0) -> dict:
     """Profile JointMonitor.feed + judge + the map lookup at 20 ticks/s on 1 kHz data (no ROS)."""
-    import io
-    import pstats
+    from bench_node_graph import profile_rows
 
     from shimmy_ros.maps.lookup import MapLookup
     from shimmy_ros.models import create_model
@@ -785,17 +795,7 @@ def core_profile(kind: str, seconds: float = 30.0) -> dict:
         tick(i)
     profiler.disable()
     cpu = time.process_time() - c0
-    stats = pstats.Stats(profiler, stream=io.StringIO())
-    rows = []
-    for (file, line, func), (_cc, nc, tt, ct, _) in stats.stats.items():
-        rows.append(
-            {
-                "function": f"{Path(file).name}:{line}({func})" if line else func,
-                "calls_per_s": round(nc / seconds),
-                "tottime_ms_per_s": round(tt / seconds * 1e3, 3),
-                "cumtime_ms_per_s": round(ct / seconds * 1e3, 3),
-            }
-        )
+    rows = profile_rows(profiler, seconds)
     # without the profiler: the same ticks timed plainly, split into the parts
     monitor = JointMonitor(EstimatorSettings(sample_rate_hz=fs), RuleSettings())
     parts = {
@@ -814,8 +814,8 @@ def core_profile(kind: str, seconds: float = 30.0) -> dict:
         monitor.rate.update_block(stamps[sl], rate[sl])
         c.append(time.process_time())
         monitor.last_stamp_ns = int(stamps[sl][-1])
-        monitor._recent_ns.extend(int(v) for v in stamps[sl])  # what feed() adds for the peak amplitude
-        monitor._recent.extend(float(v) for v in angle[sl])
+        monitor._recent_ns.extend(stamps[sl])  # what feed() adds for the peak amplitude
+        monitor._recent.extend(angle[sl])
         c.append(time.process_time())
         answer = lookup.answer(towing_speed=SPEED_M_S)
         c.append(time.process_time())
@@ -908,6 +908,7 @@ def print_summary(r: dict) -> None:
         c = n["cpu_fraction_of_one_core"]
         print(
             f"  {kind:7s} monitor {c['monitor']:.4f}  receiver {c['receiver']:.4f}  "
+            f"raw receiver {c['receiver_raw']:.4f}  "
             f"ratio {n['monitor_over_receiver']}  publisher {c['publisher']:.4f}  "
             f"states/s {n['monitor_states_per_s']} / {n['receiver_states_per_s']}  "
             f"target met {n['target_met']}  others {n['other_processes_cores']} cores"
@@ -944,5 +945,7 @@ if __name__ == "__main__":
         run_publisher(sys.argv[2], float(sys.argv[3]))
     elif len(sys.argv) > 1 and sys.argv[1] == "--receiver":
         run_receiver()
+    elif len(sys.argv) > 1 and sys.argv[1] == "--receiver-raw":
+        run_receiver(raw=True)
     else:
         main()

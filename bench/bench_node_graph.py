@@ -374,8 +374,8 @@ def sim_loop_latency(sim: TimedSim, win: Window) -> dict:
     }
 
 
-def profile_summary(profiler: cProfile.Profile, window: float, top: int = 15) -> dict:
-    """Top functions by own time and by cumulative time, per second of the window."""
+def profile_rows(profiler: cProfile.Profile, window: float) -> list[dict]:
+    """Every profiled function's calls, own and cumulative time, per second of the window."""
     stats = pstats.Stats(profiler, stream=io.StringIO())
     rows = []
     for (file, line, func), (_cc, nc, tt, ct, _) in stats.stats.items():
@@ -383,10 +383,16 @@ def profile_summary(profiler: cProfile.Profile, window: float, top: int = 15) ->
             {
                 "function": f"{Path(file).name}:{line}({func})" if line else func,
                 "calls_per_s": round(nc / window),
-                "tottime_ms_per_s": round(tt / window * 1e3, 2),
-                "cumtime_ms_per_s": round(ct / window * 1e3, 2),
+                "tottime_ms_per_s": round(tt / window * 1e3, 3),
+                "cumtime_ms_per_s": round(ct / window * 1e3, 3),
             }
         )
+    return rows
+
+
+def profile_summary(profiler: cProfile.Profile, window: float, top: int = 15) -> dict:
+    """Top functions by own time and by cumulative time, per second of the window."""
+    rows = profile_rows(profiler, window)
     rows = [r for r in rows if "bench_node_graph" not in r["function"] or "TimedSim" in r["function"]]
     return {
         "window_s": window,

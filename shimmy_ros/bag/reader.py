@@ -51,6 +51,23 @@ class Bag:
     run_config: dict[str, Any] = field(default_factory=dict)
     metadata: dict[str, Any] | None = None  # rosbag2_bagfile_information of metadata.yaml, if readable
 
+    def pick_topic(self, wanted: str | None, types: tuple[str, ...], role: str) -> str | None:
+        """Return ``wanted`` checked to be in the bag with one of ``types``, else the busiest such topic.
+
+        None when no topic has one of ``types``; ``role`` names the topic in the error (BagError) for
+        a ``wanted`` topic that is missing or of another type.
+        """
+        if wanted is not None:
+            if wanted not in self.topics:
+                names = ", ".join(sorted(self.topics))
+                raise BagError(f"topic {wanted} is not in the bag; its topics: {names}")
+            if self.topics[wanted].type_name not in types:
+                kind = self.topics[wanted].type_name
+                raise BagError(f"{role} topic {wanted} has type {kind}, not {' or '.join(types)}")
+            return wanted
+        found = [name for name, rec in self.topics.items() if rec.type_name in types]
+        return max(found, key=lambda name: self.topics[name].message_count) if found else None
+
     @property
     def message_count(self) -> int:
         """Messages in the bag."""

@@ -529,21 +529,6 @@ class BagHarmonics:
         }
 
 
-def _topic(bag, wanted: str | None, types: tuple[str, ...], role: str) -> str | None:
-    if wanted is not None:
-        if wanted not in bag.topics:
-            raise ParameterError(
-                f"topic {wanted} is not in the bag; its topics: {', '.join(sorted(bag.topics))}"
-            )
-        if bag.topics[wanted].type_name not in types:
-            raise ParameterError(
-                f"{role} topic {wanted} has type {bag.topics[wanted].type_name}, not {' or '.join(types)}"
-            )
-        return wanted
-    found = [name for name, rec in bag.topics.items() if rec.type_name in types]
-    return max(found, key=lambda name: bag.topics[name].message_count) if found else None
-
-
 def _header_ns(msg, log_time_ns: int) -> int:
     header = getattr(msg, "header", None)
     if header is None:
@@ -615,14 +600,14 @@ def harmonics_of_bag(
     )
 
     if channel in JOINT_FIELDS:
-        topic = _topic(bag, state_topic, (JOINT_STATE,), "state")
+        topic = bag.pick_topic(state_topic, (JOINT_STATE,), "state")
         if joint is None and model is not None and getattr(model, "joints", ()):
             joint = model.joints[0][0]
         if joint is None:
             raise ParameterError("give the joint: the bag names no model with joints")
         label = f"{joint}.{channel}"
     elif channel in WRENCH_FIELDS:
-        topic = _topic(bag, wrench_topic, (WRENCH,), "wrench")
+        topic = bag.pick_topic(wrench_topic, (WRENCH,), "wrench")
         label = channel
     else:
         raise ParameterError(
@@ -632,7 +617,7 @@ def harmonics_of_bag(
         raise ParameterError(
             f"no {'JointState' if channel in JOINT_FIELDS else 'WrenchStamped'} topic in the bag"
         )
-    speed_topic = None if rotation_hz is not None else _topic(bag, speed_topic, SPEED_TYPES, "speed")
+    speed_topic = None if rotation_hz is not None else bag.pick_topic(speed_topic, SPEED_TYPES, "speed")
     if rotation_hz is None and wheel_radius_m is None:
         raise ParameterError("give the rotation frequency or the wheel radius: the bag names no wheel model")
     if rotation_hz is None and speed_topic is None and not math.isfinite(config_speed):

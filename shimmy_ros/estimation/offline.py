@@ -74,21 +74,6 @@ class BagMonitorResult:
         }
 
 
-def _pick_topic(bag: Bag, wanted: str | None, types: tuple[str, ...], role: str) -> str | None:
-    if wanted is not None:
-        if wanted not in bag.topics:
-            raise ParameterError(
-                f"topic {wanted} is not in the bag; its topics: {', '.join(sorted(bag.topics))}"
-            )
-        if bag.topics[wanted].type_name not in types:
-            raise ParameterError(
-                f"{role} topic {wanted} has type {bag.topics[wanted].type_name}, not {' or '.join(types)}"
-            )
-        return wanted
-    found = [name for name, rec in bag.topics.items() if rec.type_name in types]
-    return max(found, key=lambda name: bag.topics[name].message_count) if found else None
-
-
 def monitor_bag(
     bag: Bag | str | os.PathLike[str],
     *,
@@ -111,10 +96,10 @@ def monitor_bag(
         raise ParameterError(f"rate must be > 0 Hz, not {rate_hz}")
     if not isinstance(bag, Bag):
         bag = read_bag(bag)
-    state_topic = _pick_topic(bag, state_topic, (JOINT_STATE,), "state")
+    state_topic = bag.pick_topic(state_topic, (JOINT_STATE,), "state")
     if state_topic is None:
         raise ParameterError(f"no sensor_msgs/msg/JointState topic in {bag.directory}")
-    speed_topic = _pick_topic(bag, speed_topic, SPEED_TYPES, "speed")
+    speed_topic = bag.pick_topic(speed_topic, SPEED_TYPES, "speed")
     config = dict(bag.run_config or {})
     given = {k: float(v) for k, v in (parameters or {}).items()}
     parameters = {k: float(v) for k, v in dict(config.get("parameters", {})).items()} | given
