@@ -20,6 +20,7 @@ computes, and returns what ``caster/state`` would have carried.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -144,14 +145,18 @@ def phase_summary(
     t: np.ndarray,
     angle: np.ndarray,
     monitor: tuple[np.ndarray, np.ndarray] | None = None,
+    damper: tuple[np.ndarray, Sequence[str]] | None = None,
 ) -> list[dict]:
     """Summarise the caster angle [rad] per phase: peak, and amplitude over the phase's last second.
 
     ``monitor`` (simulated times [s], levels 0-2) adds per phase the time [s] at each monitor level,
-    the highest level and the level at the phase's end (:func:`phase_levels`).
+    the highest level and the level at the phase's end (:func:`phase_levels`); ``damper`` (simulated
+    times [s], mode names) the time [s] in each damper mode and the mode at the phase's end
+    (:func:`phase_modes`).
     """
     bounds = scenario.phase_bounds()
     levels = phase_levels(bounds, *monitor) if monitor is not None else None
+    modes = phase_modes(bounds, *damper) if damper is not None else None
     phases = []
     for i, (start, end) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
         inside = (t >= start) & (t < end)
@@ -168,8 +173,30 @@ def phase_summary(
         }
         if levels is not None:
             phase.update(levels[i])
+        if modes is not None:
+            phase.update(modes[i])
         phases.append(phase)
     return phases
+
+
+def _held(bounds: list[float], t: np.ndarray, labels: Sequence) -> list[tuple[dict, list, object]]:
+    """Per phase: time [s] per label, the labels seen in time order, the label at the end (or None).
+
+    ``labels[k]`` holds from ``t[k]`` until the next sample; time before the first sample has none.
+    """
+    out = []
+    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
+        # the sample holding at each moment of [start, end): the last one at or before it
+        edges = np.concatenate(([start], t[(t > start) & (t < end)], [end]))
+        held = np.searchsorted(t, edges[:-1], side="right") - 1
+        spent: dict = {}
+        seen = []
+        for j, width in zip(held, np.diff(edges), strict=True):
+            if j >= 0:
+                spent[labels[j]] = spent.get(labels[j], 0.0) + float(width)
+                seen.append(labels[j])
+        out.append((spent, seen, labels[held[-1]] if seen else None))
+    return out
 
 
 def phase_levels(bounds: list[float], t: np.ndarray, level: np.ndarray) -> list[dict]:
@@ -183,27 +210,37 @@ def phase_levels(bounds: list[float], t: np.ndarray, level: np.ndarray) -> list[
     t = np.asarray(t, dtype=float)
     level = np.asarray(level, dtype=float)
     ok = np.isfinite(t) & np.isfinite(level)
-    t, level = t[ok], level[ok].astype(int)
+    names = [LEVEL_NAMES[min(max(v, 0), 2)] for v in level[ok].astype(int)]
     out = []
-    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
-        # the verdict holding at each moment of [start, end): the last one at or before it
-        edges = np.concatenate(([start], t[(t > start) & (t < end)], [end]))
-        held = np.searchsorted(t, edges[:-1], side="right") - 1
-        spent = dict.fromkeys(LEVEL_NAMES, 0.0)
-        seen = []
-        for j, width in zip(held, np.diff(edges), strict=True):
-            if j >= 0:
-                name = LEVEL_NAMES[min(max(level[j], 0), 2)]
-                spent[name] += float(width)
-                seen.append(level[j])
+    for spent, seen, at_end in _held(bounds, t[ok], names):
         out.append(
             {
-                "monitor_time_at_level_s": {k: round(v, 6) for k, v in spent.items()},
-                "monitor_highest_level": LEVEL_NAMES[max(seen)] if seen else None,
-                "monitor_level_at_end": LEVEL_NAMES[level[held[-1]]] if seen else None,
+                "monitor_time_at_level_s": {k: round(spent.get(k, 0.0), 6) for k in LEVEL_NAMES},
+                "monitor_highest_level": max(seen, key=LEVEL_NAMES.index) if seen else None,
+                "monitor_level_at_end": at_end,
             }
         )
     return out
+
+
+def phase_modes(bounds: list[float], t: np.ndarray, mode: Sequence[str]) -> list[dict]:
+    """Return per phase (between consecutive ``bounds`` [s]) the damper's modes over time.
+
+    ``t`` [s] and ``mode`` (names: off, passive, floor, scheduled, active ...) are samples of the
+    damper's effective mode in time order, each holding until the next; time before the first counts
+    as no mode. Per phase: ``damper_time_in_mode_s`` {mode: s} (the modes it was in, in order of
+    appearance) and ``damper_mode_at_end`` (None without a sample in or before the phase).
+    """
+    t = np.asarray(t, dtype=float)
+    ok = np.isfinite(t)
+    modes = [str(m) for m, keep in zip(mode, ok, strict=True) if keep]
+    return [
+        {
+            "damper_time_in_mode_s": {k: round(v, 6) for k, v in spent.items()},
+            "damper_mode_at_end": at_end,
+        }
+        for spent, _, at_end in _held(bounds, t[ok], modes)
+    ]
 
 
 @dataclass(frozen=True)

@@ -53,7 +53,9 @@ def _run(args: argparse.Namespace) -> int:
         summary["late_callbacks"] = sim.stepper.health.late_calls
         summary["stopped_reason"] = sim.stepper.stopped_reason
         summary["events"] = driver.applied
-        summary["phases"] = phase_summary(scenario, t, angle, monitor=driver.monitor_levels())
+        summary["phases"] = phase_summary(
+            scenario, t, angle, monitor=driver.monitor_levels(), damper=driver.damper_modes()
+        )
         recorder = nodes["recorder"]
         summary["published"] = dict(sorted(nodes["published"].counts.items()))
         summary["recorded"] = dict(sorted(recorder.message_counts.items()))

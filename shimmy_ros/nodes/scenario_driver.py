@@ -2,8 +2,8 @@
 
 It follows the sim's simulated time, publishes ``towing/velocity`` (geometry_msgs/TwistStamped) and
 ``caster/kick`` (std_msgs/Float64), switches the damper's parameters at the scenario's times and
-records the caster angle from ``caster/state`` and the monitor's level from ``monitor/estimate`` for
-the run summary.
+records the caster angle from ``caster/state``, the monitor's level from ``monitor/estimate`` and the
+damper's effective mode (sampled on its timer) for the run summary.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ class ScenarioDriver(Node):
         self.create_subscription(JointState, "caster/state", self._on_state, QoSProfile(depth=1000))
         self.levels: list[tuple[float, float]] = []  # (simulated time [s], monitor level) at arrival
         self.create_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 100)
+        self.modes: list[tuple[float, str]] = []  # (simulated time [s], damper mode) at each change
         self._last_speed: float | None = None
         self.create_timer(0.01, self._on_timer)
 
@@ -94,6 +95,10 @@ class ScenarioDriver(Node):
             refused = [r.reason for r in results if not r.successful]
             entry = {"t_s": round(t, 4), "scheduled_s": at, "damper": settings, "refused": refused}
             self.applied.append(entry)
+        # After the switches, so a switch at t counts from t: ``auto`` says which mode it is in.
+        mode = str(getattr(self.damper, "effective_mode", self.damper.controller.settings.mode))
+        if not self.modes or self.modes[-1][1] != mode:
+            self.modes.append((t, mode))
 
     def recorded(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the recorded (simulated time [s], caster angle [rad]) samples."""
@@ -104,6 +109,10 @@ class ScenarioDriver(Node):
         """Return the monitor's levels (0 OK, 1 WARN, 2 ERROR) by simulated time [s] of arrival."""
         data = np.array(self.levels) if self.levels else np.zeros((0, 2))
         return data[:, 0], data[:, 1]
+
+    def damper_modes(self) -> tuple[np.ndarray, list[str]]:
+        """Return the damper's modes by simulated time [s]: the first sample and every change."""
+        return np.array([t for t, _ in self.modes], dtype=float), [m for _, m in self.modes]
 
 
 class PublishCounts:

@@ -66,10 +66,11 @@ def _num(x: Any) -> Any:
 
 
 def _phases(run: RunData) -> list[dict]:
-    """Per phase of the run's scenario: caster angle and the monitor's levels (empty without them).
+    """Per phase of the run's scenario: caster angle, the monitor's levels and the damper's modes.
 
-    Phase times are simulated seconds since the first caster state (the scenario's clock, within one
-    publishing period); the monitor's verdicts are placed on it through the states' receive times.
+    Empty without a scenario or caster states. Phase times are simulated seconds since the first
+    caster state (the scenario's clock, within one publishing period); the monitor's verdicts and the
+    damper's diagnostic reports are placed on it through the states' receive times.
     """
     data = run.run_config.get("scenario")
     s, m = run.state, run.monitor
@@ -80,7 +81,9 @@ def _phases(run: RunData) -> list[dict]:
     monitor = None
     if m is not None and len(m) and "level" in m.columns:
         monitor = (np.interp(m.t_s, s.t_s, sim_t), m.columns["level"])
-    return phase_summary(scenario, sim_t, s.angle_rad, monitor=monitor)
+    modes = run.damper_modes()
+    damper = (np.interp(modes.t_s, s.t_s, sim_t), modes.mode) if modes is not None else None
+    return phase_summary(scenario, sim_t, s.angle_rad, monitor=monitor, damper=damper)
 
 
 def summarize(run: RunData) -> dict[str, Any]:
@@ -144,6 +147,16 @@ def summarize(run: RunData) -> dict[str, Any]:
             for t, k in zip(run.kicks.t_s, run.kicks.value, strict=True)
         ]
     summary["phases"] = _phases(run)
+    modes = run.damper_modes()
+    summary["damper_modes"] = (
+        None
+        if modes is None
+        else {
+            "status": modes.status,
+            "reports": len(modes),
+            "transitions": [{"t_s": t, "mode": mode} for t, mode in modes.transitions()],
+        }
+    )
     for name, d in run.diagnostics.items():
         top = int(d.level.max())
         first = int(np.argmax(d.level == top))
@@ -206,21 +219,28 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     if summary["towing_speed_mps"]:
         v = summary["towing_speed_mps"]
         lines.append(f"- towing speed: {_fmt(v['min'])} .. {_fmt(v['max'])} m/s (last {_fmt(v['last'])})")
+    if summary.get("damper_modes"):
+        d = summary["damper_modes"]
+        steps = ", ".join(f"{e['mode']} from {e['t_s']:.3f} s" for e in d["transitions"])
+        lines.append(f"- damper mode ({d['status']}): {steps}")
     if summary["phases"]:
         lines += [
             "",
             "## Phases of the scenario",
             "",
             "| from [s] | to [s] | peak angle [rad] | final amplitude [rad] | monitor: OK / WARN / ERROR [s] "
-            "| at end |",
-            "|---:|---:|---:|---:|---|---|",
+            "| at end | damper: time per mode [s] | at end |",
+            "|---:|---:|---:|---:|---|---|---|---|",
         ]
         for ph in summary["phases"]:
             spent = ph.get("monitor_time_at_level_s")
             levels = " / ".join(f"{spent[k]:.2f}" for k in ("OK", "WARN", "ERROR")) if spent else "—"
+            in_mode = ph.get("damper_time_in_mode_s")
+            modes = ", ".join(f"{k} {v:.2f}" for k, v in in_mode.items()) if in_mode else "—"
             lines.append(
                 f"| {ph['start_s']:.2f} | {ph['end_s']:.2f} | {ph['peak_abs_caster_angle_rad']:.3g} | "
-                f"{ph['final_amplitude_rad']:.3g} | {levels} | {_fmt(ph.get('monitor_level_at_end'))} |"
+                f"{ph['final_amplitude_rad']:.3g} | {levels} | {_fmt(ph.get('monitor_level_at_end'))} | "
+                f"{modes} | {_fmt(ph.get('damper_mode_at_end'))} |"
             )
     lines += ["", "## Diagnostics", ""]
     if not summary["diagnostics"]:

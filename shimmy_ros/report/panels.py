@@ -1,8 +1,9 @@
 """Report panels: one PNG figure each, drawn from :class:`~shimmy_ros.report.run_data.RunData`.
 
 The time-series panels (caster state, spectrogram with running frequency and amplitude, tyre
-wrench, damper torque, diagnostic levels) live here, the stability chart in
-:mod:`shimmy_ros.report.stability_chart`, the :class:`Panel` interface in
+wrench, damper torque, diagnostic levels, the monitor's estimates with the damper's mode) live here,
+the stability chart in :mod:`shimmy_ros.report.stability_chart`, the risk map in
+:mod:`shimmy_ros.report.risk_map_panel`, the :class:`Panel` interface in
 :mod:`shimmy_ros.report.panel_base`. No model equations: the panels plot recorded series. To add a
 panel, subclass :class:`Panel` and add an instance to :data:`DEFAULT_PANELS` (or pass your own
 tuple to ``build_report``).
@@ -19,6 +20,7 @@ from scipy.signal import spectrogram
 
 from shimmy_ros.analysis.oscillation import dominant_frequency
 from shimmy_ros.report.panel_base import Panel, figure_or_new, mark_kicks
+from shimmy_ros.report.risk_map_panel import RiskMapPanel
 from shimmy_ros.report.run_data import DIAGNOSTIC_LEVEL_NAMES, CasterState, RunData
 from shimmy_ros.report.stability_chart import (
     STABLE_COLOR,
@@ -26,6 +28,7 @@ from shimmy_ros.report.stability_chart import (
     StabilityChart,
     StabilityChartPanel,
 )
+from shimmy_ros.scenario import phase_modes
 
 __all__ = [
     "DEFAULT_PANELS",
@@ -36,6 +39,7 @@ __all__ = [
     "DiagnosticsPanel",
     "MonitorPanel",
     "Panel",
+    "RiskMapPanel",
     "RunningOscillation",
     "SpectrogramPanel",
     "StabilityChart",
@@ -313,8 +317,16 @@ class DiagnosticsPanel(Panel):
         return fig
 
 
+# The damper's modes bottom-up on the mode axis; others follow in order of appearance.
+DAMPER_MODE_ORDER = ("off", "passive", "floor", "scheduled", "active")
+
+
 class MonitorPanel(Panel):
-    """The monitor's level, frequency and amplitude (from ``monitor/estimate``) under the caster angle."""
+    """The monitor's amplitude, frequency and level, and the damper's mode, under the caster angle.
+
+    The level comes from ``monitor/estimate``, the damper's mode (``effective_mode``, else ``mode``)
+    from its diagnostic status; the mode row is left out without damper diagnostics.
+    """
 
     name = "monitor"
     file_name = "monitor.png"
@@ -327,18 +339,34 @@ class MonitorPanel(Panel):
         return None if run.state is not None and len(run.state) else run.missing("state")
 
     def render(self, run: RunData):
-        """Draw, and return the time [s] the monitor spent at each level."""
+        """Draw, and return the time [s] the monitor spent at each level and the damper in each mode."""
         m = run.monitor
         level = m.columns["level"]
         dt = np.diff(np.append(m.t_s, m.t_s[-1]))
         spent = {n: float(dt[level == i].sum()) for i, n in enumerate(DIAGNOSTIC_LEVEL_NAMES[:3])}
-        return self.draw(run), {"monitor_time_at_level_s": spent}
+        values = {"monitor_time_at_level_s": spent}
+        modes = run.damper_modes()
+        if modes is not None:
+            # each report's mode holds until the next, the last one to the end of the bag
+            held = phase_modes(
+                [float(modes.t_s[0]), max(run.duration_s, float(modes.t_s[-1]))], modes.t_s, modes.mode
+            )
+            values["damper_time_in_mode_s"] = held[0]["damper_time_in_mode_s"]
+        return self.draw(run), values
+
+    @staticmethod
+    def mode_axis(modes: tuple[str, ...]) -> list[str]:
+        """Return the damper modes of the mode row, bottom-up: the known order, then the others."""
+        return [m for m in DAMPER_MODE_ORDER if m in modes] + sorted(set(modes) - set(DAMPER_MODE_ORDER))
 
     def draw(self, run: RunData, figure=None):
-        """Caster angle with the estimated amplitude envelope, the frequency, and the level."""
-        fig = figure_or_new(figure, (10, 7))
+        """Caster angle with the estimated amplitude envelope, the frequency, the level, the damper mode."""
         s, m = run.state, run.monitor
-        ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True, height_ratios=(3, 2, 1))
+        modes = run.damper_modes()
+        fig = figure_or_new(figure, (10, 8 if modes is not None else 7))
+        rows = (3, 2, 1, 1) if modes is not None else (3, 2, 1)
+        axes = fig.subplots(len(rows), 1, sharex=True, height_ratios=rows)
+        ax1, ax2, ax3 = axes[:3]
         ax1.plot(s.t_s, s.angle_rad, lw=0.6, color="tab:blue", label="caster angle")
         amplitude = m.columns["amplitude_rad"]
         ax1.plot(m.t_s, amplitude, lw=1.2, color="tab:red", label="monitor amplitude (half peak-to-peak)")
@@ -348,11 +376,31 @@ class MonitorPanel(Panel):
         mark_kicks(run, (ax1, ax2, ax3))
         ax2.plot(m.t_s, m.columns["frequency_hz"], lw=1.0, color="tab:green")
         ax2.set_ylabel("frequency [Hz]")
-        ax3.step(m.t_s, m.columns["level"], where="post", lw=1.2, color="black")
+        ax3.step(m.t_s, m.columns["level"], where="post", lw=1.2, color="black", gid="monitor_level")
         ax3.set_yticks(range(3), list(DIAGNOSTIC_LEVEL_NAMES[:3]))
         ax3.set_ylim(-0.5, 2.5)
-        ax3.set_xlabel("time since bag start [s]")
-        for ax in (ax1, ax2, ax3):
+        ax3.set_ylabel("monitor level")
+        if modes is not None:
+            ax4 = axes[3]
+            names = self.mode_axis(modes.mode)
+            index = np.array([names.index(mode) for mode in modes.mode], dtype=float)
+            # Hold the last mode one reporting period, as the diagnostics panel does.
+            period = float(np.median(np.diff(modes.t_s))) if len(modes) > 1 else 1.0
+            end = min(modes.t_s[-1] + period, max(run.duration_s, modes.t_s[-1]))
+            ax4.step(
+                np.append(modes.t_s, end),
+                np.append(index, index[-1]),
+                where="post",
+                lw=1.2,
+                color="tab:brown",
+                gid="damper_mode",
+            )
+            ax4.set_yticks(range(len(names)), names)
+            ax4.set_ylim(-0.5, len(names) - 0.5)
+            ax4.set_ylabel("damper mode")
+            mark_kicks(run, (ax4,))
+        axes[-1].set_xlabel("time since bag start [s]")
+        for ax in axes:
             ax.grid(True, alpha=0.3)
         fig.suptitle(f"{self.title} ({run.roles['monitor_estimate']})")
         return fig
@@ -365,5 +413,6 @@ DEFAULT_PANELS: tuple[Panel, ...] = (
     DamperPanel(),
     DiagnosticsPanel(),
     MonitorPanel(),
+    RiskMapPanel(),
     StabilityChartPanel(),
 )

@@ -111,15 +111,50 @@ class EstimateSeries:
 
 @dataclass(frozen=True)
 class DiagnosticSeries:
-    """Levels (0 OK, 1 WARN, 2 ERROR, 3 STALE) and messages of one status name over time."""
+    """Levels (0 OK, 1 WARN, 2 ERROR, 3 STALE), messages and key-values of one status name over time."""
 
     t_s: np.ndarray
     level: np.ndarray
     messages: tuple[str, ...]
+    values: tuple[dict[str, str], ...] = ()  # the key-values of each report
 
     def __len__(self) -> int:
         """Return the number of reports."""
         return self.t_s.size
+
+    def value(self, *keys: str) -> tuple[str | None, ...]:
+        """Return per report the value of the first of ``keys`` it carries (None where it has none)."""
+        out = []
+        for kv in self.values or ({},) * len(self):
+            out.append(next((kv[k] for k in keys if k in kv), None))
+        return tuple(out)
+
+
+# The damper's mode key-values, preferred first: ``auto`` reports the mode it is in as
+# ``effective_mode``; the fixed modes report only ``mode``.
+DAMPER_MODE_KEYS = ("effective_mode", "mode")
+DAMPER_STATUS_SUFFIX = "damper"
+
+
+@dataclass(frozen=True)
+class ModeSeries:
+    """The damper's mode over time, from the key-values of its diagnostic status."""
+
+    status: str  # the status name it comes from
+    t_s: np.ndarray
+    mode: tuple[str, ...]
+
+    def __len__(self) -> int:
+        """Return the number of reports."""
+        return self.t_s.size
+
+    def transitions(self) -> list[tuple[float, str]]:
+        """Return (t [s], mode) of the first report and of every report whose mode differs from the last."""
+        out: list[tuple[float, str]] = []
+        for t, mode in zip(self.t_s, self.mode, strict=True):
+            if not out or out[-1][1] != mode:
+                out.append((float(t), mode))
+        return out
 
 
 @dataclass
@@ -169,6 +204,22 @@ class RunData:
             return (float(value), "run configuration parameter") if value is not None else (None, "")
         except (TypeError, ValueError):
             return None, ""
+
+    def damper_modes(self) -> ModeSeries | None:
+        """Return the damper's mode over time (``effective_mode``, else ``mode``), or None.
+
+        From the diagnostic status whose name ends with ``damper`` (the one with most reports that
+        carry a mode); reports without a mode key are left out.
+        """
+        best: ModeSeries | None = None
+        for name, d in self.diagnostics.items():
+            if not name.rstrip().endswith(DAMPER_STATUS_SUFFIX):
+                continue
+            modes = d.value(*DAMPER_MODE_KEYS)
+            keep = np.array([m is not None for m in modes], dtype=bool)
+            if keep.any() and (best is None or keep.sum() > len(best)):
+                best = ModeSeries(name, d.t_s[keep], tuple(m for m in modes if m is not None))
+        return best
 
     def missing(self, role: str) -> str:
         """Return a one-line reason why the series of ``role`` is absent (for skipped panels)."""
@@ -261,20 +312,21 @@ class _ScalarCollector:
 
 class _DiagnosticCollector:
     def __init__(self) -> None:
-        self.by_name: dict[str, tuple[list, list, list]] = {}
+        self.by_name: dict[str, tuple[list, list, list, list]] = {}
 
     def add(self, t_s: float, msg: Any) -> None:
         for status in msg.status:
-            t, level, text = self.by_name.setdefault(str(status.name), ([], [], []))
+            t, level, text, values = self.by_name.setdefault(str(status.name), ([], [], [], []))
             raw = status.level
             t.append(t_s)
             level.append(raw[0] if isinstance(raw, (bytes, bytearray)) else int(raw))
             text.append(str(status.message))
+            values.append({str(kv.key): str(kv.value) for kv in status.values})
 
     def result(self) -> dict[str, DiagnosticSeries]:
         return {
-            name: DiagnosticSeries(np.asarray(t), np.asarray(level, dtype=int), tuple(text))
-            for name, (t, level, text) in sorted(self.by_name.items())
+            name: DiagnosticSeries(np.asarray(t), np.asarray(level, dtype=int), tuple(text), tuple(values))
+            for name, (t, level, text, values) in sorted(self.by_name.items())
         }
 
 
