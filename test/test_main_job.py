@@ -65,6 +65,7 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
         "damper_torque",
         "diagnostics",
         "monitor",
+        "risk_map",
         "stability_chart",
     }
     for path in report["figures"].values():
@@ -99,3 +100,22 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
         for level, seconds in live["monitor_time_at_level_s"].items():
             assert abs(from_bag["monitor_time_at_level_s"][level] - seconds) < 0.5, (live, from_bag)
     assert "## Phases of the scenario" in (tmp_path / "report" / "summary.md").read_text()
+    # The damper's mode per phase (sampled by the driver): off until the switch, then passive.
+    modes = [p["damper_mode_at_end"] for p in summary["phases"]]
+    in_mode = [p["damper_time_in_mode_s"] for p in summary["phases"]]
+    print(f"TIMING main job damper modes at phase ends {modes}, time in modes {in_mode}")
+    assert modes == ["off", "off", "off", "passive"]
+    assert set(in_mode[2]) == {"off"} and in_mode[3]["passive"] > 0.9 * (damped["end_s"] - damped["start_s"])
+    # The report's, from the damper's 1 Hz diagnostics in the bag: the same wherever it has a report.
+    from_bag = [p["damper_mode_at_end"] for p in numbers["phases"]]
+    assert (
+        all(b in (live, None) for b, live in zip(from_bag, modes, strict=True)) and from_bag[1:] == modes[1:]
+    )
+    # The risk map: both kicks at a bistable point, the small one below the map's kick threshold,
+    # the large one above it.
+    points = numbers["panel_values"]["risk_map"]["operating_points"]
+    kicks = [p for p in points if p["what"] == "kick"]
+    assert [p["region"] for p in kicks] == ["bistable", "bistable"]
+    small, large = kicks
+    assert small["kick_rad_s"] < small["kick_threshold_rad_s"]
+    assert large["kick_rad_s"] > large["kick_threshold_rad_s"]

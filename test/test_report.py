@@ -322,7 +322,7 @@ def test_trolley_chart_boundary_at_the_critical_caster_length_and_skipped_panels
     n = write_state_only_bag(tmp_path / "bag", RIGID_CONFIG)
     result = build_report(tmp_path / "bag", tmp_path / "report")
     assert result.failed == {}
-    assert set(result.figures) == {"caster_state", "caster_spectrogram", "stability_chart"}
+    assert set(result.figures) == {"caster_state", "caster_spectrogram", "risk_map", "stability_chart"}
     for path in result.figures.values():
         assert_png_with_content(path)
     reasons = result.skipped
@@ -406,6 +406,7 @@ def test_cli_prints_the_paths_written_and_json(tmp_path, capsys):
     assert [p.rsplit("/", 1)[-1] for p in paths] == [
         "caster_state.png",
         "caster_spectrogram.png",
+        "risk_map.png",
         "stability_chart.png",
         "summary.md",
         "summary.json",
@@ -416,7 +417,7 @@ def test_cli_prints_the_paths_written_and_json(tmp_path, capsys):
     args = ["report", str(tmp_path / "bag"), "--out", str(tmp_path / "out2"), "--json", "--dpi", "50"]
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out["figures"]) == {"caster_state", "caster_spectrogram", "stability_chart"}
+    assert set(out["figures"]) == {"caster_state", "caster_spectrogram", "risk_map", "stability_chart"}
     assert set(out["skipped"]) == {"tyre_wrench", "damper_torque", "diagnostics", "monitor"}
     assert out["failed"] == {}
     assert json.loads(Path(out["summary_json"]).read_text())["run"]["model"] == "rigid_caster"

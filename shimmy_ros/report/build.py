@@ -262,6 +262,24 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                 f"- t = {p['t_s']:.3f} s: V = {p['towing_speed_mps']:.4g} m/s, "
                 f"l = {p['caster_length_m']:.4g} m: max Re = {p['max_real_part_1_s']:+.4g} 1/s ({verdict})"
             )
+    risk = summary.get("panel_values", {}).get("risk_map")
+    if risk:
+        lines += [
+            "",
+            f"## Risk map at the operating points (`{Path(risk['map_file']).name}`, kicks up to "
+            f"{risk['kick_max_rad_s']:g} rad/s)",
+            "",
+            "| point | t [s] | towing speed [m/s] | caster length [m] | region | kick threshold [rad/s] "
+            "| monitor |",
+            "|---|---:|---:|---:|---|---:|---|",
+        ]
+        for p in risk["operating_points"]:
+            what = f"kick {p['kick_rad_s']:+g} rad/s" if p["what"] == "kick" else p["what"]
+            threshold = _fmt(p["kick_threshold_rad_s"], ".3g")
+            lines.append(
+                f"| {what} | {p['t_s']:.3f} | {p['towing_speed_mps']:.4g} | {p['caster_length_m']:.4g} | "
+                f"{_fmt(p['region'])} | {threshold} | {_fmt(p['monitor_level'])} |"
+            )
     panels = summary["panels"]
     lines += ["", "## Figures", ""]
     lines += [f"- [{name}]({file})" for name, file in panels["figures"].items()] or ["None."]
