@@ -317,7 +317,7 @@ class DiagnosticsPanel(Panel):
         return fig
 
 
-# The damper's modes bottom-up on the mode axis; others follow in order of appearance.
+# The damper's modes bottom-up on the mode axis in the order auto escalates; unknown ones above, sorted.
 DAMPER_MODE_ORDER = ("off", "passive", "floor", "scheduled", "active")
 
 
