@@ -9,7 +9,9 @@ A scenario file (config/scenarios/*.yaml) holds::
     speed_profile: [[t, v], ...]       # s, m/s; linear in between, held beyond the ends
     impulses: [[t, delta_rate], ...]   # s, rad/s caster-rate kicks
     damper: [[t, {mode: ..., ...}], ...]   # damper_node parameters switched at t
+    monitor: {rules.speed_margin_m_s: 0.01, ...}   # monitor_node parameters for the run (optional)
 
+The run splits into phases at every kick, damper switch and inner point of the speed profile.
 Scaling the duration scales every time in it, so a shorter run keeps the same story.
 
 :func:`play_offline` plays a scenario without ROS on the sim node's own stepping (the
@@ -56,6 +58,7 @@ class Scenario:
     damper: tuple[tuple[float, dict], ...] = ()
     description: str = ""
     path: str = ""  # the file it was loaded from
+    monitor: dict = field(default_factory=dict)  # monitor_node parameters (name -> value)
 
     def scaled(self, duration: float) -> Scenario:
         """Return the scenario stretched to ``duration`` [s] (every event time scaled with it)."""
@@ -90,7 +93,10 @@ class Scenario:
 
     def phase_bounds(self) -> list[float]:
         """Return the times that split the run into phases (start, each event, end)."""
-        events = sorted({0.0, self.duration, *(t for t, _ in self.impulses), *(t for t, _ in self.damper)})
+        inner_speeds = [t for t, _ in self.speed_profile[1:-1]]
+        events = sorted(
+            {0.0, self.duration, *(t for t, _ in self.impulses), *(t for t, _ in self.damper), *inner_speeds}
+        )
         return [t for t in events if 0.0 <= t <= self.duration]
 
 
@@ -134,6 +140,7 @@ def load_scenario(path: str | Path) -> Scenario:
         damper=tuple(damper),
         description=str(data.get("description", "")).strip(),
         path=str(path),
+        monitor=dict(data.get("monitor") or {}),
     )
 
 
@@ -146,17 +153,26 @@ def phase_summary(
     angle: np.ndarray,
     monitor: tuple[np.ndarray, np.ndarray] | None = None,
     damper: tuple[np.ndarray, Sequence[str]] | None = None,
+    rules: tuple[np.ndarray, Sequence[Sequence[str]]] | None = None,
 ) -> list[dict]:
     """Summarise the caster angle [rad] per phase: peak, and amplitude over the phase's last second.
 
     ``monitor`` (simulated times [s], levels 0-2) adds per phase the time [s] at each monitor level,
     the highest level and the level at the phase's end (:func:`phase_levels`); ``damper`` (simulated
     times [s], mode names) the time [s] in each damper mode and the mode at the phase's end
-    (:func:`phase_modes`).
+    (:func:`phase_modes`); ``rules`` (simulated times [s], the monitor's raised rule names at each) the
+    rules raised at any time in the phase, ``monitor_rules``.
     """
     bounds = scenario.phase_bounds()
     levels = phase_levels(bounds, *monitor) if monitor is not None else None
     modes = phase_modes(bounds, *damper) if damper is not None else None
+    raised = None
+    if rules is not None:
+        sets = ["+".join(sorted(names)) for names in rules[1]]
+        raised = [
+            sorted({n for combo in seen for n in combo.split("+") if n})
+            for _, seen, _ in _held(bounds, np.asarray(rules[0], dtype=float), sets)
+        ]
     phases = []
     for i, (start, end) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
         inside = (t >= start) & (t < end)
@@ -175,6 +191,8 @@ def phase_summary(
             phase.update(levels[i])
         if modes is not None:
             phase.update(modes[i])
+        if raised is not None:
+            phase["monitor_rules"] = raised[i]
         phases.append(phase)
     return phases
 

@@ -54,7 +54,12 @@ def _run(args: argparse.Namespace) -> int:
         summary["stopped_reason"] = sim.stepper.stopped_reason
         summary["events"] = driver.applied
         summary["phases"] = phase_summary(
-            scenario, t, angle, monitor=driver.monitor_levels(), damper=driver.damper_modes()
+            scenario,
+            t,
+            angle,
+            monitor=driver.monitor_levels(),
+            damper=driver.damper_modes(),
+            rules=driver.monitor_rules(),
         )
         recorder = nodes["recorder"]
         summary["published"] = dict(sorted(nodes["published"].counts.items()))

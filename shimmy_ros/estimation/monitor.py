@@ -111,6 +111,7 @@ class MonitorState:
         out = {k: f"{v:.6g}" for k, v in values.items()}
         out["region"] = (self.map_answer or {}).get("region") or "none"
         out["map"] = self.map_reason or "valid"
+        out["rules"] = ",".join(r.rule for r in self.verdict.reasons) or "none"  # raised, highest level first
         return out
 
 

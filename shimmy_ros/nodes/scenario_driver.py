@@ -32,9 +32,9 @@ STARTUP_SLACK_S = 30.0
 NODE_NAME = "shimmy_scenario"
 
 
-def damper_parameters(settings: dict) -> list[Parameter]:
-    """Return damper_node parameters for one scenario damper entry."""
-    # YAML writes 1 for 1.0; the damper's double parameters refuse an integer.
+def node_parameters(settings: dict) -> list[Parameter]:
+    """Return node parameters for one scenario entry (a damper switch, the monitor settings)."""
+    # YAML writes 1 for 1.0; double parameters refuse an integer.
     return [
         Parameter(k, value=float(v) if isinstance(v, int) and not isinstance(v, bool) else v)
         for k, v in settings.items()
@@ -44,9 +44,9 @@ def damper_parameters(settings: dict) -> list[Parameter]:
 class ScenarioDriver(Node):
     """Drive one scenario against the sim and damper nodes of the same process."""
 
-    def __init__(self, context: Context, scenario: Scenario, sim, damper, **kwargs):
+    def __init__(self, context: Context, scenario: Scenario, sim, damper, monitor=None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        self.scenario, self.sim, self.damper = scenario, sim, damper
+        self.scenario, self.sim, self.damper, self.monitor = scenario, sim, damper, monitor
         self._impulses = list(scenario.impulses)
         self._switches = [(t, s) for t, s in scenario.damper if t > 0.0]
         self.applied: list[dict] = []
@@ -57,6 +57,7 @@ class ScenarioDriver(Node):
         self.levels: list[tuple[float, float]] = []  # (simulated time [s], monitor level) at arrival
         self.create_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 100)
         self.modes: list[tuple[float, str]] = []  # (simulated time [s], damper mode) at each change
+        self.rules: list[tuple[float, tuple[str, ...]]] = []  # (simulated time [s], raised monitor rules)
         self._last_speed: float | None = None
         self.create_timer(0.01, self._on_timer)
 
@@ -91,7 +92,7 @@ class ScenarioDriver(Node):
             self.applied.append({"t_s": round(t, 4), "scheduled_s": at, "kick_rad_per_s": kick})
         while self._switches and self._switches[0][0] <= t:
             at, settings = self._switches.pop(0)
-            results = self.damper.set_parameters(damper_parameters(settings))
+            results = self.damper.set_parameters(node_parameters(settings))
             refused = [r.reason for r in results if not r.successful]
             entry = {"t_s": round(t, 4), "scheduled_s": at, "damper": settings, "refused": refused}
             self.applied.append(entry)
@@ -99,6 +100,11 @@ class ScenarioDriver(Node):
         mode = str(getattr(self.damper, "effective_mode", self.damper.controller.settings.mode))
         if not self.modes or self.modes[-1][1] != mode:
             self.modes.append((t, mode))
+        state = getattr(self.monitor, "state", None)
+        if state is not None:
+            raised = tuple(sorted(r.rule for r in state.verdict.reasons))
+            if not self.rules or self.rules[-1][1] != raised:
+                self.rules.append((t, raised))
 
     def recorded(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the recorded (simulated time [s], caster angle [rad]) samples."""
@@ -109,6 +115,10 @@ class ScenarioDriver(Node):
         """Return the monitor's levels (0 OK, 1 WARN, 2 ERROR) by simulated time [s] of arrival."""
         data = np.array(self.levels) if self.levels else np.zeros((0, 2))
         return data[:, 0], data[:, 1]
+
+    def monitor_rules(self) -> tuple[np.ndarray, list[tuple[str, ...]]]:
+        """Return the monitor's raised rules by simulated time [s]: the first sample and every change."""
+        return np.array([t for t, _ in self.rules], dtype=float), [r for _, r in self.rules]
 
     def damper_modes(self) -> tuple[np.ndarray, list[str]]:
         """Return the damper's modes by simulated time [s]: the first sample and every change."""
@@ -193,7 +203,9 @@ def run_scenario(
         return nodes["recorder"]
 
     def make_driver(context):
-        nodes["driver"] = ScenarioDriver(context, scenario, nodes["sim"], nodes["damper"])
+        nodes["driver"] = ScenarioDriver(
+            context, scenario, nodes["sim"], nodes["damper"], monitor=nodes.get("monitor")
+        )
         return nodes["driver"]
 
     def quiesce(graph_nodes):
@@ -209,8 +221,8 @@ def run_scenario(
 
     factories = [
         make("sim", SimNode, sim_params),
-        make("monitor", MonitorNode),
-        make("damper", DamperNode, damper_parameters(first_damper)),
+        make("monitor", MonitorNode, node_parameters(scenario.monitor)),
+        make("damper", DamperNode, node_parameters(first_damper)),
         make_recorder,
         make_driver,
     ]
