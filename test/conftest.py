@@ -224,6 +224,7 @@ ROS_MODULES = {
     "test_bag_recover",
     "test_bag_writer",
     "test_cli",
+    "test_damper_auto",
     "test_graph_checks",
     "test_main_job",
     "test_monitor_node",
