@@ -28,7 +28,9 @@ from shimmy_ros.nodes.sim_node import SimNode
 OK, WARN, ERROR = 0, 1, 2
 LEVEL = ESTIMATE_FIELDS.index("level")
 AMPLITUDE = ESTIMATE_FIELDS.index("amplitude_rad")
-LATENCY_S = 0.5  # a new level to the new law's first command; measured 2-40 ms (TIMING lines)
+# a new level to the new law's first command: measured 3-13 ms, 22 ms beside two CPU hogs; a silent
+# monitor to the scheduled law: the timeout plus 3-100 ms, plus 140 ms beside the hogs
+LATENCY_S = 0.5
 
 
 def params(**values):
