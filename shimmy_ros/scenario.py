@@ -9,7 +9,9 @@ A scenario file (config/scenarios/*.yaml) holds::
     speed_profile: [[t, v], ...]       # s, m/s; linear in between, held beyond the ends
     impulses: [[t, delta_rate], ...]   # s, rad/s caster-rate kicks
     damper: [[t, {mode: ..., ...}], ...]   # damper_node parameters switched at t
+    monitor: {rules.speed_margin_m_s: 0.01, ...}   # monitor_node parameters for the run (optional)
 
+The run splits into phases at every kick, damper switch and inner point of the speed profile.
 Scaling the duration scales every time in it, so a shorter run keeps the same story.
 
 :func:`play_offline` plays a scenario without ROS on the sim node's own stepping (the
@@ -20,6 +22,7 @@ computes, and returns what ``caster/state`` would have carried.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -55,6 +58,7 @@ class Scenario:
     damper: tuple[tuple[float, dict], ...] = ()
     description: str = ""
     path: str = ""  # the file it was loaded from
+    monitor: dict = field(default_factory=dict)  # monitor_node parameters (name -> value)
 
     def scaled(self, duration: float) -> Scenario:
         """Return the scenario stretched to ``duration`` [s] (every event time scaled with it)."""
@@ -89,7 +93,10 @@ class Scenario:
 
     def phase_bounds(self) -> list[float]:
         """Return the times that split the run into phases (start, each event, end)."""
-        events = sorted({0.0, self.duration, *(t for t, _ in self.impulses), *(t for t, _ in self.damper)})
+        inner_speeds = [t for t, _ in self.speed_profile[1:-1]]
+        events = sorted(
+            {0.0, self.duration, *(t for t, _ in self.impulses), *(t for t, _ in self.damper), *inner_speeds}
+        )
         return [t for t in events if 0.0 <= t <= self.duration]
 
 
@@ -133,6 +140,7 @@ def load_scenario(path: str | Path) -> Scenario:
         damper=tuple(damper),
         description=str(data.get("description", "")).strip(),
         path=str(path),
+        monitor=dict(data.get("monitor") or {}),
     )
 
 
@@ -144,14 +152,27 @@ def phase_summary(
     t: np.ndarray,
     angle: np.ndarray,
     monitor: tuple[np.ndarray, np.ndarray] | None = None,
+    damper: tuple[np.ndarray, Sequence[str]] | None = None,
+    rules: tuple[np.ndarray, Sequence[Sequence[str]]] | None = None,
 ) -> list[dict]:
     """Summarise the caster angle [rad] per phase: peak, and amplitude over the phase's last second.
 
     ``monitor`` (simulated times [s], levels 0-2) adds per phase the time [s] at each monitor level,
-    the highest level and the level at the phase's end (:func:`phase_levels`).
+    the highest level and the level at the phase's end (:func:`phase_levels`); ``damper`` (simulated
+    times [s], mode names) the time [s] in each damper mode and the mode at the phase's end
+    (:func:`phase_modes`); ``rules`` (simulated times [s], the monitor's raised rule names at each) the
+    rules raised at any time in the phase, ``monitor_rules``.
     """
     bounds = scenario.phase_bounds()
     levels = phase_levels(bounds, *monitor) if monitor is not None else None
+    modes = phase_modes(bounds, *damper) if damper is not None else None
+    raised = None
+    if rules is not None:
+        sets = ["+".join(sorted(names)) for names in rules[1]]
+        raised = [
+            sorted({n for combo in seen for n in combo.split("+") if n})
+            for _, seen, _ in _held(bounds, np.asarray(rules[0], dtype=float), sets)
+        ]
     phases = []
     for i, (start, end) in enumerate(zip(bounds[:-1], bounds[1:], strict=True)):
         inside = (t >= start) & (t < end)
@@ -168,8 +189,32 @@ def phase_summary(
         }
         if levels is not None:
             phase.update(levels[i])
+        if modes is not None:
+            phase.update(modes[i])
+        if raised is not None:
+            phase["monitor_rules"] = raised[i]
         phases.append(phase)
     return phases
+
+
+def _held(bounds: list[float], t: np.ndarray, labels: Sequence) -> list[tuple[dict, list, object]]:
+    """Per phase: time [s] per label, the labels seen in time order, the label at the end (or None).
+
+    ``labels[k]`` holds from ``t[k]`` until the next sample; time before the first sample has none.
+    """
+    out = []
+    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
+        # the sample holding at each moment of [start, end): the last one at or before it
+        edges = np.concatenate(([start], t[(t > start) & (t < end)], [end]))
+        held = np.searchsorted(t, edges[:-1], side="right") - 1
+        spent: dict = {}
+        seen = []
+        for j, width in zip(held, np.diff(edges), strict=True):
+            if j >= 0:
+                spent[labels[j]] = spent.get(labels[j], 0.0) + float(width)
+                seen.append(labels[j])
+        out.append((spent, seen, labels[held[-1]] if seen else None))
+    return out
 
 
 def phase_levels(bounds: list[float], t: np.ndarray, level: np.ndarray) -> list[dict]:
@@ -183,27 +228,37 @@ def phase_levels(bounds: list[float], t: np.ndarray, level: np.ndarray) -> list[
     t = np.asarray(t, dtype=float)
     level = np.asarray(level, dtype=float)
     ok = np.isfinite(t) & np.isfinite(level)
-    t, level = t[ok], level[ok].astype(int)
+    names = [LEVEL_NAMES[min(max(v, 0), 2)] for v in level[ok].astype(int)]
     out = []
-    for start, end in zip(bounds[:-1], bounds[1:], strict=True):
-        # the verdict holding at each moment of [start, end): the last one at or before it
-        edges = np.concatenate(([start], t[(t > start) & (t < end)], [end]))
-        held = np.searchsorted(t, edges[:-1], side="right") - 1
-        spent = dict.fromkeys(LEVEL_NAMES, 0.0)
-        seen = []
-        for j, width in zip(held, np.diff(edges), strict=True):
-            if j >= 0:
-                name = LEVEL_NAMES[min(max(level[j], 0), 2)]
-                spent[name] += float(width)
-                seen.append(level[j])
+    for spent, seen, at_end in _held(bounds, t[ok], names):
         out.append(
             {
-                "monitor_time_at_level_s": {k: round(v, 6) for k, v in spent.items()},
-                "monitor_highest_level": LEVEL_NAMES[max(seen)] if seen else None,
-                "monitor_level_at_end": LEVEL_NAMES[level[held[-1]]] if seen else None,
+                "monitor_time_at_level_s": {k: round(spent.get(k, 0.0), 6) for k in LEVEL_NAMES},
+                "monitor_highest_level": max(seen, key=LEVEL_NAMES.index) if seen else None,
+                "monitor_level_at_end": at_end,
             }
         )
     return out
+
+
+def phase_modes(bounds: list[float], t: np.ndarray, mode: Sequence[str]) -> list[dict]:
+    """Return per phase (between consecutive ``bounds`` [s]) the damper's modes over time.
+
+    ``t`` [s] and ``mode`` (names: off, passive, floor, scheduled, active ...) are samples of the
+    damper's effective mode in time order, each holding until the next; time before the first counts
+    as no mode. Per phase: ``damper_time_in_mode_s`` {mode: s} (the modes it was in, in order of
+    appearance) and ``damper_mode_at_end`` (None without a sample in or before the phase).
+    """
+    t = np.asarray(t, dtype=float)
+    ok = np.isfinite(t)
+    modes = [str(m) for m, keep in zip(mode, ok, strict=True) if keep]
+    return [
+        {
+            "damper_time_in_mode_s": {k: round(v, 6) for k, v in spent.items()},
+            "damper_mode_at_end": at_end,
+        }
+        for spent, _, at_end in _held(bounds, t[ok], modes)
+    ]
 
 
 @dataclass(frozen=True)
