@@ -5,8 +5,9 @@ speed it applies what the map says the wheel needs there, the map's ``required_d
 total yaw damping with which a kick of the map's ``kick_max`` also dies out: globally safe up to
 that kick size) or ``required_damping_linear`` (linear stability only), minus the damping the
 model already has, times a safety factor. :class:`GainTable` (a
-:class:`~shimmy_ros.control.damper.GainSchedule`) holds the active law's PD gains over speed (designed by :func:`shimmy_ros.analysis.active_design.design_gains`, defined there beside
-the design as :class:`~shimmy_ros.analysis.damping_schedule.ScheduleTable` is beside its own).
+:class:`~shimmy_ros.control.damper.GainSchedule`) holds the active law's PD gains over speed, as
+:func:`shimmy_ros.analysis.active_design.design_gains` designs them; it is defined there, beside its
+design, as :class:`~shimmy_ros.analysis.damping_schedule.ScheduleTable` is beside its own.
 """
 
 from __future__ import annotations
