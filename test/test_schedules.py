@@ -273,3 +273,40 @@ def test_active_gains_suppress_the_shimmy_cycle_with_the_torque_inside_its_limit
     slew = float(np.max(np.abs(np.diff(np.concatenate(([0.0], torque))))) / PERIOD)
     print(f"active: peak torque {peak:.3f} N m, slew {slew:.1f} N m/s, settled in {settled_s:.2f} s")
     assert slew < rate_limit  # N m/s
+
+
+# ----------------------------------------------------------------- shimmy schedule
+def test_schedule_command_writes_map_and_gain_tables(tmp_path, capsys):
+    from shimmy_ros.analysis.damping_schedule import ScheduleTable
+    from shimmy_ros.cli import schedule_cmd
+    from shimmy_ros.cli.main import main
+    from shimmy_ros.config_paths import file_sha256
+    from shimmy_ros.control.schedules import DAMPING_FIELDS
+
+    assert schedule_cmd._FIELDS == DAMPING_FIELDS
+    out = tmp_path / "map.yaml"
+    common = ["brush_sliding", "--params", "beregi_table1", "--set", "caster_length=0.02"]
+    args = ["schedule", *common, "--from-map", "--field", "required_damping", "--safety-factor", "1.5"]
+    assert main([*args, "--speeds", "0.01:0.13:3", "--out", str(out)]) == 0
+    table = ScheduleTable.from_yaml(out)
+    schedule = MapDampingSchedule(brush_lookup(), safety_factor=1.5)
+    assert table.dampings == pytest.approx([schedule.damping_at(v) for v in (0.01, 0.07, 0.13)], rel=1e-12)
+    info = table.provenance
+    assert info["map_file"] == "config/maps/brush_sliding_beregi_table1.nc"
+    assert info["map_sha256"] == file_sha256(config_dir() / "maps" / "brush_sliding_beregi_table1.nc")
+    assert info["clamped_speeds"] == [0.01]  # below the map's lowest speed
+    gains = tmp_path / "gains.yaml"
+    trolley = ["rigid_caster", "--params", "takacs2005_trolley", "--set", "caster_length=0.05"]
+    assert (
+        main(
+            ["schedule", *trolley, "--gains", "--target-decay", "2", "--speeds", "1:3:2", "--out", str(gains)]
+        )
+        == 0
+    )
+    table = GainTable.from_yaml(gains)
+    assert table.speeds == pytest.approx((1.0, 3.0)) and table.provenance["loop_delay_s"] == pytest.approx(
+        PERIOD
+    )
+    assert all(-2.01 <= r <= -2.0 for r in table.provenance["rightmost_real_1_s"])
+    assert main(["schedule", *trolley, "--gains", "--speeds", "1:3:2"]) == 2  # no --target-decay
+    assert "--target-decay" in capsys.readouterr().err
