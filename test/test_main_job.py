@@ -14,10 +14,10 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 
-def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_path):
+def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_suppression_margin_warn(tmp_path):
     wall = time.monotonic()
     proc = subprocess.run(
-        # the scenario's own 20 s: the monitor needs a few periods after each event to say what it is
+        # the scenario's own 24 s: the monitor needs a few periods after each event to say what it is
         [sys.executable, "-m", "shimmy_ros.cli.main", "run", "--output", str(tmp_path)],
         env=node_subprocess_env(),
         capture_output=True,
@@ -36,7 +36,7 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
     )
     assert summary == json.loads((tmp_path / "summary.json").read_text())
     assert (tmp_path / "caster_angle.csv").is_file()
-    assert summary["model"] == "brush_sliding" and summary["sim_time_s"] >= 20.0
+    assert summary["model"] == "brush_sliding" and summary["sim_time_s"] >= 24.0
     # Every message published on a recorded topic is in the bag, read by two third-party readers.
     assert published["/caster/state"] == summary["nodes"]["/shimmy_sim"]["published"] >= 5000
     assert summary["recorded"] == published and summary["recorder_error"] is None
@@ -77,36 +77,54 @@ def test_default_scenario_kicks_into_shimmy_and_the_damper_suppresses_it(tmp_pat
     assert numbers["caster"]["peak_abs_angle_rad"] == peak
     assert numbers["run"]["model"] == "brush_sliding" and numbers["run"]["caster_length_m"] == 0.02
     assert f"{published['/caster/state']}" in (tmp_path / "report" / "summary.md").read_text()
-    quiet, small_kick, shimmy, damped = summary["phases"]  # split at the kicks and the damper switch
-    assert quiet["peak_abs_caster_angle_rad"] == 0.0
-    assert small_kick["peak_abs_caster_angle_rad"] < 0.05  # the small kick stays small: stable rolling
-    assert shimmy["final_amplitude_rad"] > 0.15  # the large kick ends on the shimmy cycle, damper off
-    assert damped["final_amplitude_rad"] < 0.1 * shimmy["final_amplitude_rad"]  # suppressed
-    assert [e.get("damper", {}).get("mode") for e in summary["events"] if "damper" in e] == ["passive"]
-    # The monitor's story, phase by phase (levels of monitor/estimate as the driver received them).
+    quiet, small_kick, shimmy, ramp = summary["phases"]  # split at the kicks and the speed ramp's start
     at_end = [p["monitor_level_at_end"] for p in summary["phases"]]
     spent = [p["monitor_time_at_level_s"] for p in summary["phases"]]
-    print(f"TIMING main job monitor levels at phase ends {at_end}, time at levels {spent}")
-    # bistable point: WARN from the start, and the small kick (below the map's threshold) is no shimmy
-    assert quiet["monitor_highest_level"] == "WARN" and small_kick["monitor_highest_level"] == "WARN"
-    assert spent[0]["WARN"] > 0.5 * (quiet["end_s"] - quiet["start_s"]) and spent[1]["ERROR"] == 0.0
-    # the large kick: ERROR within the phase, still at its end (the cycle persists, damper off)
-    assert shimmy["monitor_level_at_end"] == "ERROR" and spent[2]["ERROR"] > 1.0
-    # the damper suppresses it: back to WARN (still a bistable point) before the run ends
-    assert damped["monitor_level_at_end"] == "WARN" and spent[3]["WARN"] > 1.0
+    modes = [p["damper_mode_at_end"] for p in summary["phases"]]
+    in_mode = [p["damper_time_in_mode_s"] for p in summary["phases"]]
+    rules = [p["monitor_rules"] for p in summary["phases"]]
+    print(
+        f"TIMING main job levels at phase ends {at_end}, time at levels {spent}; damper modes {modes}, "
+        f"time in modes {in_mode}; rules {rules}; timeline {summary['timeline']}"
+    )
+    # 1. Bistable point, before any kick: WARN (bistable), the damper on the map's (linear) schedule.
+    assert quiet["peak_abs_caster_angle_rad"] == 0.0
+    assert quiet["monitor_highest_level"] == "WARN" and "bistable" in rules[0]
+    assert spent[0]["WARN"] > 0.5 * (quiet["end_s"] - quiet["start_s"]) and modes[0] == "scheduled"
+    # 2. The small kick (below the map's kick threshold) decays: still WARN, the damper not active.
+    assert small_kick["peak_abs_caster_angle_rad"] < 0.05 and small_kick["monitor_highest_level"] == "WARN"
+    assert "active" not in in_mode[1] and modes[1] == "scheduled"
+    # 3. The large kick starts shimmy (the linear schedule leaves a bistable point unprotected), the
+    # monitor says ERROR, the active law suppresses it, the level and the damper step back.
+    assert shimmy["peak_abs_caster_angle_rad"] > 0.15 and spent[2]["ERROR"] > 1.0
+    assert "past_unstable_cycle" in rules[2] and in_mode[2].get("active", 0.0) > 1.0
+    assert shimmy["final_amplitude_rad"] < 0.01 and at_end[2] == "WARN" and modes[2] == "scheduled"
+    kick_s = shimmy["start_s"]
+    error_s = next(t for t, level in summary["timeline"]["monitor_levels"] if level == "ERROR")
+    active_s = next(t for t, mode in summary["timeline"]["damper_modes"] if mode == "active")
+    t, angle = np.loadtxt(tmp_path / "caster_angle.csv", delimiter=",", skiprows=1).T
+    after = t >= active_s
+    # suppressed: from the damper's switch to active until the angle stays below 0.02 rad
+    above = np.flatnonzero(after & (np.abs(angle) >= 0.02))
+    suppressed_s = t[above[-1]] - active_s if above.size else 0.0
+    print(
+        f"TIMING main job kick -> ERROR {error_s - kick_s:.2f} s, ERROR -> active "
+        f"{active_s - error_s:.2f} s, active -> below 0.02 rad {suppressed_s:.2f} s"
+    )
+    # measured 3.9 and 4.2 s (two periods of the 0.68 Hz cycle after the kick), 0.0 s, 0.6-0.7 s
+    assert error_s - kick_s < 8.0 and active_s - error_s < 0.5 and suppressed_s < 3.0
+    # 4. The speed ramp towards V_cr: the monitor warns of the map's margin before anything grows.
+    assert "near_boundary" in rules[3] and ramp["monitor_highest_level"] == "WARN"
+    assert ramp["final_amplitude_rad"] < 0.01 and "active" not in in_mode[3]
+    assert [e.get("damper", {}).get("mode") for e in summary["events"] if "damper" in e] == []
     # the report, from the bag, says the same per phase (its clock: the states' receive times)
     for live, from_bag in zip(summary["phases"], numbers["phases"], strict=True):
         assert live["monitor_level_at_end"] == from_bag["monitor_level_at_end"]
         for level, seconds in live["monitor_time_at_level_s"].items():
             assert abs(from_bag["monitor_time_at_level_s"][level] - seconds) < 0.5, (live, from_bag)
     assert "## Phases of the scenario" in (tmp_path / "report" / "summary.md").read_text()
-    # The damper's mode per phase (sampled by the driver): off until the switch, then passive.
-    modes = [p["damper_mode_at_end"] for p in summary["phases"]]
-    in_mode = [p["damper_time_in_mode_s"] for p in summary["phases"]]
-    print(f"TIMING main job damper modes at phase ends {modes}, time in modes {in_mode}")
-    assert modes == ["off", "off", "off", "passive"]
-    assert set(in_mode[2]) == {"off"} and in_mode[3]["passive"] > 0.9 * (damped["end_s"] - damped["start_s"])
-    # The report's, from the damper's 1 Hz diagnostics in the bag: the same wherever it has a report.
+    # The report's damper modes, from the damper's diagnostics in the bag: the same at every phase end
+    # where it has a report.
     from_bag = [p["damper_mode_at_end"] for p in numbers["phases"]]
     assert (
         all(b in (live, None) for b, live in zip(from_bag, modes, strict=True)) and from_bag[1:] == modes[1:]

@@ -22,7 +22,7 @@ def default_output_dir(scenario_name: str) -> Path:
 def _run(args: argparse.Namespace) -> int:
     # Imported here so the pure-core subcommands work without a ROS installation.
     from shimmy_ros.nodes.scenario_driver import run_scenario
-    from shimmy_ros.scenario import load_scenario, phase_summary
+    from shimmy_ros.scenario import LEVEL_NAMES, load_scenario, phase_summary
 
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
@@ -61,6 +61,14 @@ def _run(args: argparse.Namespace) -> int:
             damper=driver.damper_modes(),
             rules=driver.monitor_rules(),
         )
+        level_t, levels = driver.monitor_levels()
+        changed = [i for i in range(len(levels)) if i == 0 or levels[i] != levels[i - 1]]
+        mode_t, modes = driver.damper_modes()
+        # simulated time [s] of each change: when the driver saw the level or mode
+        summary["timeline"] = {
+            "monitor_levels": [[round(float(level_t[i]), 4), LEVEL_NAMES[int(levels[i])]] for i in changed],
+            "damper_modes": [[round(float(t_), 4), m] for t_, m in zip(mode_t, modes, strict=True)],
+        }
         recorder = nodes["recorder"]
         summary["published"] = dict(sorted(nodes["published"].counts.items()))
         summary["recorded"] = dict(sorted(recorder.message_counts.items()))
