@@ -212,6 +212,7 @@ SLOW_TESTS = {
     "test_sixty_seconds_at_500_hz_no_drift_no_loss_and_a_stall_is_caught_up",
     "test_graph_records_sixty_seconds_at_1khz_without_loss",
     "test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_suppression_margin_warn",
+    "test_trolley_isola_scenario_tells_the_same_story",
     "test_sigkill_then_bag_recover_keeps_all_but_the_last_flush_period",
 }
 

@@ -77,46 +77,7 @@ def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_supp
     assert numbers["caster"]["peak_abs_angle_rad"] == peak
     assert numbers["run"]["model"] == "brush_sliding" and numbers["run"]["caster_length_m"] == 0.02
     assert f"{published['/caster/state']}" in (tmp_path / "report" / "summary.md").read_text()
-    quiet, small_kick, shimmy, ramp = summary["phases"]  # split at the kicks and the speed ramp's start
-    at_end = [p["monitor_level_at_end"] for p in summary["phases"]]
-    spent = [p["monitor_time_at_level_s"] for p in summary["phases"]]
-    modes = [p["damper_mode_at_end"] for p in summary["phases"]]
-    in_mode = [p["damper_time_in_mode_s"] for p in summary["phases"]]
-    rules = [p["monitor_rules"] for p in summary["phases"]]
-    print(
-        f"TIMING main job levels at phase ends {at_end}, time at levels {spent}; damper modes {modes}, "
-        f"time in modes {in_mode}; rules {rules}; timeline {summary['timeline']}"
-    )
-    # 1. Bistable point, before any kick: WARN (bistable), the damper on the map's (linear) schedule.
-    assert quiet["peak_abs_caster_angle_rad"] == 0.0
-    assert quiet["monitor_highest_level"] == "WARN" and "bistable" in rules[0]
-    assert spent[0]["WARN"] > 0.5 * (quiet["end_s"] - quiet["start_s"]) and modes[0] == "scheduled"
-    # 2. The small kick (below the map's kick threshold) decays: still WARN, the damper not active.
-    assert small_kick["peak_abs_caster_angle_rad"] < 0.05 and small_kick["monitor_highest_level"] == "WARN"
-    assert "active" not in in_mode[1] and modes[1] == "scheduled"
-    # 3. The large kick starts shimmy (the linear schedule leaves a bistable point unprotected), the
-    # monitor says ERROR, the active law suppresses it, the level and the damper step back.
-    assert shimmy["peak_abs_caster_angle_rad"] > 0.15 and spent[2]["ERROR"] > 1.0
-    assert "past_unstable_cycle" in rules[2] and in_mode[2].get("active", 0.0) > 1.0
-    assert shimmy["final_amplitude_rad"] < 0.01 and at_end[2] == "WARN" and modes[2] == "scheduled"
-    kick_s = shimmy["start_s"]
-    error_s = next(t for t, level in summary["timeline"]["monitor_levels"] if level == "ERROR")
-    active_s = next(t for t, mode in summary["timeline"]["damper_modes"] if mode == "active")
-    t, angle = np.loadtxt(tmp_path / "caster_angle.csv", delimiter=",", skiprows=1).T
-    after = t >= active_s
-    # suppressed: from the damper's switch to active until the angle stays below 0.02 rad
-    above = np.flatnonzero(after & (np.abs(angle) >= 0.02))
-    suppressed_s = t[above[-1]] - active_s if above.size else 0.0
-    print(
-        f"TIMING main job kick -> ERROR {error_s - kick_s:.2f} s, ERROR -> active "
-        f"{active_s - error_s:.2f} s, active -> below 0.02 rad {suppressed_s:.2f} s"
-    )
-    # measured 3.9 and 4.2 s (two periods of the 0.68 Hz cycle after the kick), 0.0 s, 0.6-0.7 s
-    assert error_s - kick_s < 8.0 and active_s - error_s < 0.5 and suppressed_s < 3.0
-    # 4. The speed ramp towards V_cr: the monitor warns of the map's margin before anything grows.
-    assert "near_boundary" in rules[3] and ramp["monitor_highest_level"] == "WARN"
-    assert ramp["final_amplitude_rad"] < 0.01 and "active" not in in_mode[3]
-    assert [e.get("damper", {}).get("mode") for e in summary["events"] if "damper" in e] == []
+    assert_the_story(summary, tmp_path / "caster_angle.csv", 0.05, 0.15, "main job")
     # the report, from the bag, says the same per phase (its clock: the states' receive times)
     for live, from_bag in zip(summary["phases"], numbers["phases"], strict=True):
         assert live["monitor_level_at_end"] == from_bag["monitor_level_at_end"]
@@ -125,6 +86,7 @@ def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_supp
     assert "## Phases of the scenario" in (tmp_path / "report" / "summary.md").read_text()
     # The report's damper modes, from the damper's diagnostics in the bag: the same at every phase end
     # where it has a report.
+    modes = [p["damper_mode_at_end"] for p in summary["phases"]]
     from_bag = [p["damper_mode_at_end"] for p in numbers["phases"]]
     assert (
         all(b in (live, None) for b, live in zip(from_bag, modes, strict=True)) and from_bag[1:] == modes[1:]
@@ -137,3 +99,81 @@ def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_supp
     small, large = kicks
     assert small["kick_rad_s"] < small["kick_threshold_rad_s"]
     assert large["kick_rad_s"] > large["kick_threshold_rad_s"]
+
+
+def assert_the_story(
+    summary: dict, csv_path, small_peak_rad: float, shimmy_peak_rad: float, label: str
+) -> None:
+    """Assert the monitor-and-damper story of a bistable-point scenario, phase by phase (item 4)."""
+    quiet, small_kick, shimmy, ramp = summary["phases"]  # split at the kicks and the speed ramp's start
+    at_end = [p["monitor_level_at_end"] for p in summary["phases"]]
+    spent = [p["monitor_time_at_level_s"] for p in summary["phases"]]
+    modes = [p["damper_mode_at_end"] for p in summary["phases"]]
+    in_mode = [p["damper_time_in_mode_s"] for p in summary["phases"]]
+    rules = [p["monitor_rules"] for p in summary["phases"]]
+    print(
+        f"TIMING {label} levels at phase ends {at_end}, time at levels {spent}; damper modes {modes}, "
+        f"time in modes {in_mode}; rules {rules}; timeline {summary['timeline']}"
+    )
+    # 1. Bistable point, before any kick: WARN (bistable), the damper on the map's (linear) schedule.
+    assert quiet["peak_abs_caster_angle_rad"] == 0.0
+    assert quiet["monitor_highest_level"] == "WARN" and "bistable" in rules[0]
+    assert spent[0]["WARN"] > 0.5 * (quiet["end_s"] - quiet["start_s"]) and modes[0] == "scheduled"
+    # 2. The small kick (below the map's kick threshold) decays: still WARN, the damper not active.
+    assert (
+        small_kick["peak_abs_caster_angle_rad"] < small_peak_rad
+        and small_kick["monitor_highest_level"] == "WARN"
+    )
+    assert "active" not in in_mode[1] and modes[1] == "scheduled"
+    # 3. The large kick starts shimmy (the linear schedule leaves a bistable point unprotected), the
+    # monitor says ERROR, the active law suppresses it, the level and the damper step back.
+    assert shimmy["peak_abs_caster_angle_rad"] > shimmy_peak_rad and spent[2]["ERROR"] > 1.0
+    assert "past_unstable_cycle" in rules[2] and in_mode[2].get("active", 0.0) > 1.0
+    assert shimmy["final_amplitude_rad"] < 0.01 and at_end[2] == "WARN" and modes[2] == "scheduled"
+    kick_s = shimmy["start_s"]
+    error_s = next(t for t, level in summary["timeline"]["monitor_levels"] if level == "ERROR")
+    active_s = next(t for t, mode in summary["timeline"]["damper_modes"] if mode == "active")
+    t, angle = np.loadtxt(csv_path, delimiter=",", skiprows=1).T
+    after = t >= active_s
+    # suppressed: from the damper's switch to active until the angle stays below 0.02 rad
+    above = np.flatnonzero(after & (np.abs(angle) >= 0.02))
+    suppressed_s = t[above[-1]] - active_s if above.size else 0.0
+    print(
+        f"TIMING {label} kick -> ERROR {error_s - kick_s:.2f} s, ERROR -> active "
+        f"{active_s - error_s:.2f} s, active -> below 0.02 rad {suppressed_s:.2f} s"
+    )
+    # measured: brush 3.9 and 4.2 s (two periods of the 0.68 Hz cycle after the kick), 0.0 s, 0.6-0.7 s;
+    # trolley isola 0.6 s, 0.0 s, under 1 s
+    assert error_s - kick_s < 8.0 and active_s - error_s < 0.5 and suppressed_s < 3.0
+    # 4. The speed ramp towards a region boundary: the monitor warns of the map's margin before
+    # anything grows.
+    assert "near_boundary" in rules[3] and ramp["monitor_highest_level"] == "WARN"
+    assert ramp["final_amplitude_rad"] < 0.01 and "active" not in in_mode[3]
+    assert [e.get("damper", {}).get("mode") for e in summary["events"] if "damper" in e] == []
+
+
+def test_trolley_isola_scenario_tells_the_same_story(tmp_path):
+    """The trolley inside its isola (thesis ch. 4, Figs 40-47), played as a user plays a scenario."""
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shimmy_ros.cli.main",
+            "run",
+            "--scenario",
+            "rigid_caster_isola_kick",
+            "--output",
+            str(tmp_path),
+        ],
+        env=node_subprocess_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["model"] == "rigid_caster" and summary["parameter_set"] == "takacs2005_trolley_isola"
+    assert summary["report"]["failed"] == {}
+    # the small hit (30 rad/s, below the map's 68 rad/s) rings to 0.28 rad and dies; the large one
+    # (120 rad/s) reaches the isola's cycle of about 1.2 rad
+    assert_the_story(summary, tmp_path / "caster_angle.csv", 0.5, 0.5, "trolley isola")
