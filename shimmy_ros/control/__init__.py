@@ -4,6 +4,8 @@
 a scheduled mode looks its damping up in a :class:`DampingSchedule` such as :class:`TableSchedule` or
 :class:`MapDampingSchedule` (from a risk map); :class:`GainTable` holds the active law's gains over
 speed. The last two load the map and analysis code, so they are imported on first use.
+:func:`shimmy_ros.control.laws.damper_laws` builds all of it from damper_node's parameter values,
+for the node and the offline play alike.
 """
 
 from shimmy_ros.control.damper import MODES, DamperController, DamperSettings, DampingSchedule, TableSchedule

@@ -25,84 +25,40 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
-from rcl_interfaces.msg import ParameterEvent, ParameterType, SetParametersResult
-from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from shimmy_ros.analysis.damping_schedule import ScheduleTable
-from shimmy_ros.config_paths import config_dir
 from shimmy_ros.control.auto import AutoEvent, MonitorEstimate
-from shimmy_ros.control.damper import DamperController, DamperSettings, TableSchedule
-from shimmy_ros.control.schedules import GainTable, MapDampingSchedule
-from shimmy_ros.errors import ParameterError, ShimmyError
+from shimmy_ros.control.damper import DamperController
+from shimmy_ros.control.laws import (
+    SCHEDULE_PARAMETERS,
+    SCHEDULE_SOURCES,
+    SETTING_PARAMETERS,
+    DamperLaws,
+    damper_laws,
+    load_gains,
+    load_schedule,
+    mode_name,
+)
+from shimmy_ros.errors import ShimmyError
 from shimmy_ros.estimation.monitor import REGION_CODES
 from shimmy_ros.maps.lookup import MapLookup
-from shimmy_ros.models import create_model
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
+from shimmy_ros.nodes.sim_follower import SimFollower
 
 NODE_NAME = "shimmy_damper"
-SETTING_PARAMETERS = (
-    ("mode", "off", "off | passive | scheduled | active | auto"),
-    ("passive_damping", 0.0, "viscous yaw damping of the passive mode [N m s/rad]"),
-    ("angle_gain", 0.0, "active mode: torque per caster angle [N m/rad]"),
-    ("rate_gain", 0.0, "active mode: torque per caster rate [N m s/rad]"),
-    ("torque_limit", 10.0, "saturation of the commanded torque [N m]"),
-    ("torque_rate_limit", 1000.0, "slew limit of the commanded torque [N m/s]"),
-    ("watchdog_timeout", 0.1, "state older than this [s] makes the command ramp to 0"),
-    ("auto_floor_damping", 0.0, "auto: damping where the monitor says OK [N m s/rad]"),
-    ("auto_release_amplitude", 2e-3, "auto: active is released below this amplitude [rad] ..."),
-    ("auto_release_hold", 2.0, "auto: ... held this long [s] (also OK this long before floor)"),
-    ("auto_monitor_timeout", 0.5, "auto: no monitor estimate for this long [s]: scheduled"),
-    ("auto_fallback_damping", 0.0, "the scheduled law without a usable schedule [N m s/rad]"),
-)
-SCHEDULE_SOURCES = ("table", "map")
-PARAM_PREFIX = "params."
 LAW_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
-
-
-def _mode_name(value) -> str:
-    return "off" if value is False else str(value)
-
-
-def load_schedule(path_text: str) -> TableSchedule | None:
-    """Load a damping schedule; relative paths are under config/damping/. Empty text: none."""
-    if not path_text:
-        return None
-    path = Path(path_text)
-    if not path.is_absolute():
-        path = config_dir() / "damping" / path
-    table = ScheduleTable.from_yaml(path)
-    return TableSchedule(table.speeds, table.dampings)
-
-
-def load_gains(path_text: str) -> GainTable | None:
-    """Load a gain table; relative paths are under config/damping/. Empty text: none."""
-    if not path_text:
-        return None
-    path = Path(path_text)
-    if not path.is_absolute():
-        path = config_dir() / "damping" / path
-    return GainTable.from_yaml(path)
-
-
-class _NoMapYet:
-    """The map schedule before the sim named its model: cannot answer (the controller falls back)."""
-
-    def __init__(self, reason: str):
-        self.reason = reason
-
-    def damping_at(self, speed: float) -> float:
-        raise ParameterError(f"map schedule: {self.reason}")
+# the laws' builders live in the core (control.laws), shared with the offline play
+__all__ = ["SCHEDULE_SOURCES", "DamperNode", "load_gains", "load_schedule", "main"]
 
 
 class DamperNode(ShimmyNode):
@@ -114,16 +70,9 @@ class DamperNode(ShimmyNode):
         for name, default, text in SETTING_PARAMETERS:
             # YAML reads an unquoted `mode:=off` as the boolean false: accept it as 'off'.
             values[name] = self.declare(name, default, text, dynamic_typing=name == "mode")
-        values["mode"] = _mode_name(values["mode"])
-        schedule_file = self.declare("schedule_file", "", "damping schedule YAML (config/damping/)")
-        self.schedule_source = self.declare("schedule_source", "table", "table (schedule_file) | map")
-        self.map_field = self.declare(
-            "map_field", "required_damping", "required_damping | required_damping_linear"
-        )
-        self.safety_factor = float(
-            self.declare("safety_factor", 1.5, "map schedule: factor on the map's damping")
-        )
-        gains_file = self.declare("gains_file", "", "active gains over speed, YAML (config/damping/)")
+        values["mode"] = mode_name(values["mode"])
+        for name, default, text in SCHEDULE_PARAMETERS:
+            values[name] = self.declare(name, default, text)
         model = self.declare("model", "", "map schedule: model; empty: the sim's (asked from sim_node)")
         parameter_set = self.declare("parameter_set", "", "map schedule: its parameter set")
         self.sim_node = self.declare(
@@ -131,16 +80,21 @@ class DamperNode(ShimmyNode):
         )
         self.speed = float(self.declare("towing_speed", 1.0, "speed for the schedule [m/s]"))
         self._speed_from_topic = False
-        self.lookup: MapLookup | None = None
-        self._sim_fqn = self.resolve_topic_name(self.sim_node)
-        self._no_model = f"waiting for the model of {self._sim_fqn}"
+        self._no_model = f"waiting for the model of {self.resolve_topic_name(self.sim_node)}"
         try:
-            if model:
-                self._use_model(model, parameter_set)
-            self.schedule_files = (schedule_file, gains_file)
-            self.schedule = self._schedule(self.schedule_source, schedule_file)
-            self.gain_schedule = load_gains(gains_file)
-            self.controller = DamperController(DamperSettings(**values), self.schedule, self.gain_schedule)
+            self.follower = SimFollower(
+                self,
+                self.sim_node,
+                model,
+                parameter_set,
+                on_model=self._on_model,
+                on_parameters=self._on_sim_parameters,
+                enabled=lambda: self.laws.schedule_source == "map",
+            )
+            self.laws: DamperLaws = damper_laws(values, self.lookup, no_map_reason=self._no_model)
+            self.controller = DamperController(
+                self.laws.settings, self.laws.schedule, self.laws.gain_schedule
+            )
         except (OSError, KeyError, ValueError, ShimmyError) as exc:
             raise NodeConfigError(f"damper settings rejected: {exc}") from exc
         self.commands_sent = 0
@@ -159,9 +113,6 @@ class DamperNode(ShimmyNode):
         self.create_subscription(JointState, "caster/state", self._on_state, 10)
         self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
         self.create_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 10)
-        self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
-        self._param_client = self.create_client(GetParameters, f"{self._sim_fqn}/get_parameters")
-        self._asked = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.01, self._on_watchdog, clock=steady)
@@ -169,8 +120,9 @@ class DamperNode(ShimmyNode):
         self.get_logger().info(
             f"damper mode {values['mode']}, torque limit {values['torque_limit']:g} N m; answering "
             f"{self.resolve_topic_name('caster/state')} on {self.resolve_topic_name('damper/torque_command')}"
-            + (f", schedule {self.schedule_source}" + (f" {schedule_file}" if schedule_file else ""))
-            + (f", gains {gains_file}" if gains_file else "")
+            + f", schedule {self.schedule_source}"
+            + (f" {self.laws.schedule_file}" if self.laws.schedule_file else "")
+            + (f", gains {self.laws.gains_file}" if self.laws.gains_file else "")
         )
 
     @property
@@ -178,138 +130,67 @@ class DamperNode(ShimmyNode):
         """The law of the last command: off, passive, scheduled, active, floor or fallback."""
         return self.controller.effective_mode
 
-    # -- schedules -----------------------------------------------------------------------------
+    @property
+    def lookup(self) -> MapLookup | None:
+        """The map of the followed model (None until known), which the map schedule answers from."""
+        return self.follower.lookup
 
-    def _use_model(self, model: str, parameter_set: str) -> None:
-        """Take the model's parameter values and find its map (raises ShimmyError for a bad model)."""
-        defaults = create_model(model, parameter_set or None)
-        parameters = {n: float(v) for n, v in defaults.p.items()}
-        self.lookup = MapLookup(model, parameter_set, parameters)
+    @property
+    def schedule_source(self) -> str:
+        """Where the damping schedule comes from: table or map."""
+        return self.laws.schedule_source
 
-    def _schedule(
-        self, source: str, schedule_file: str, field: str | None = None, factor: float | None = None
-    ):
-        """Return the damping schedule of ``source``; ValueError for a bad source, field or factor."""
-        if source not in SCHEDULE_SOURCES:
-            raise ParameterError(
-                f"schedule_source must be one of {', '.join(SCHEDULE_SOURCES)}, not {source!r}"
+    @property
+    def schedule(self):
+        """The damping schedule of the scheduled law (None: none)."""
+        return self.laws.schedule
+
+    @property
+    def gain_schedule(self):
+        """The active law's gain table (None: the fixed gains)."""
+        return self.laws.gain_schedule
+
+    # -- following the sim's model -------------------------------------------------------------
+
+    def _on_model(self, lookup: MapLookup | None) -> None:
+        """Rebuild the map schedule on the sim's model, now known (``lookup``) or refused (None)."""
+        if lookup is None:
+            self._no_model = self.follower.error
+        else:
+            self.get_logger().info(
+                f"map schedule following {self.follower.sim_fqn}: {self.follower.model_text}: "
+                f"{lookup.reason or lookup.path}"
             )
-        field = self.map_field if field is None else field
-        factor = self.safety_factor if factor is None else factor
-        if source == "table":
-            return load_schedule(schedule_file)
-        if self.lookup is None:
-            MapDampingSchedule(None, field, factor)  # refuses a bad field or factor now
-            return _NoMapYet(self._no_model)
-        return MapDampingSchedule(self.lookup, field, factor)
+        self.laws = self.laws.with_map(lookup, self._no_model)
+        self.controller = self.controller.with_settings(
+            self.controller.settings, self.laws.schedule, self.laws.gain_schedule
+        )
 
-    def _take_parameters(self, named_values) -> None:
-        """Take (name, rcl_interfaces ParameterValue) pairs of the sim's parameters."""
-        changed = {}
-        for name, value in named_values:
-            if name.startswith(PARAM_PREFIX) and value.type == ParameterType.PARAMETER_DOUBLE:
-                changed[name[len(PARAM_PREFIX) :]] = value.double_value
-        if changed and self.lookup is not None:
-            self.lookup.update_parameters(changed)
-        if "towing_speed" in changed and not self._speed_from_topic and self.schedule_source == "map":
+    def _on_sim_parameters(self, changed: dict[str, float]) -> None:
+        if "towing_speed" in changed and not self._speed_from_topic:
             self.speed = changed["towing_speed"]
 
-    def _on_parameter_event(self, event: ParameterEvent) -> None:
-        if event.node == self._sim_fqn and self.schedule_source == "map":
-            self._take_parameters(
-                (p.name, p.value) for p in [*event.new_parameters, *event.changed_parameters]
-            )
-
-    def _ask_sim(self) -> None:
-        """Ask the sim for its model and set (when not given), then once for its ``params.*``."""
-        if self.schedule_source != "map" or self._asked or not self._param_client.service_is_ready():
-            return
-        self._asked = True
-        if self.lookup is None:
-            names = ["model", "parameter_set"]
-        else:
-            names = [PARAM_PREFIX + n for n in self.lookup.parameters]
-        future = self._param_client.call_async(GetParameters.Request(names=names))
-
-        def done(f) -> None:
-            result = f.result() if f.exception() is None else None
-            if result is None or len(result.values) != len(names):
-                self._asked = False  # no answer (the sim went away): ask again once it is back
-                return
-            if self.lookup is not None:
-                self._take_parameters(zip(names, result.values, strict=False))
-                return
-            model, parameter_set = (v.string_value for v in result.values)
-            try:
-                if not model:
-                    raise ParameterError(f"{self._sim_fqn} names no model")
-                self._use_model(model, parameter_set)
-            except (ShimmyError, ValueError, OSError) as exc:
-                self._no_model = f"the sim's model {model!r} / set {parameter_set!r}: {exc}"
-                self.schedule = _NoMapYet(self._no_model)
-            else:
-                self.schedule = MapDampingSchedule(self.lookup, self.map_field, self.safety_factor)
-                self._asked = False  # next tick: its params.*
-                self.get_logger().info(
-                    f"map schedule following {self._sim_fqn}: {model} / {parameter_set}: "
-                    f"{self.lookup.reason or self.lookup.path}"
-                )
-            self.controller = self.controller.with_settings(
-                self.controller.settings, self.schedule, self.gain_schedule
-            )
-
-        future.add_done_callback(done)
+    # -- parameters ----------------------------------------------------------------------------
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        settings = dict(vars(self.controller.settings))
+        values = {}
         speed = self.speed
-        source, field, factor = self.schedule_source, self.map_field, self.safety_factor
-        schedule_file, gains_file = self.schedule_files
         for p in params:
-            if p.name == "mode":
-                settings["mode"] = _mode_name(p.value)
-            elif p.name in settings:
-                settings[p.name] = p.value
-            elif p.name == "schedule_file":
-                schedule_file = p.value
-            elif p.name == "schedule_source":
-                source = p.value
-            elif p.name == "map_field":
-                field = p.value
-            elif p.name == "safety_factor":
-                factor = p.value
-            elif p.name == "gains_file":
-                gains_file = p.value
-            elif p.name in ("model", "parameter_set", "sim_node"):
+            if p.name in ("model", "parameter_set", "sim_node"):
                 return SetParametersResult(successful=False, reason=f"{p.name} is read at start-up only")
-            elif p.name == "towing_speed":
+            if p.name == "towing_speed":
                 if not math.isfinite(p.value):
                     return SetParametersResult(successful=False, reason="towing_speed must be finite")
                 speed = p.value
+            else:
+                values[p.name] = p.value
         try:
-            schedule = self.schedule
-            if (source, field, factor, schedule_file) != (
-                self.schedule_source,
-                self.map_field,
-                self.safety_factor,
-                self.schedule_files[0],
-            ):
-                schedule = self._schedule(source, schedule_file, field, factor)
-            gain_schedule = (
-                self.gain_schedule if gains_file == self.schedule_files[1] else load_gains(gains_file)
-            )
+            laws = damper_laws(values, self.lookup, previous=self.laws, no_map_reason=self._no_model)
             # The new controller continues from the last command, so a mode switch respects the slew limit.
-            controller = self.controller.with_settings(DamperSettings(**settings), schedule, gain_schedule)
+            controller = self.controller.with_settings(laws.settings, laws.schedule, laws.gain_schedule)
         except (TypeError, ValueError, OSError, KeyError, ShimmyError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self.controller, self.schedule, self.gain_schedule, self.speed = (
-            controller,
-            schedule,
-            gain_schedule,
-            speed,
-        )
-        self.schedule_source, self.map_field, self.safety_factor = source, field, factor
-        self.schedule_files = (schedule_file, gains_file)
+        self.controller, self.laws, self.speed = controller, laws, speed
         return SetParametersResult(successful=True)
 
     def _on_speed(self, msg: TwistStamped) -> None:
@@ -365,7 +246,7 @@ class DamperNode(ShimmyNode):
 
     def _on_watchdog(self) -> None:
         now = time.monotonic()
-        self._ask_sim()
+        self.follower.ask()
         self._report(self.controller.check_monitor(now))
         torque = self.controller.tick(now)
         if torque is not None and self.controller.has_state:

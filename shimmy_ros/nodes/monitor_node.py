@@ -33,8 +33,6 @@ from dataclasses import fields
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterEvent, ParameterType
-from rcl_interfaces.srv import GetParameters
 from rclpy.context import Context
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
@@ -45,14 +43,13 @@ from shimmy_ros.estimation.estimator import EstimatorSettings
 from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, MonitorState, towing_speed_of
 from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.maps.lookup import MapLookup
-from shimmy_ros.models import create_model
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
+from shimmy_ros.nodes.sim_follower import SimFollower
 
 NODE_NAME = "shimmy_monitor"
 SPEED_TYPES = {"TwistStamped": TwistStamped, "Twist": Twist, "Odometry": Odometry}
-PARAM_PREFIX = "params."
 
 
 def _settings(node: ShimmyNode, prefix: str, cls):
@@ -91,16 +88,20 @@ class MonitorNode(ShimmyNode):
             raise NodeConfigError(f"startup_wait must be >= 0 s, not {self.startup_wait}")
         estimator = _settings(self, "estimator", EstimatorSettings)
         rules = _settings(self, "rules", RuleSettings)
-        self.parameters: dict[str, float] = {}
-        self.lookup: MapLookup | None = None
-        self._sim_fqn = self.resolve_topic_name(self.sim_node)
-        if model:
-            try:
-                self._use_model(model, parameter_set)
-            except (ShimmyError, ValueError, OSError) as exc:
-                raise NodeConfigError(f"model {model!r} / parameter set {parameter_set!r}: {exc}") from exc
+        try:
+            self.follower = SimFollower(
+                self,
+                self.sim_node,
+                model,
+                parameter_set,
+                self.map_file,
+                on_model=self._on_model,
+                on_parameters=self._on_sim_parameters,
+            )
+        except (ShimmyError, ValueError, OSError) as exc:
+            raise NodeConfigError(f"model {model!r} / parameter set {parameter_set!r}: {exc}") from exc
         self._no_model = (
-            f"no valid map: the model is not known until {self._sim_fqn} answers (no sim: set the "
+            f"no valid map: the model is not known until {self.follower.sim_fqn} answers (no sim: set the "
             "parameters model and parameter_set)"
         )
         self.monitor = JointMonitor(estimator, rules)
@@ -117,9 +118,6 @@ class MonitorNode(ShimmyNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "caster/state", self._on_state, 1000)
         self.create_subscription(SPEED_TYPES[speed_type], "towing/velocity", self._on_speed, 10)
-        self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
-        self._param_client = self.create_client(GetParameters, f"{self._sim_fqn}/get_parameters")
-        self._asked = False
         self._estimate_msg = Float64MultiArray()
         self._estimate_msg.layout.dim = [
             MultiArrayDimension(label=",".join(ESTIMATE_FIELDS), size=len(ESTIMATE_FIELDS), stride=1)
@@ -132,11 +130,15 @@ class MonitorNode(ShimmyNode):
             f"{self._map_text()}"
         )
 
-    def _use_model(self, model: str, parameter_set: str) -> None:
-        """Take the model's parameter values and find its map (raises ShimmyError for a bad model)."""
-        defaults = create_model(model, parameter_set or None)
-        self.parameters = {n: float(v) for n, v in defaults.p.items()}
-        self.lookup = MapLookup(model, parameter_set, self.parameters, self.map_file)
+    @property
+    def lookup(self) -> MapLookup | None:
+        """The map of the followed model (None until known)."""
+        return self.follower.lookup
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """The followed model's current parameter values (empty until known)."""
+        return self.follower.parameters
 
     def _map_text(self) -> str:
         if self.lookup is None:
@@ -167,63 +169,23 @@ class MonitorNode(ShimmyNode):
             self.speed = speed
             self._speed_from_topic = True
 
-    def _take_parameters(self, named_values) -> None:
-        """Take (name, rcl_interfaces ParameterValue) pairs of the sim's parameters."""
-        changed = {}
-        for name, value in named_values:
-            if name.startswith(PARAM_PREFIX) and value.type == ParameterType.PARAMETER_DOUBLE:
-                changed[name[len(PARAM_PREFIX) :]] = value.double_value
-        if changed and self.lookup is not None:
-            self.parameters.update(changed)
-            self.lookup.update_parameters(changed)
-            if "towing_speed" in changed and not self._speed_from_topic:
-                self.speed = changed["towing_speed"]
+    def _on_sim_parameters(self, changed: dict[str, float]) -> None:
+        if self.lookup is not None and "towing_speed" in changed and not self._speed_from_topic:
+            self.speed = changed["towing_speed"]
 
-    def _on_parameter_event(self, event: ParameterEvent) -> None:
-        if event.node == self._sim_fqn:
-            self._take_parameters(
-                (p.name, p.value) for p in [*event.new_parameters, *event.changed_parameters]
-            )
-
-    def _ask_sim(self) -> None:
-        """Ask the sim for its model and set (when not given), then once for its ``params.*``."""
-        if self._asked or not self._param_client.service_is_ready():
+    def _on_model(self, lookup: MapLookup | None) -> None:
+        """Say which model is followed now (``lookup``), or why the sim's could not be (None)."""
+        if lookup is None:
+            self._no_model = f"no valid map: {self.follower.error}"
             return
-        self._asked = True
-        if self.lookup is None:
-            names = ["model", "parameter_set"]
-        else:
-            names = [PARAM_PREFIX + n for n in self.parameters]
-        future = self._param_client.call_async(GetParameters.Request(names=names))
-
-        def done(f) -> None:
-            result = f.result() if f.exception() is None else None
-            if result is None or len(result.values) != len(names):
-                self._asked = False  # no answer (the sim went away): ask again once it is back
-                return
-            if self.lookup is not None:
-                self._take_parameters(zip(names, result.values, strict=False))
-                return
-            model, parameter_set = (v.string_value for v in result.values)
-            if not model:
-                self._no_model = f"no valid map: {self._sim_fqn} names no model"
-                return
-            try:
-                self._use_model(model, parameter_set)
-            except (ShimmyError, ValueError, OSError) as exc:
-                self._no_model = f"no valid map: the sim's model {model!r} / set {parameter_set!r}: {exc}"
-                return
-            self.get_logger().info(
-                f"following {self._sim_fqn}: {model} / {parameter_set}; map: {self._map_text()}"
-            )
-            self._asked = False  # next tick: its params.*
-
-        future.add_done_callback(done)
+        self.get_logger().info(
+            f"following {self.follower.sim_fqn}: {self.follower.model_text}; map: {self._map_text()}"
+        )
 
     # -- judging and output --------------------------------------------------------------------
 
     def _on_tick(self) -> None:
-        self._ask_sim()
+        self.follower.ask()
         stamps, angles, rates = self._pending
         if stamps:
             self._pending = ([], [], [])
