@@ -1,0 +1,172 @@
+"""Damper mode auto at a bistable point, played offline with the monitor in the loop (issue 14).
+
+The brush tyre (beregi_table1, l = 0.02 m) at 0.13 m/s: the shipped map says bistable (straight rolling
+linearly stable, a large shimmy cycle beyond a kick threshold). ``play_offline`` runs the sim's
+stepping, the damper's laws as damper_node builds them and the monitor judging at its estimate rate,
+no ROS. Off, a kick above the threshold ends on the cycle; the map's ``required_damping`` (x 1.5)
+keeps every kick up to the map's kick size from it; ``auto`` lets the shimmy start, the monitor sees
+it (ERROR), the active law suppresses it and the damper steps back, having spent less energy than the
+constant scheduled damping on the same run. Everything is simulated time, so no bound is a timing.
+
+Not checked here: that a graph (``shimmy run``) of the same scenario gives the same levels and modes
+per phase; a graph run takes the scenario's duration in wall time (test_main_job plays the main job).
+"""
+
+import numpy as np
+import pytest
+
+from shimmy_ros.control.laws import NoMapYet, damper_laws
+from shimmy_ros.errors import ParameterError
+from shimmy_ros.maps.lookup import MapLookup
+from shimmy_ros.models import create_model
+from shimmy_ros.scenario import Scenario, phase_summary, play_offline
+
+SPEED = 0.13  # m/s, bistable on the shipped map
+BRUSH = {"caster_length": 0.02}  # m
+KICK_AT_S = 1.0
+KICK = 2.0  # rad/s, well above the map's threshold (about 0.24 rad/s), below its kick size (3 rad/s)
+SCHEDULED = {
+    "mode": "scheduled",
+    "schedule_source": "map",
+    "map_field": "required_damping",
+    "safety_factor": 1.5,
+}
+AUTO = {
+    "mode": "auto",
+    "schedule_source": "map",
+    "map_field": "required_damping_linear",  # 0 here: linearly stable, so WARN costs nothing
+    "gains_file": "brush_sliding_beregi_table1_l0.02_gains.yaml",
+}
+# auto: from the active law's start to an amplitude below 1 % of the cycle's; measured 2.0-2.5 s
+SUPPRESSED_WITHIN_S = 4.0
+OK, WARN, ERROR = 0, 1, 2
+
+
+def scenario(damper: dict, kick: float = KICK, duration: float = 15.0) -> Scenario:
+    return Scenario(
+        name="brush_bistable_auto",
+        duration=duration,
+        model="brush_sliding",
+        parameter_set="beregi_table1",
+        overrides=BRUSH,
+        speed_profile=((0.0, SPEED),),
+        impulses=((KICK_AT_S, kick),),
+        damper=((0.0, damper),),
+    )
+
+
+def amplitude(played, start_s: float, end_s: float) -> float:
+    """Half the peak-to-peak caster angle [rad] over [start_s, end_s)."""
+    x = played.position[(played.t >= start_s) & (played.t < end_s)]
+    return 0.5 * float(np.ptp(x))
+
+
+@pytest.fixture(scope="module")
+def answer():
+    model = create_model("brush_sliding", "beregi_table1", {**BRUSH, "towing_speed": SPEED})
+    lookup = MapLookup("brush_sliding", "beregi_table1", {n: float(v) for n, v in model.p.items()})
+    answer = lookup.answer(towing_speed=SPEED)
+    assert answer["region"] == "bistable" and 0.2 < answer["kick_threshold"] < 0.3
+    return {**answer, "kick_max": lookup.map.settings.kick_max}
+
+
+@pytest.fixture(scope="module")
+def plays():
+    return {
+        "off": play_offline(scenario({"mode": "off"}, duration=12.0)),
+        "scheduled": play_offline(scenario(SCHEDULED)),
+        "auto": play_offline(scenario(AUTO)),
+    }
+
+
+def test_off_a_kick_above_the_threshold_ends_on_the_maps_cycle(plays, answer):
+    off = plays["off"]
+    cycle = amplitude(off, 10.0, 12.0)
+    print(f"off: amplitude {cycle:.4f} rad, map's stable cycle {answer['stable_cycle_amplitude']:.4f} rad")
+    assert cycle == pytest.approx(answer["stable_cycle_amplitude"], rel=0.15)
+    assert off.damper_energy_j == pytest.approx(0.0, abs=1e-12)
+    assert ERROR in off.monitor_level[off.monitor_t_s > KICK_AT_S]
+
+
+def test_scheduled_from_the_map_keeps_kicks_up_to_the_maps_kick_size_from_shimmy(plays, answer):
+    cycle = answer["stable_cycle_amplitude"]
+    runs = {
+        KICK: plays["scheduled"],
+        answer["kick_max"]: play_offline(scenario(SCHEDULED, answer["kick_max"], 10.0)),
+    }
+    for kick, played in runs.items():
+        end = played.t[-1]
+        last, before = amplitude(played, end - 1.0, end + 1.0), amplitude(played, end - 2.0, end - 1.0)
+        print(f"scheduled, kick {kick:g} rad/s: amplitude {before:.2e} then {last:.2e} rad")
+        assert last < 0.01 * cycle and last < 0.5 * before, kick  # dies out
+        assert set(played.damper_mode) == {"scheduled"}
+        assert ERROR not in played.monitor_level  # never a shimmy to see
+
+
+def test_auto_detects_the_shimmy_suppresses_it_and_steps_back(plays, answer):
+    auto = plays["auto"]
+    cycle = answer["stable_cycle_amplitude"]
+    t_level, level = auto.monitor_t_s, auto.monitor_level
+    modes = np.array(auto.damper_mode)
+    # before the kick: bistable, WARN; the scheduled law of the linear field applies (no damping needed)
+    assert set(level[t_level < KICK_AT_S]) == {WARN}
+    assert set(modes[(auto.t > 0.1) & (auto.t < KICK_AT_S)]) == {"scheduled"}
+    assert np.abs(auto.yaw_torque[auto.t < KICK_AT_S]).max() < 1e-12
+    # the kick starts the shimmy: the monitor says ERROR, the damper goes active on that verdict
+    error_s = t_level[np.argmax(level == ERROR)]
+    active = np.nonzero(modes == "active")[0]
+    assert active.size and ERROR in level
+    active_s = auto.t[active[0]]
+    print(
+        f"auto: ERROR at {error_s:.2f} s, active at {active_s:.3f} s, released at {auto.t[active[-1]]:.2f} s"
+    )
+    assert KICK_AT_S < error_s <= active_s < error_s + 1.5 / auto.publish_rate_hz
+    assert amplitude(auto, active_s - 1.0, active_s) > 0.5 * cycle  # it was on the cycle
+    # suppressed: below 1 % of the cycle within the stated time, and it stays there
+    small = np.abs(auto.position) < 0.01 * cycle
+    settled = auto.t[np.nonzero(~small)[0][-1] + 1]
+    print(f"auto: |angle| < {0.01 * cycle:.1e} rad from {settled - active_s:.2f} s after going active")
+    assert settled - active_s < SUPPRESSED_WITHIN_S
+    # steps back down: the level to WARN, the law to scheduled, to the end
+    assert level[-1] == WARN and modes[-1] == "scheduled"
+    assert auto.t[active[-1]] < auto.t[-1] - 1.0 and np.all(modes[active[-1] + 1 :] == "scheduled")
+
+
+def test_auto_spends_less_damping_energy_than_constant_scheduled_damping(plays):
+    auto, scheduled = plays["auto"], plays["scheduled"]
+    print(
+        f"damper energy over {auto.t[-1]:g} s: auto {auto.damper_energy_j:.4f} J, "
+        f"scheduled {scheduled.damper_energy_j:.4f} J"
+    )
+    assert 0.0 < auto.damper_energy_j < scheduled.damper_energy_j
+    # the energy is -integral of T psi' dt: the per-period sums agree with the trapezoid on the rates
+    for played in (auto, scheduled):
+        power = -played.yaw_torque * played.velocity
+        trapezoid = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(played.t)))
+        assert played.damper_energy_j == pytest.approx(trapezoid, rel=0.05)
+
+
+def test_phase_summary_of_an_offline_auto_play(plays):
+    auto = plays["auto"]
+    phases = phase_summary(scenario(AUTO), auto.t, auto.position, **auto.summary_inputs())
+    before, after = phases
+    assert before["monitor_highest_level"] == "WARN" and before["damper_mode_at_end"] == "scheduled"
+    assert after["monitor_highest_level"] == "ERROR" and after["monitor_level_at_end"] == "WARN"
+    assert list(after["damper_time_in_mode_s"]) == ["scheduled", "active"]
+    assert after["damper_mode_at_end"] == "scheduled"
+    assert "past_unstable_cycle" in after["monitor_rules"] and "bistable" in before["monitor_rules"]
+
+
+def test_damper_laws_are_built_from_parameter_values():
+    laws = damper_laws({"mode": "auto", "schedule_source": "map"})
+    assert isinstance(laws.schedule, NoMapYet) and laws.gain_schedule is None  # no model to follow yet
+    table = damper_laws({"mode": "scheduled", "schedule_file": "brush_sliding_beregi_table1_l0.02.yaml"})
+    assert table.schedule.damping_at(SPEED) > 0
+    again = damper_laws({"passive_damping": 0.5}, previous=table)
+    assert again.schedule is table.schedule and again.settings.mode == "scheduled"  # kept, not reloaded
+    with pytest.raises(ValueError, match="needs a damping schedule"):
+        damper_laws({"mode": "scheduled"})
+    with pytest.raises(ParameterError, match="unknown damper parameter"):
+        damper_laws({"mode": "off", "dampnig": 1.0})
+    with pytest.raises(ParameterError, match="schedule_source"):
+        damper_laws({"schedule_source": "bag"})
