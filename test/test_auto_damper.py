@@ -95,7 +95,7 @@ def test_active_is_held_until_the_amplitude_stayed_below_the_release_for_the_hol
     assert feed.run(0.15, WARN, 1e-3) == "scheduled"
     event = feed.events[-1]
     assert (event.from_law, event.to_law, event.level) == ("active", "scheduled", WARN)
-    assert "released: amplitude 0.001 rad below 0.002 rad for 1 s" in event.reason
+    assert "released: amplitude 0.001 rad, below 0.002 rad for 1 s" in event.reason
 
 
 def test_release_waits_for_the_monitor_to_leave_error_then_goes_to_its_levels_law():

@@ -136,11 +136,13 @@ class AutoEscalation:
             held = (estimate.stamp_ns - self._down_since_ns) / _NS >= s.release_hold
             if not held or wanted == "active":
                 return None
-            shown = "none" if not math.isfinite(amplitude) else f"{amplitude:.3g} rad"
-            reason = (
-                f"released: amplitude {shown} below {s.release_amplitude:g} rad for "
-                f"{s.release_hold:g} s; {heard}"
+            # a NaN amplitude: nothing above the monitor's noise floor
+            shown = (
+                "no oscillation above the noise floor"
+                if not math.isfinite(amplitude)
+                else (f"amplitude {amplitude:.3g} rad")
             )
+            reason = f"released: {shown}, below {s.release_amplitude:g} rad for {s.release_hold:g} s; {heard}"
             return self._switch(now_s, wanted, reason, level)
         if rank(wanted) == rank(self.law):
             self._down_since_ns = None
