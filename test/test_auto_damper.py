@@ -106,7 +106,7 @@ def test_release_waits_for_the_monitor_to_leave_error_then_goes_to_its_levels_la
     # the hold is long over: the step down follows the monitor's level at once, here to floor
     assert feed.run(0.05, OK, math.nan) == "floor"  # NaN amplitude: nothing above the noise floor
     assert [(e.from_law, e.to_law) for e in feed.events] == [("scheduled", "active"), ("active", "floor")]
-    assert "amplitude none" in feed.events[-1].reason
+    assert "no oscillation above the noise floor" in feed.events[-1].reason
 
 
 def test_active_lasts_at_least_the_hold_and_re_escalation_is_a_fresh_error():
