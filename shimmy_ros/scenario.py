@@ -24,6 +24,7 @@ modes and the energy it dissipated.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -390,6 +391,7 @@ def play_offline(
     joint: str = "",
     speed_resolution_m_s: float = SPEED_RESOLUTION_M_S,
     monitor: bool = True,
+    loop_delay_periods: int = 0,
 ) -> PlayedScenario:
     """Play ``scenario`` on the model's own stepping, no ROS: speed profile, kicks, damper and monitor.
 
@@ -406,8 +408,12 @@ def play_offline(
     :class:`~shimmy_ros.control.auto.MonitorEstimate`, without the graph's transport delay.
     ``monitor`` False skips it unless a damper entry is ``auto``. ``joint`` defaults to
     ``caster``, or the model's first joint. A state leaving the model's validity freezes, as in the
-    sim (checked every :data:`VALIDITY_CHECK_PERIODS` periods).
+    sim (checked every :data:`VALIDITY_CHECK_PERIODS` periods). ``loop_delay_periods`` holds each
+    command that many periods more before it applies: the latency of a loaded graph, to try a
+    damper law's margin.
     """
+    if not (isinstance(loop_delay_periods, int) and loop_delay_periods >= 0):
+        raise ParameterError(f"loop_delay_periods must be an integer >= 0, got {loop_delay_periods!r}")
     sim = graph_parameters("shimmy_sim")
     rate = float(publish_rate_hz if publish_rate_hz is not None else sim.get("publish_rate", 500.0))
     settings = SimSettings(
@@ -461,6 +467,7 @@ def play_offline(
     raised: list[tuple[str, ...]] = []
     speed = float(model.p["towing_speed"])
     torque = 0.0
+    in_flight = deque([0.0] * loop_delay_periods)  # commands computed, not yet applied
     for k in range(n):
         t = stepper.sim_time
         wanted = scenario.speed_at(t)
@@ -498,7 +505,8 @@ def play_offline(
             controller.on_estimate(now, estimate)
         controller.check_monitor(now)
         command = controller.on_state(now, float(x[pos]), rate_now, speed)
-        torque = 0.0 if command is None else command
+        in_flight.append(0.0 if command is None else command)
+        torque = in_flight.popleft()
         modes.append(controller.effective_mode)
     v = np.array(verdicts, dtype=float).reshape(-1, 3)
     return PlayedScenario(

@@ -170,3 +170,28 @@ def test_damper_laws_are_built_from_parameter_values():
         damper_laws({"mode": "off", "dampnig": 1.0})
     with pytest.raises(ParameterError, match="schedule_source"):
         damper_laws({"schedule_source": "bag"})
+
+
+def test_the_isola_scenarios_active_law_keeps_its_story_with_the_latency_of_a_loaded_graph():
+    """The trolley's small inertia makes its loop latency-sensitive: its gains are designed for 20 ms.
+
+    Played offline with 10 periods (20 ms) more latency than the graph's one period - the in-process
+    graph's p99 on a loaded 2-core machine (bench_closed_loop) - the isola's shimmy is still detected,
+    suppressed and stepped back from. (Gains designed for the one period alone, 0.175 N m/rad and
+    0.0016 N m s/rad at 4 m/s, left the cycle standing 6 s long with 30 ms of delay, simulated plainly.)
+    """
+    from shimmy_ros.scenario import load_scenario
+
+    story = load_scenario("rigid_caster_isola_kick")
+    played = play_offline(story, loop_delay_periods=10)
+    quiet, small, shimmy, ramp = phase_summary(story, played.t, played.position, **played.summary_inputs())
+    assert small["monitor_highest_level"] == "WARN" and "active" not in small["damper_time_in_mode_s"]
+    assert shimmy["peak_abs_caster_angle_rad"] > 0.5 and shimmy["monitor_highest_level"] == "ERROR"
+    assert shimmy["damper_time_in_mode_s"].get("active", 0.0) > 0.5
+    assert shimmy["final_amplitude_rad"] < 0.01 and shimmy["damper_mode_at_end"] == "scheduled"
+    assert ramp["monitor_highest_level"] == "WARN" and "near_boundary" in ramp["monitor_rules"]
+
+
+def test_a_negative_loop_delay_is_refused():
+    with pytest.raises(ParameterError, match="loop_delay_periods"):
+        play_offline(scenario(AUTO), loop_delay_periods=-1)

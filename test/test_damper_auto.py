@@ -19,8 +19,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
+from shimmy_ros.control.laws import load_gains
 from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS
-from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.nodes.damper_node import DamperNode
 from shimmy_ros.nodes.monitor_node import MonitorNode
 from shimmy_ros.nodes.sim_node import SimNode
@@ -105,23 +105,23 @@ def _law(c: float):
 def test_trolley_warn_is_scheduled_a_kick_is_active_and_the_decay_steps_back(
     make_package_node, package_executor
 ):
-    """The trolley at 2 m/s, l = 0.05 m: bistable on its map; a 15 rad/s kick (twice its threshold) shimmies.
+    """The trolley in its isola (takacs2005_trolley_isola, l = 0.06 m, 4 m/s): bistable on its map.
 
-    The damper finds the sim's model itself (schedule_source map) and applies the map's required
-    damping on WARN, here times 0.2: the map's own factor 1.5 makes even this kick decay, and the
-    escalation needs a shimmy. On ERROR PD gains end the 1.5 rad cycle within about a second.
+    The damper finds the sim's model itself (schedule_source map) and applies on WARN the map's damping
+    for linear stability (zero here: the linearisation is stable, so a 120 rad/s hit, above the map's
+    threshold, starts the isola's shimmy). On ERROR the shipped gain table's PD law, designed for 20 ms
+    of loop latency, ends the cycle within about a second (gains designed for one 2 ms period, or the
+    2 and 0.1 of the undamped trolley, failed to with 10-30 ms of extra latency in offline plays).
     """
-    speed, kp, kd, limit = 2.0, 2.0, 0.1, 10.0
-    need = MapLookup("rigid_caster", "takacs2005_trolley", {}).query.at(
-        towing_speed=speed, caster_length=0.05
-    )
-    factor = 0.2
-    scheduled = factor * need["required_damping"]  # N m s/rad, the model's own yaw damping is 0
+    speed, limit = 4.0, 10.0
+    gains = load_gains("rigid_caster_takacs2005_trolley_isola_gains.yaml")
+    kp, kd = gains.gains_at(speed)
+    scheduled = 0.0  # N m s/rad: required_damping_linear at a linearly stable point
     laws = {
         "scheduled": _law(scheduled),
         "active": lambda angle, rate: min(max(-kp * angle - kd * rate, -limit), limit),
     }
-    sim = {"model": "rigid_caster", "parameter_set": "takacs2005_trolley", "publish_clock": False}
+    sim = {"model": "rigid_caster", "parameter_set": "takacs2005_trolley_isola", "publish_clock": False}
     sim.update({"params.towing_speed": speed, "initial_caster_angle": 0.02, "torque_noise_std": 1e-5})
     make_package_node(SimNode, parameter_overrides=params(**sim))
     make_package_node(MonitorNode)
@@ -130,7 +130,8 @@ def test_trolley_warn_is_scheduled_a_kick_is_active_and_the_decay_steps_back(
     damper = make_package_node(
         DamperNode,
         parameter_overrides=params(
-            mode="auto", schedule_source="map", safety_factor=factor, angle_gain=kp, rate_gain=kd,
+            mode="auto", schedule_source="map", map_field="required_damping_linear",
+            gains_file="rigid_caster_takacs2005_trolley_isola_gains.yaml",
             torque_limit=limit, torque_rate_limit=1e6, auto_release_hold=1.0, auto_release_amplitude=2e-3,
         ),
     )  # fmt: skip
@@ -145,7 +146,7 @@ def test_trolley_warn_is_scheduled_a_kick_is_active_and_the_decay_steps_back(
 
     assert spin_until(package_executor, lambda: kick.get_subscription_count() > 0, timeout=10.0)
     kicked = time.monotonic()
-    kick.publish(Float64(data=15.0))
+    kick.publish(Float64(data=120.0))  # rad/s, above the map's 68 rad/s at 4 m/s
     assert spin_until(package_executor, lambda: wire.first_level(ERROR, kicked) is not None, timeout=30.0)
     erred = wire.first_level(ERROR, kicked)
     assert spin_until(package_executor, lambda: wire.first_law("active", erred), timeout=5.0)

@@ -7,7 +7,8 @@ description: >
   68 rad/s starts shimmy). The damper runs in auto, its WARN-level law the map's damping for linear
   stability (zero: the linearisation is stable). The monitor says WARN (bistable) before any kick; a
   30 rad/s kick decays; a 120 rad/s hit starts the isola's shimmy, the monitor says ERROR and the
-  active law (gains placing the linearised closed loop's rightmost root at -10 1/s) suppresses it,
+  active law (gains placing the linearised closed loop's rightmost root at -15 1/s with 20 ms of loop
+  latency) suppresses it,
   then steps back; from 14 s the speed ramps towards 6.25 m/s, where the isola ends, and the monitor
   warns of the map's margin (within 0.5 m/s) before any oscillation grows.
 duration: 24.0                # s

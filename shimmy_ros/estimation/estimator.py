@@ -828,7 +828,9 @@ class OscillationEstimator:
             z = z[np.log(np.abs(z)) * k < 50.0]
             if z.size == 0:
                 return []
-            s = np.log(z) * fs_fit
+            # complex: all-real eigenvalues come back as floats, and a negative one (the Nyquist
+            # frequency) has no real log
+            s = np.log(z.astype(complex)) * fs_fit
             f = np.abs(s.imag) / (2 * math.pi)
             zeta = -s.real / np.maximum(np.abs(s), 1e-300)
             mag = np.abs(z)
