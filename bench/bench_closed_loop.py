@@ -278,8 +278,8 @@ def escalations(executor, sim, probe, laws, damper) -> dict:
 def quiet_window(executor, sim, window_s: float, counters, pids=None) -> tuple[dict, Window]:
     """Per-state loop latency and CPU over a window without kicks."""
     spin_for(executor, WARMUP_S, SPIN)
-    before = counters()
     with Window(pids, lambda: spin_for(executor, 0.2, SPIN)) as win:
+        before = counters()
         spin_for(executor, window_s, SPIN)
         after = counters()
     spin_for(executor, 0.1, SPIN)  # the commands answering the window's last states
