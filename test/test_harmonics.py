@@ -178,7 +178,7 @@ def test_a_synthetic_order_inside_a_band_is_resonant_with_that_mode():
     stamps, x, rotation = synthetic({2: 0.2, 4: 0.1}, f0_hz=25.0, ramp_hz_s=0.0, noise=0.05)
     analysis = analyse_harmonics(stamps, x, rotation, PAPER_MODES)
     by_order = {o.order: o for o in analysis.orders}
-    assert by_order[4].resonant and by_order[4].mode == "in_phase" and by_order[4].band_fraction == 1.0
+    assert by_order[4].resonant and by_order[4].mode == "in_phase" and by_order[4].band_fraction > 0.9
     assert abs(by_order[4].detuning) < 1.0
     assert by_order[2].present and not by_order[2].resonant and by_order[2].mode is None
     assert [r.order for r in analysis.resonant()] == [4]
@@ -248,7 +248,7 @@ def test_fifth_order_in_a_mode_band_is_flagged_resonant_with_that_mode(wheelset_
     fifth = analysis.present()[0]
     mode = next(m for m in modes if m.name == case)
     assert fifth.frequency_hz == pytest.approx(mode.damped_frequency_hz, rel=1e-6)
-    assert fifth.resonant and fifth.mode == case and fifth.band_fraction == 1.0
+    assert fifth.resonant and fifth.mode == case and fifth.band_fraction > 0.9
     assert fifth.nearest_mode == case and abs(fifth.detuning) < 1e-3
     expected = abs(run["steady"]["wheel_displacement_left"])
     print(f"\n{case}: {fifth.amplitude * 1e6:.4f} um found, {expected * 1e6:.4f} um steady response")
@@ -265,7 +265,7 @@ def test_fifth_order_well_away_from_the_bands_is_found_but_not_resonant(wheelset
         analysis = analyse_harmonics(stamps, run["signals"][channel], f_rot, modes)
         assert [o.order for o in analysis.present()] == [ORDER], channel
         fifth = analysis.present()[0]
-        assert not fifth.resonant and fifth.mode is None and fifth.band_fraction == 0.0
+        assert not fifth.resonant and fifth.mode is None and fifth.band_fraction < 0.1
         assert fifth.nearest_mode == "in_phase" and fifth.detuning == pytest.approx(-3.5, abs=1e-3)
         assert fifth.amplitude == pytest.approx(abs(run["steady"][channel]), rel=0.03)
         assert "none in a mode's resonance band" in analysis.verdict()

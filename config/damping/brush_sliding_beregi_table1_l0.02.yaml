@@ -3,7 +3,7 @@ provenance:
   method: safety_factor * max(required_damping - own yaw_damping, 0) from the risk
     map, speeds outside its speed axis clamped to its ends
   map_file: config/maps/brush_sliding_beregi_table1.nc
-  map_sha256: 66f47e478ec54c1187b06537b5cf00e4d9c3723c1deb18dd1991e113d601ae85
+  map_sha256: 2717651a52b56ab00cc8f71f798d7f32fa6083bc2f87648409285f8115dfeb17
   map_parameter_hash: fbdb87036e19845cca0177c30290db27e71261dbcfefa1025193f67853e1f251
   map_created: '2026-12-18T10:19:52+00:00'
   map_kick_max_rad_s: 3.0
