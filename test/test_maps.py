@@ -118,6 +118,10 @@ def test_map_file_round_trip_refusals_and_queries(brush_map, tmp_path):
     assert outside == {**{k: None for k in outside if k != "inside_grid"}, "inside_grid": False}
 
 
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_a_killed_build_resumes_with_the_same_command_without_recomputing_finished_chunks(tmp_path):
     """Ctrl-C, then SIGKILL, a ``shimmy maps build`` after some chunks; the same command finishes it.
 
@@ -142,6 +146,9 @@ def test_a_killed_build_resumes_with_the_same_command_without_recomputing_finish
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
+            # Ctrl-C at a terminal: a suite started in the background of a non-interactive shell
+            # passes SIGINT on ignored, and Python then installs no KeyboardInterrupt handler
+            preexec_fn=_sigint_default,
         )
         try:
             deadline = time.monotonic() + 120.0
