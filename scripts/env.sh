@@ -2,16 +2,20 @@
 # environment a ROS 2 process of this package needs. Idempotent: a second run with nothing changed
 # only hashes files (well under a second); a changed requirements file reinstalls requirements,
 # a changed source tree reinstalls only this package.
-set -euo pipefail
+# The set-up runs in a subshell with `set -euo pipefail`, so sourcing this from an interactive shell
+# leaves the shell's own options alone (a `set -e` left behind would close it at the next failing
+# command); a failed set-up returns 1 to the caller.
 
 SHIMMY_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SHIMMY_VENV="${SHIMMY_VENV:-$SHIMMY_ROOT/.venv}"
 SHIMMY_PYTHON_BOOT="${SHIMMY_PYTHON_BOOT:-python3}"
 
-_shimmy_hash() { (cd "$SHIMMY_ROOT" && cat "$@" 2>/dev/null | sha256sum | cut -c1-16); }
-
 # A python started from inside another ROS-wheels venv would carry that venv's library path.
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE LD_LIBRARY_PATH || true
+
+_shimmy_setup() {
+set -euo pipefail
+_shimmy_hash() { (cd "$SHIMMY_ROOT" && cat "$@" 2>/dev/null | sha256sum | cut -c1-16); }
 
 req_files=(requirements-ros.txt requirements.txt requirements-dev.txt)
 req_hash="$(_shimmy_hash "${req_files[@]}")-$("$SHIMMY_PYTHON_BOOT" -c 'import sys; print(sys.version_info[:2])' | tr -d ' (),')"
@@ -44,6 +48,17 @@ if [ "$(cat "$SHIMMY_VENV/.shimmy-package" 2>/dev/null)" != "$pkg_hash" ]; then
   done
   echo "$pkg_hash" > "$SHIMMY_VENV/.shimmy-package"
 fi
+}
+# A plain command: inside `if` or `||` bash would ignore the subshell's `set -e`.
+(_shimmy_setup)
+_shimmy_status=$?
+unset -f _shimmy_setup
+if [ "$_shimmy_status" -ne 0 ]; then
+  echo "[setup] failed: the venv in $SHIMMY_VENV is not ready" >&2
+  unset _shimmy_status
+  return 1 2>/dev/null || exit 1
+fi
+unset _shimmy_status
 
 export AMENT_PREFIX_PATH="$SHIMMY_VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export PATH="$SHIMMY_VENV/bin:$PATH"
