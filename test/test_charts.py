@@ -66,6 +66,33 @@ def test_a_grid_point_has_the_sign_of_shimmy_stability_there(trolley_chart, brus
             assert report["stable"] == bool(chart.stable[j, i]), (chart.model, point)
 
 
+def test_a_model_whose_roots_take_one_point_charts_point_by_point():
+    # The towed wheel computes its roots one parameter point at a time (antali_towed (30) or the
+    # Jacobian of its independent coordinates); with an elastic king pin and a creep law it has a Hopf
+    # boundary in (v, l).
+    options = {"contact_law": "linear_creep"}
+    fixed = {"kingpin_lateral_stiffness": 500.0}
+    chart = compute_chart(
+        "towed_wheel",
+        GridAxis("towing_speed", 0.5, 20.0, 8),
+        GridAxis("caster_length", 0.6, 1.2, 8),
+        fixed=fixed,
+        options=options,
+        quiet=True,
+    )
+    assert 0 < chart.stable.sum() < chart.stable.size
+    for j, i in ((0, 0), (7, 7), (3, 5), (6, 1)):
+        point = {**fixed, "towing_speed": chart.x[i], "caster_length": chart.y[j]}
+        report = stability_report(create_model("towed_wheel", None, point, options), 8)
+        assert report["stable"] == bool(chart.stable[j, i]), point
+    (boundary,) = chart.boundaries
+    for x, y, omega in zip(boundary.x, boundary.y, boundary.omega, strict=True):
+        point = {**fixed, "towing_speed": x, "caster_length": y}
+        first = create_model("towed_wheel", None, point, options).characteristic_roots()[0]
+        assert abs(first.real) < 1e-6 * abs(first)
+        assert abs(abs(first.imag) - omega) < 1e-6 * omega
+
+
 def test_delayed_tyre_boundaries_satisfy_eq_56_and_the_equal_length_line(brush_chart):
     a = 0.04
     checked = 0

@@ -47,7 +47,11 @@ def rightmost_root(model: Model) -> dict[str, np.ndarray]:
 
 
 def _rightmost_one_point(model: Model) -> dict[str, np.ndarray]:
-    first = np.asarray(model.characteristic_roots())[..., 0]
+    """Return :func:`rightmost_root` of a model whose roots take one point, member by member."""
+    shape = model.ensemble_shape
+    varying = {k: np.broadcast_to(v, shape).ravel() for k, v in model.params.items() if np.ndim(v) > 0}
+    members = [model.with_params(**{k: v[i] for k, v in varying.items()}) for i in range(int(np.prod(shape)))]
+    first = np.array([np.asarray(m.characteristic_roots())[0] for m in members]).reshape(shape)
     return {"max_real": np.atleast_1d(first.real), "omega": np.atleast_1d(np.abs(first.imag))}
 
 
