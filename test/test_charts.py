@@ -105,6 +105,10 @@ def test_delayed_tyre_boundaries_satisfy_eq_56_and_the_equal_length_line(brush_c
         alpha = 2 * a * b.omega[~on_line] / b.x[~on_line]
         lcr = hb.caster_length_on_boundary(alpha, a)
         assert np.allclose(b.y[~on_line], lcr, rtol=1e-6, atol=0)  # (56)
+        # and V_cr from the corrected Re D(i omega) = 0 (the printed (55) does not solve D = 0)
+        ja_l = 0.164 + 5.236 * b.y[~on_line] ** 2  # J_A = J_C + m l^2 (Table 1, cg at the wheel centre)
+        v_cr = hb.critical_speed(alpha, b.y[~on_line], a, 240000.0, ja_l)
+        assert np.allclose(b.x[~on_line], v_cr, rtol=1e-6, atol=0)
         ja = 0.164 + 5.236 * a**2
         assert np.allclose(b.omega[on_line], hb.equal_length_frequency(a, 240000.0, ja), rtol=1e-6)
         checked += b.x.size
