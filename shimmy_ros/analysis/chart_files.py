@@ -155,7 +155,9 @@ def plot_chart(chart: StabilityChart, path: str | os.PathLike[str], dpi: int = 1
     ax.legend(loc="best", fontsize=8, title="Hopf boundary", title_fontsize=8)
     unit = model_class(chart.model).parameter
     ax.set_ylabel(f"{chart.y_axis.name} [{unit(chart.y_axis.name).unit}]")
-    ax.set_title(f"{chart.model} ({chart.parameter_set or 'defaults'}): linear stability of straight rolling")
+    given = [f"{k}={v}" for k, v in chart.options.items()] + [f"{k}={v:g}" for k, v in chart.fixed.items()]
+    where = ", ".join([chart.parameter_set or "defaults", *given])
+    ax.set_title(f"{chart.model}: linear stability of straight rolling\n{where}", fontsize=9)
     axf.set_xlabel(f"{chart.x_axis.name} [{unit(chart.x_axis.name).unit}]")
     axf.set_ylabel("frequency on the boundary [Hz]")
     ax.set_xlim(chart.x[0], chart.x[-1])
