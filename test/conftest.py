@@ -238,6 +238,7 @@ ROS_MODULES = {
     "test_ros2_run",
     "test_sim_node",
     "test_sim_startup_parameters",
+    "test_vehicle_io",
 }
 
 

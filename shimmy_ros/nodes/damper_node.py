@@ -1,8 +1,10 @@
 """damper_node: closes the loop, turning the caster state into a king-pin yaw torque command.
 
 Topics (relative; SI units):
-- sub ``caster/state`` (sensor_msgs/JointState, joint ``caster``: angle [rad], rate [rad/s]).
-- sub ``towing/velocity`` (geometry_msgs/TwistStamped, twist.linear.x [m/s]) for the schedule.
+- sub ``caster/state`` (sensor_msgs/JointState, the joint ``joint_name``: angle [rad], rate [rad/s];
+  other joints ignored), QoS ``state_qos``: reliable or sensor_data (best effort).
+- sub ``towing/velocity`` (``speed_msg_type``: TwistStamped, Twist or Odometry; linear.x [m/s]) for
+  the schedule.
 - sub ``monitor/estimate`` (std_msgs/Float64MultiArray of the monitor, names in ``layout.dim[0].label``):
   level, ``amplitude_rad`` and ``region_code`` drive mode ``auto``; an array without those names is
   counted (``malformed_estimates``) and ignored.
@@ -27,7 +29,7 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import TwistStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
@@ -50,6 +52,7 @@ from shimmy_ros.control.laws import (
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.estimation.monitor import REGION_CODES
 from shimmy_ros.maps.lookup import MapLookup
+from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
@@ -79,6 +82,7 @@ class DamperNode(ShimmyNode):
             "sim_node", "shimmy_sim", "node whose model and params.* the map follows"
         )
         self.speed = float(self.declare("towing_speed", 1.0, "speed for the schedule [m/s]"))
+        self.joint = self.declare("joint_name", "caster", "JointState joint of the caster")
         self._speed_from_topic = False
         self._no_model = f"waiting for the model of {self.resolve_topic_name(self.sim_node)}"
         try:
@@ -110,8 +114,9 @@ class DamperNode(ShimmyNode):
         self.command_pub = self.create_publisher(WrenchStamped, "damper/torque_command", qos)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # A short queue: a burst of states is answered in order, but no long backlog can build up.
-        self.create_subscription(JointState, "caster/state", self._on_state, 10)
-        self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
+        state_qos = vehicle_io.state_subscription_qos(vehicle_io.declare_state_qos(self), 10)
+        self.create_subscription(JointState, "caster/state", self._on_state, state_qos)
+        vehicle_io.subscribe_towing_speed(self, vehicle_io.declare_speed_msg_type(self), self._on_speed)
         self.create_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 10)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -193,9 +198,9 @@ class DamperNode(ShimmyNode):
         self.controller, self.laws, self.speed = controller, laws, speed
         return SetParametersResult(successful=True)
 
-    def _on_speed(self, msg: TwistStamped) -> None:
-        if math.isfinite(msg.twist.linear.x):
-            self.speed = msg.twist.linear.x
+    def _on_speed(self, speed: float) -> None:
+        if math.isfinite(speed):
+            self.speed = speed
             self._speed_from_topic = True
 
     def _estimate_columns(self, label: str) -> tuple[int, int, int] | None:
@@ -233,9 +238,9 @@ class DamperNode(ShimmyNode):
 
     def _on_state(self, msg: JointState) -> None:
         try:
-            i = list(msg.name).index("caster")
+            i = vehicle_io.joint_index(msg.name, self.joint)
             angle, rate = msg.position[i], msg.velocity[i]
-        except (ValueError, IndexError):
+        except (TypeError, IndexError):  # not this joint (index None), or arrays shorter than the names
             self.rejected_states += 1
             return
         torque = self.controller.on_state(time.monotonic(), angle, rate, self.speed)

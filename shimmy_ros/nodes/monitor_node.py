@@ -4,6 +4,7 @@ Topics (relative; SI units):
 - sub ``caster/state`` (sensor_msgs/JointState): the joint named by ``joint_name`` (position = angle
   [rad], velocity = rate [rad/s]); other joints are ignored, so it works on a vehicle's
   ``joint_states`` (remap ``caster/state:=/joint_states``). Stamps are the header's (integer ns).
+  QoS ``state_qos``: reliable, or sensor_data (best effort: matches a best-effort publisher too).
 - sub ``towing/velocity``: the towing speed [m/s], type by ``speed_msg_type``: ``TwistStamped``
   (twist.linear.x), ``Twist`` (linear.x) or ``Odometry`` (twist.twist.linear.x).
 - sub ``/parameter_events``: changes of the sim's ``params.*`` (the map's operating point and the
@@ -31,8 +32,6 @@ import time
 from dataclasses import fields
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
@@ -40,16 +39,16 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.estimation.estimator import EstimatorSettings
-from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, MonitorState, towing_speed_of
+from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, MonitorState
 from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.maps.lookup import MapLookup
+from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 from shimmy_ros.nodes.sim_follower import SimFollower
 
 NODE_NAME = "shimmy_monitor"
-SPEED_TYPES = {"TwistStamped": TwistStamped, "Twist": Twist, "Odometry": Odometry}
 
 
 def _settings(node: ShimmyNode, prefix: str, cls):
@@ -69,11 +68,6 @@ class MonitorNode(ShimmyNode):
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self.joint = self.declare("joint_name", "caster", "JointState joint to monitor")
-        speed_type = self.declare("speed_msg_type", "TwistStamped", "TwistStamped | Twist | Odometry")
-        if speed_type not in SPEED_TYPES:
-            raise NodeConfigError(
-                f"speed_msg_type must be one of {', '.join(SPEED_TYPES)}, not {speed_type!r}"
-            )
         model = self.declare("model", "", "model whose map is used; empty: the sim's (asked from sim_node)")
         parameter_set = self.declare("parameter_set", "", "its parameter set; with model empty: the sim's")
         self.map_file = self.declare("map_file", "", "risk map (.nc); empty: config/maps/<model>_<set>.nc")
@@ -116,8 +110,9 @@ class MonitorNode(ShimmyNode):
 
         self.estimate_pub = self.create_publisher(Float64MultiArray, "monitor/estimate", QoSProfile(depth=10))
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "caster/state", self._on_state, 1000)
-        self.create_subscription(SPEED_TYPES[speed_type], "towing/velocity", self._on_speed, 10)
+        state_qos = vehicle_io.state_subscription_qos(vehicle_io.declare_state_qos(self), 1000)
+        self.create_subscription(JointState, "caster/state", self._on_state, state_qos)
+        vehicle_io.subscribe_towing_speed(self, vehicle_io.declare_speed_msg_type(self), self._on_speed)
         self._estimate_msg = Float64MultiArray()
         self._estimate_msg.layout.dim = [
             MultiArrayDimension(label=",".join(ESTIMATE_FIELDS), size=len(ESTIMATE_FIELDS), stride=1)
@@ -163,8 +158,7 @@ class MonitorNode(ShimmyNode):
         angles.append(angle)
         rates.append(rate)
 
-    def _on_speed(self, msg) -> None:
-        speed = towing_speed_of(msg)
+    def _on_speed(self, speed: float) -> None:
         if math.isfinite(speed):
             self.speed = speed
             self._speed_from_topic = True

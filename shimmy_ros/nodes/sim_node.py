@@ -8,9 +8,12 @@ Topics (relative names, so namespaces and remaps apply; units SI):
   (fields per ``Model.wrench_outputs``, others 0).
 - pub ``/clock`` (rosgraph_msgs/Clock) when ``publish_clock``; pub ``/diagnostics``.
 - sub ``damper/torque_command`` (geometry_msgs/WrenchStamped, torque.z = yaw torque [N m]).
-- sub ``towing/velocity`` (geometry_msgs/TwistStamped, twist.linear.x = towing speed [m/s]).
+- sub ``towing/velocity``: towing speed [m/s] (linear.x), type by ``speed_msg_type``: TwistStamped,
+  Twist or nav_msgs/Odometry (:mod:`shimmy_ros.nodes.vehicle_io`).
 - sub ``caster/kick`` (std_msgs/Float64): impulsive caster-rate change [rad/s] (a hammer blow).
 Services: ``~/reset`` (std_srvs/Trigger): state back to the initial one, clears a stop.
+On a vehicle: ``joint_name`` names the caster joint, ``joint_prefix`` the others, ``frame_id`` and
+``wrench_frame_id`` the headers; ``state_qos`` ``sensor_data`` publishes the states best effort.
 Message stamps are simulated time on a clock that starts at the wall time of start-up, so at
 real_time_factor 1 they read like wall time and ``use_sim_time`` nodes follow ``/clock``.
 """
@@ -24,7 +27,7 @@ from array import array
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import TwistStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
@@ -40,6 +43,7 @@ from shimmy_ros.integrate.realtime import RealTimeStepper
 from shimmy_ros.integrate.settings import RUN_TIME_SETTINGS, SimSettings
 from shimmy_ros.models import ParameterError, create_model
 from shimmy_ros.models.parameter_sets import get_parameter_set
+from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.base import ShimmyNode, fully_qualified
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
@@ -89,6 +93,11 @@ class SimNode(ShimmyNode):
             (name, self.model.state_index(pos), None if vel is None else self.model.state_index(vel))
             for name, pos, vel in self.model.joints
         ]
+        self.naming = vehicle_io.declare_joint_naming(self)
+        qos_kind = vehicle_io.declare_state_qos(
+            self, "QoS of caster/state, caster/tyre_wrench: reliable | sensor_data"
+        )
+        speed_type = vehicle_io.declare_speed_msg_type(self)
         self._build_messages()
         # Compile the model's kernel before any publisher exists (a few seconds on a first start with
         # numba's cache cold), so the node does not show in the graph long before it publishes.
@@ -103,13 +112,14 @@ class SimNode(ShimmyNode):
         self._rejected_reported = (0, 0, 0)
 
         qos = QoSProfile(depth=settings.qos_depth)
-        self.state_pub = self.create_publisher(JointState, "caster/state", qos)
-        self.wrench_pub = self.create_publisher(WrenchStamped, "caster/tyre_wrench", qos)
+        state_qos = vehicle_io.state_publisher_qos(qos_kind, settings.qos_depth)
+        self.state_pub = self.create_publisher(JointState, "caster/state", state_qos)
+        self.wrench_pub = self.create_publisher(WrenchStamped, "caster/tyre_wrench", state_qos)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos) if settings.publish_clock else None
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # Depth 1: only the newest command matters; a queue of old ones would add latency to the loop.
         self.create_subscription(WrenchStamped, "damper/torque_command", self._on_command, 1)
-        self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
+        vehicle_io.subscribe_towing_speed(self, speed_type, self._on_speed)
         self.create_subscription(Float64, "caster/kick", self._on_kick, 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -153,10 +163,11 @@ class SimNode(ShimmyNode):
     # ----------------------------------------------------------------- parameters
     def _build_messages(self) -> None:
         """Create the published messages once; each period only their numbers change."""
-        self._state_msg = JointState(name=[j[0] for j in self._joint_idx])
+        self._state_msg = JointState(name=self.naming.wire_names([j[0] for j in self._joint_idx]))
+        self._state_msg.header.frame_id = self.naming.frame_id
         self._clock_msg = ClockMsg()
         self._wrench_msg = WrenchStamped()
-        self._wrench_msg.header.frame_id = "contact"
+        self._wrench_msg.header.frame_id = self.naming.wrench_frame_id
         self._wrench_fields = [
             (getattr(self._wrench_msg.wrench, field.split(".")[0]), field.split(".")[1], name)
             for field, name in self.model.wrench_outputs.items()
@@ -230,8 +241,7 @@ class SimNode(ShimmyNode):
         self._command_torque = torque
         self._last_command_wall = time.monotonic()
 
-    def _on_speed(self, msg: TwistStamped) -> None:
-        speed = msg.twist.linear.x
+    def _on_speed(self, speed: float) -> None:
         if not math.isfinite(speed):
             self.rejected_speeds += 1
             return

@@ -1,0 +1,38 @@
+# One castered nose gear on a vehicle: the caster is the joint `nose_caster` of the vehicle's
+# /joint_states (best effort, as robot drivers publish it), the towing speed the vehicle's
+# nav_msgs/Odometry on /odom. Topics cannot be remapped in a params file, so each node is started with
+# the remaps too:
+#   ros2 run shimmy_ros monitor_node --ros-args --params-file config/params/vehicle_nose_gear.yaml \
+#       -r caster/state:=/joint_states -r towing/velocity:=/odom
+#   ros2 run shimmy_ros damper_node --ros-args --params-file config/params/vehicle_nose_gear.yaml \
+#       -r caster/state:=/joint_states -r towing/velocity:=/odom
+# and, to stand in for the vehicle (the trolley's parameter set as the gear), the sim with the same file
+# and remaps. Only the values differing from the defaults (config/params/<node>.yaml) are given.
+/**/shimmy_sim:
+  ros__parameters:
+    model: rigid_caster
+    parameter_set: takacs2005_trolley
+    publish_rate: 100.0                # Hz, a typical joint_states rate
+    publish_clock: false               # the vehicle's clock is the time source
+    joint_name: nose_caster
+    joint_prefix: "nose_"              # the model's kingpin_lateral -> nose_kingpin_lateral
+    frame_id: nose_gear
+    wrench_frame_id: nose_contact
+    state_qos: sensor_data             # best effort: only best-effort subscribers receive it
+    speed_msg_type: Odometry           # twist.twist.linear.x [m/s]
+/**/shimmy_monitor:
+  ros__parameters:
+    joint_name: nose_caster
+    state_qos: sensor_data             # matches a best-effort and a reliable joint_states alike
+    speed_msg_type: Odometry
+    model: rigid_caster                # the map's model and set: no sim on a vehicle to ask
+    parameter_set: takacs2005_trolley
+    estimator:
+      sample_rate_hz: 100.0            # Hz, the joint_states rate
+/**/shimmy_damper:
+  ros__parameters:
+    mode: passive
+    passive_damping: 0.05              # N m s/rad
+    joint_name: nose_caster
+    state_qos: sensor_data
+    speed_msg_type: Odometry
