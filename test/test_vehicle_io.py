@@ -189,7 +189,9 @@ def test_damper_follows_the_odometry_speed(make_node, executor):
     answers = lambda: [c for c in commands if _ns(c.header.stamp) == _ns(state.header.stamp)]  # noqa: E731
     assert spin_until(executor, lambda: len(answers()) >= 5)
     assert answers()[-1].wrench.torque.z == pytest.approx(-damping * rate, rel=1e-9)
-    assert spin_until(executor, lambda: diagnostics and "towing_speed_mps" in diagnostics[-1], timeout=5.0)
+    # a report after the first command (before it, no law has answered: damping nan)
+    reported = lambda: diagnostics and diagnostics[-1]["damping_Nms_per_rad"] != "nan"  # noqa: E731
+    assert spin_until(executor, reported, timeout=5.0)
     assert float(diagnostics[-1]["towing_speed_mps"]) == pytest.approx(speed)
     assert float(diagnostics[-1]["damping_Nms_per_rad"]) == pytest.approx(damping, rel=1e-5)
 
@@ -270,6 +272,17 @@ def test_sensor_data_states_reach_best_effort_subscribers_only(make_node, execut
 def test_a_bad_speed_type_or_qos_refuses_start_up_with_the_choices(ros_context, node_cls, parameter, value):
     with pytest.raises(NodeConfigError, match=f"{parameter} must be one of .*not '{value}'"):
         node_cls(context=ros_context, parameter_overrides=params(**{parameter: value}))
+
+
+def test_a_bad_state_qos_ends_a_monitor_process_with_status_2_and_the_reason():
+    proc = start_node_process("shimmy_ros.nodes.monitor_node", "--ros-args", "-p", "state_qos:=best_effort")
+    try:
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 2, err
+    assert "state_qos must be one of reliable, sensor_data, not 'best_effort'" in err
+    assert "Traceback" not in err
 
 
 def _flat(tree: dict, prefix: str = "") -> dict:
