@@ -1,88 +1,39 @@
-"""Launch-free ROS 2 test harness: isolated discovery, a fresh Context per test, bounded waits.
+"""The project's test fixtures, thin wrappers of the public harness ``shimmy_ros.testing``.
 
 The environment is fixed at import, before any rclpy context exists, so every node in the test
 process and every subprocess a test starts inherits it: discovery stays on loopback, the domain
-is private to this test run and logs go to a temporary directory.
+is private to this test run and logs go to a temporary directory. Each ROS fixture is one
+``RosHarness`` per test: a fresh Context, one executor, nodes destroyed and no threads leaked after.
 """
 
 from __future__ import annotations
 
-import os
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
+from shimmy_ros.testing import RosHarness, isolate_process, process_env, spin_executor_until
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
+# At import, before any rclpy context: loopback discovery, a log directory and a domain no other
+# process on the host uses (an explicit ROS_DOMAIN_ID is kept), exported in this process so every
+# subprocess a test starts (the shimmy command, node processes) inherits it.
+isolate_process()
 
-def _domains_in_use() -> set[int]:
-    """Return the DDS domains with a participant on this host: RTPS ports are 7400 + 250 * domain + offset."""
-    used = set()
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
-        try:
-            rows = Path(table).read_text().splitlines()[1:]
-        except OSError:
-            continue
-        for row in rows:
-            port = int(row.split()[1].rsplit(":", 1)[1], 16)
-            if port >= 7400:
-                used.add((port - 7400) // 250)
-    return used
-
-
-def _claim_free_domain(first: int) -> tuple[int, socket.socket | None]:
-    """Claim the first domain in 1-101, from ``first`` on (cyclically), that no process here uses.
-
-    The claim is a socket bound to the domain's last RTPS port (offset 249, a participant's only
-    from the 120th on), held for the session: another run sees the domain in use even between two
-    tests, when this run has no participant, and two runs starting together cannot both bind it.
-    """
-    used = _domains_in_use()
-    for k in range(101):
-        domain = 1 + (first - 1 + k) % 101
-        if domain in used:
-            continue
-        claim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            claim.bind(("127.0.0.1", 7400 + 250 * domain + 249))
-        except OSError:
-            claim.close()
-            continue
-        return domain, claim
-    return first, None
-
-
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-# Domain IDs 0-101 are valid on Linux with default ports. Test runs in parallel on one machine
-# (other engineers', a second checkout) must not see each other's nodes: two runs that shared a
-# domain mixed their /caster/state streams. So start from a domain derived from the PID and claim
-# the first free one; never 0 (the default of other ROS users). An explicit ROS_DOMAIN_ID is kept.
-if "ROS_DOMAIN_ID" not in os.environ:
-    _domain, _DOMAIN_CLAIM = _claim_free_domain(1 + os.getpid() % 100)
-    os.environ["ROS_DOMAIN_ID"] = str(_domain)
-os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="shimmy_ros_log_"))
-os.environ.pop("ROS_LOCALHOST_ONLY", None)
+pytest_plugins = ["shimmy_ros.testing.pytest_plugin"]
 
 DEFAULT_TIMEOUT_S = 10.0
 
 
 def spin_until(executor, predicate: Callable[[], bool], timeout: float = DEFAULT_TIMEOUT_S) -> bool:
     """Spin ``executor`` until ``predicate()`` is true or ``timeout`` [s] passes; return the predicate."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            return predicate()
-        executor.spin_once(timeout_sec=min(0.05, remaining))
-    return True
+    return spin_executor_until(executor, predicate, timeout)
 
 
 def spin_until_future(executor, future, timeout: float = DEFAULT_TIMEOUT_S):
@@ -92,86 +43,59 @@ def spin_until_future(executor, future, timeout: float = DEFAULT_TIMEOUT_S):
     return future.result()
 
 
-@pytest.fixture
-def ros_context():
-    """Yield a fresh, initialised rclpy Context; shut it down after the test and check no threads leak."""
-    import rclpy
-    from rclpy.context import Context
+def _package_executor(context):
+    from shimmy_ros.nodes.runner import make_executor
 
-    threads_before = {t.ident for t in threading.enumerate()}
-    context = Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.try_shutdown(context=context)
-    assert not context.ok()
-    leaked = [t for t in threading.enumerate() if t.ident not in threads_before and t.is_alive()]
-    assert not leaked, f"threads leaked by the test: {leaked}"
-
-
-def _spin_and_clean_up(ex):
-    """Yield ``ex``; afterwards destroy the nodes added to it and shut it down."""
-    yield ex
-    for node in list(ex.get_nodes()):
-        ex.remove_node(node)
-        node.destroy_node()
-    ex.shutdown(timeout_sec=2.0)
-
-
-def _node_maker(executor, context):
-    """Return ``make(cls_or_name, **kwargs)``: a node on ``context``, added to ``executor``."""
-
-    def _make(cls_or_name, **kwargs):
-        from rclpy.node import Node
-
-        if isinstance(cls_or_name, str):
-            node = Node(cls_or_name, context=context, **kwargs)
-        else:
-            node = cls_or_name(context=context, **kwargs)
-        executor.add_node(node)
-        return node
-
-    return _make
+    return make_executor(context)
 
 
 @pytest.fixture
-def executor(ros_context):
-    """Yield a SingleThreadedExecutor on the test's context; destroy the nodes added to it afterwards."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    yield from _spin_and_clean_up(SingleThreadedExecutor(context=ros_context))
+def _harness(request):
+    """Yield the test's RosHarness: on the package's executor if the test asks for it, else single."""
+    wants_package = {"package_executor", "make_package_node"} & set(request.fixturenames)
+    with RosHarness(executor=_package_executor if wants_package else "single") as harness:
+        yield harness
 
 
 @pytest.fixture
-def make_node(executor, ros_context):
+def ros_context(_harness):
+    """Return a fresh, initialised rclpy Context; shut it down after the test and check no threads leak."""
+    return _harness.context
+
+
+@pytest.fixture
+def executor(_harness):
+    """Return a SingleThreadedExecutor on the test's context; destroy the nodes added to it afterwards."""
+    return _harness.executor
+
+
+@pytest.fixture
+def make_node(_harness):
     """Create a node on the test's context, add it to the executor and return it."""
-    return _node_maker(executor, ros_context)
+    return _harness.node
 
 
 @pytest.fixture
-def package_executor(ros_context):
-    """Yield the executor the package's executables spin (``runner.make_executor``: the EventsExecutor).
+def package_executor(_harness):
+    """Return the executor the package's executables spin (``runner.make_executor``: the EventsExecutor).
 
     A 500 Hz publisher and its subscriber on one SingleThreadedExecutor lose samples on a loaded
     machine: it takes one message per subscription per wait cycle, while a late timer callback
     publishes every period that is due. Tests of zero loss in one process run on this executor,
     as the nodes do in production. Nodes added to it are destroyed afterwards.
     """
-    from shimmy_ros.nodes.runner import make_executor
-
-    yield from _spin_and_clean_up(make_executor(ros_context))
+    return _harness.executor
 
 
 @pytest.fixture
-def make_package_node(package_executor, ros_context):
+def make_package_node(_harness):
     """Like ``make_node``, but on :func:`package_executor`."""
-    return _node_maker(package_executor, ros_context)
+    return _harness.node
 
 
 def node_subprocess_env() -> dict[str, str]:
     """Environment for a node started in a subprocess: this test run's isolation settings."""
-    env = dict(os.environ)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+    return process_env()
 
 
 def python_module_command(module: str, *args: str) -> list[str]:
@@ -238,6 +162,7 @@ ROS_MODULES = {
     "test_ros2_run",
     "test_sim_node",
     "test_sim_startup_parameters",
+    "test_testing_harness",
 }
 
 

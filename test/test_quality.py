@@ -102,7 +102,7 @@ LAYERS = (
     ("integrate",),
     ("models",),
     ("analysis", "maps", "estimation", "control", "bag", "report", "scenario"),
-    ("nodes", "cli"),
+    ("nodes", "cli", "testing"),
 )
 
 
