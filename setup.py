@@ -30,7 +30,7 @@ EXECUTABLES = {
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(exclude=["test", "test.*", "bench", "bench.*"]),
+    packages=find_packages(exclude=["test", "test.*", "bench", "bench.*", "examples", "examples.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml", "README.md"]),
@@ -53,6 +53,7 @@ setup(
     maintainer_email="maintainers@shimmy-ros.invalid",
     description="Wheel shimmy simulation, analysis, monitoring and control for ROS 2",
     license="Apache-2.0",
+    # pytest is a test dependency only: shimmy_ros.testing imports without it, but for its pytest_plugin.
     tests_require=["pytest"],
     entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
 )

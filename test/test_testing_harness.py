@@ -1,6 +1,8 @@
 """The public test harness shimmy_ros.testing: nodes, the wire, bounded waits, clean shutdown."""
 
 import math
+import subprocess
+import sys
 import threading
 import time
 
@@ -154,3 +156,9 @@ def test_a_lifecycle_node_is_driven_through_its_transitions(ros_harness):
     assert node.transitions == ["configure", "activate"]
     with pytest.raises(HarnessError, match="configure"):
         ros_harness.transition(node, "configure")  # not a transition of an active node
+
+
+def test_the_harness_imports_without_pytest():
+    code = "import sys; sys.modules['pytest'] = None; import shimmy_ros.testing; print('ok')"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
