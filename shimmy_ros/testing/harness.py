@@ -357,17 +357,19 @@ class RosHarness:
         if self._closed:
             return
         self._closed = True
-        # Nodes a test added to the executor itself are destroyed too.
-        nodes = list(self.executor.get_nodes())
-        nodes += [n for n in [*self.nodes, self._probe] if n is not None and n not in nodes]
-        for node in nodes:
-            self.executor.remove_node(node)
-            node.destroy_node()
-        self.nodes.clear()
-        self._probe = None
-        self._publishers.clear()
-        self.executor.shutdown(timeout_sec=2.0)
-        rclpy.try_shutdown(context=self.context)
+        try:
+            # Nodes a test added to the executor itself are destroyed too.
+            nodes = list(self.executor.get_nodes())
+            nodes += [n for n in [*self.nodes, self._probe] if n is not None and n not in nodes]
+            for node in nodes:
+                self.executor.remove_node(node)
+                node.destroy_node()
+            self.nodes.clear()
+            self._probe = None
+            self._publishers.clear()
+            self.executor.shutdown(timeout_sec=2.0)
+        finally:
+            rclpy.try_shutdown(context=self.context)
         if self.context.ok():
             raise HarnessError("the harness's context is still up after shutdown")
         if check_threads if check_threads is not None else self.check_threads:
