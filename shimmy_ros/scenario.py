@@ -10,6 +10,12 @@ A scenario file (config/scenarios/*.yaml) holds::
     impulses: [[t, delta_rate], ...]   # s, rad/s caster-rate kicks
     damper: [[t, {mode: ..., ...}], ...]   # damper_node parameters switched at t
     monitor: {rules.speed_margin_m_s: 0.01, ...}   # monitor_node parameters for the run (optional)
+    groups: [{namespace: front_left, impulses: ..., params: {...}}, ...]   # several casters (optional)
+
+A scenario with ``groups`` runs one caster per group, each in its namespace, on one graph: a group
+takes the scenario's entries above and overrides any of ``model``, ``parameter_set``, ``options``,
+``params`` (merged over ``overrides``), ``initial_caster_angle``, ``speed_profile``, ``impulses``,
+``damper`` and ``monitor`` (merged); each group is a Scenario of its own (``Scenario.groups``).
 
 The run splits into phases at every kick, damper switch and inner point of the speed profile.
 Scaling the duration scales every time in it, so a shorter run keeps the same story.
@@ -24,6 +30,7 @@ modes and the energy it dissipated.
 from __future__ import annotations
 
 import math
+import re
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -68,6 +75,8 @@ class Scenario:
     description: str = ""
     path: str = ""  # the file it was loaded from
     monitor: dict = field(default_factory=dict)  # monitor_node parameters (name -> value)
+    namespace: str = ""  # of a group: "/front_left"
+    groups: tuple[Scenario, ...] = ()  # several casters on one graph, each with its namespace
 
     def scaled(self, duration: float) -> Scenario:
         """Return the scenario stretched to ``duration`` [s] (every event time scaled with it)."""
@@ -80,6 +89,7 @@ class Scenario:
             speed_profile=tuple((t * k, v) for t, v in self.speed_profile),
             impulses=tuple((t * k, d) for t, d in self.impulses),
             damper=tuple((t * k, s) for t, s in self.damper),
+            groups=tuple(g.scaled(duration) for g in self.groups),
         )
 
     def as_dict(self) -> dict:
@@ -91,7 +101,8 @@ class Scenario:
         """Return the scenario of :meth:`as_dict`'s data (e.g. read back from a bag's run configuration)."""
         keys = ("speed_profile", "impulses", "damper")
         pairs = {k: tuple(tuple(e) for e in data.get(k) or ()) for k in keys}
-        return cls(**(dict(data) | pairs))
+        groups = tuple(cls.from_dict(g) for g in data.get("groups") or ())
+        return cls(**(dict(data) | pairs | {"groups": groups}))
 
     def speed_at(self, t: float) -> float | None:
         """Return the towing speed [m/s] at ``t`` [s], or None without a profile."""
@@ -127,6 +138,49 @@ def load_scenario(path: str | Path) -> Scenario:
     if not path.suffix:
         path = config_dir() / "scenarios" / f"{path}.yaml"
     data = yaml.safe_load(path.read_text())
+    entries = data.get("groups") or []
+    if not isinstance(entries, list):
+        raise ValueError(f"scenario {path}: 'groups' must be a list of groups")
+    if not entries:
+        return _scenario(data, path)
+    groups = []
+    for entry in entries:
+        if not isinstance(entry, dict) or "namespace" not in entry:
+            raise ValueError(f"scenario {path}: every group needs a namespace, got {entry!r}")
+        unknown = sorted(set(entry) - SCENARIO_GROUP_KEYS)
+        if unknown:
+            raise ValueError(
+                f"scenario {path}: group {entry['namespace']!r} has unknown keys {', '.join(unknown)}; "
+                f"a group takes {', '.join(sorted(SCENARIO_GROUP_KEYS))}"
+            )
+        merged = {k: v for k, v in data.items() if k != "groups"} | dict(entry)
+        merged["overrides"] = dict(data.get("overrides") or {}) | dict(entry.get("params") or {})
+        merged["monitor"] = dict(data.get("monitor") or {}) | dict(entry.get("monitor") or {})
+        if isinstance(merged.get("damper"), dict):  # a group's damper settings from the start
+            merged["damper"] = [[0.0, merged["damper"]]]
+        group = _scenario(merged, path)
+        groups.append(replace(group, namespace=group_namespace(entry["namespace"])))
+    _unique_namespaces(g.namespace for g in groups)
+    top = _scenario(data | {"model": data.get("model", groups[0].model)}, path)
+    return replace(top, groups=tuple(groups), model=groups[0].model)
+
+
+# what a scenario's group may set (over the scenario's own entries)
+SCENARIO_GROUP_KEYS = {
+    "namespace",
+    "model",
+    "parameter_set",
+    "options",
+    "params",
+    "initial_caster_angle",
+    "speed_profile",
+    "impulses",
+    "damper",
+    "monitor",
+}
+
+
+def _scenario(data: dict, path: Path) -> Scenario:
     for key in ("name", "duration", "model"):
         if key not in data:
             raise ValueError(f"scenario {path} lacks the key '{key}'")
@@ -151,6 +205,116 @@ def load_scenario(path: str | Path) -> Scenario:
         path=str(path),
         monitor=dict(data.get("monitor") or {}),
     )
+
+
+# ----------------------------------------------------------------- wheel groups of one graph
+# sim_node settings every sim of one graph shares: one timeline, one clock source (the first group's)
+SHARED_SIM_SETTINGS = ("real_time_factor", "publish_clock")
+GROUP_KEYS = {"namespace", "model", "parameter_set", "options", "params", "sim", "damper", "monitor"}
+
+
+@dataclass(frozen=True)
+class WheelGroup:
+    """One caster of a graph: its sim, monitor and damper in ``namespace`` ("" the root, else "/name").
+
+    ``model`` and ``parameter_set`` "" keep config/graph.yaml's; ``params`` are the sim's ``params.*``
+    [SI], ``options`` its model variants, ``sim`` its other sim_node parameters (not
+    :data:`SHARED_SIM_SETTINGS`), ``damper`` and ``monitor`` damper_node and monitor_node parameters.
+    """
+
+    namespace: str = ""
+    model: str = ""
+    parameter_set: str = ""
+    params: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
+    sim: dict = field(default_factory=dict)
+    damper: dict = field(default_factory=dict)
+    monitor: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        """Return the group as plain data (a run configuration entry)."""
+        return asdict(self)
+
+
+_NAME_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def group_namespace(text) -> str:
+    """Return the absolute namespace ``/a/b`` of ``text`` ("" for the root); raise ParameterError if bad."""
+    tokens = [t for t in str(text).strip().split("/") if t]
+    bad = [t for t in tokens if not _NAME_TOKEN.match(t)]
+    if bad:
+        raise ParameterError(
+            f"namespace {text!r}: {bad[0]!r} is no ROS name (a letter or _, then letters, digits or _)"
+        )
+    return "/" + "/".join(tokens) if tokens else ""
+
+
+def _unique_namespaces(namespaces) -> None:
+    seen: set[str] = set()
+    for ns in namespaces:
+        if ns in seen:
+            raise ParameterError(f"two groups have the namespace {ns or '/'!r}: their topics would mix")
+        seen.add(ns)
+
+
+def wheel_groups(entries) -> tuple[WheelGroup, ...]:
+    """Return the checked groups of a ``groups:`` list (dicts with the keys of :class:`WheelGroup`)."""
+    if not isinstance(entries, list) or not entries:
+        raise ParameterError(f"'groups' must be a non-empty list of groups, got {entries!r}")
+    groups = []
+    for entry in entries:
+        if not isinstance(entry, dict) or "namespace" not in entry:
+            raise ParameterError(f"every group needs a namespace, got {entry!r}")
+        unknown = sorted(set(entry) - GROUP_KEYS)
+        if unknown:
+            raise ParameterError(
+                f"group {entry['namespace']!r} has unknown keys {', '.join(unknown)}; "
+                f"a group takes {', '.join(sorted(GROUP_KEYS))}"
+            )
+        maps = {k: entry.get(k) or {} for k in ("params", "options", "sim", "damper", "monitor")}
+        for key, value in maps.items():
+            if not isinstance(value, dict):
+                raise ParameterError(f"group {entry['namespace']!r}: '{key}' must be a mapping")
+        shared = sorted(set(maps["sim"]) & set(SHARED_SIM_SETTINGS))
+        if shared:
+            raise ParameterError(
+                f"group {entry['namespace']!r} sets {', '.join(shared)}: every sim of a graph shares them "
+                "(one timeline, the first group's /clock); set them for all with -p"
+            )
+        if any(k.startswith("params.") or k in ("model", "parameter_set") for k in maps["sim"]):
+            raise ParameterError(f"group {entry['namespace']!r}: model, parameter_set, params are group keys")
+        groups.append(
+            WheelGroup(
+                namespace=group_namespace(entry["namespace"]),
+                model=str(entry.get("model") or ""),
+                parameter_set=str(entry.get("parameter_set") or ""),
+                params={k: float(v) for k, v in maps["params"].items()},
+                options={k: str(v) for k, v in maps["options"].items()},
+                sim=dict(maps["sim"]),
+                damper=dict(maps["damper"]),
+                monitor=dict(maps["monitor"]),
+            )
+        )
+    _unique_namespaces(g.namespace for g in groups)
+    return tuple(groups)
+
+
+def load_groups(path: str | Path) -> tuple[WheelGroup, ...]:
+    """Load the ``groups:`` list of a YAML file; a bare name is looked up in config/groups/."""
+    path = Path(path)
+    if not path.suffix:
+        path = config_dir() / "groups" / f"{path}.yaml"
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except OSError as exc:
+        raise ParameterError(f"groups file {path}: {exc}") from exc
+    if not isinstance(data, dict) or "groups" not in data:
+        raise ParameterError(f"groups file {path} has no 'groups' list")
+    try:
+        return wheel_groups(data["groups"])
+    except ParameterError as exc:
+        raise ParameterError(f"groups file {path}: {exc}") from exc
 
 
 LEVEL_NAMES = ("OK", "WARN", "ERROR")  # the monitor's levels (diagnostic_msgs/DiagnosticStatus numbers)

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +73,15 @@ PACKAGE_TOPICS: dict[str, type] = {
 }
 
 
+def package_topics(namespaces: Sequence[str] = ("",)) -> dict[str, type]:
+    """Return PACKAGE_TOPICS with every relative topic once per namespace (``/front/caster/state``...)."""
+    out: dict[str, type] = {}
+    for topic, cls in PACKAGE_TOPICS.items():
+        for ns in [""] if topic.startswith("/") else namespaces:
+            out[f"{ns.rstrip('/')}/{topic}" if ns.strip("/") else topic] = cls
+    return out
+
+
 def default_bag_name(now: float | None = None) -> str:
     """Return rosbag2's default bag directory name for the local time ``now``."""
     return time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S", time.localtime(now))
@@ -96,11 +105,14 @@ class RecorderNode(ShimmyNode):
         self,
         context: Context | None = None,
         run_config: Mapping[str, Any] | Callable[[], Mapping[str, Any]] | None = None,
+        namespaces: Sequence[str] = ("",),
         **kwargs,
     ):
+        """``namespaces``: whose package topics the default ``topics`` hold (wheel groups of one graph)."""
         super().__init__(NODE_NAME, context=context, **kwargs)
+        default_topics = list(package_topics(namespaces))
         output_dir = self.declare("output_dir", "", "bag directory to create ('' = rosbag2_<date-time>)")
-        topics = self.declare("topics", list(PACKAGE_TOPICS), "topics to record")
+        topics = self.declare("topics", default_topics, "topics to record")
         self.compression = self.declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
         self.chunk_size = self.declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size [bytes, uncompressed]")
         flush_period = self.declare("flush_period", 1.0, "write the open chunk this often [s]; 0 = never")
@@ -116,10 +128,10 @@ class RecorderNode(ShimmyNode):
                 "and topic_wait_timeout >= 0 s"
             )
         self.topics = sorted({self.resolve_topic_name(t) for t in topics if t})
-        self.topics_given = list(topics) != list(PACKAGE_TOPICS)
+        self.topics_given = list(topics) != default_topics
         if not self.topics:
             raise NodeConfigError("recorder: 'topics' is empty; nothing to record")
-        known = {self.resolve_topic_name(t): cls for t, cls in PACKAGE_TOPICS.items()}
+        known = {self.resolve_topic_name(t): cls for t, cls in package_topics(namespaces).items()}
         self.bag_dir = Path(output_dir or default_bag_name()).absolute()
         config = self._run_config(run_config, run_config_json)
 

@@ -283,6 +283,11 @@ class SimNode(ShimmyNode):
             target = self.stepper.sim_time + FAST_PERIODS_PER_CALL * self.stepper.period
         self.stepper.catch_up(target, self._publish, torque_for_period=self._torque_for_period)
 
+    def start_clock(self, origin_ns: int) -> None:
+        """Start simulated time 0 now at ROS time ``origin_ns`` [ns]: the sims of one graph, one timeline."""
+        self.clock_origin_ns = int(origin_ns)
+        self._rebase()
+
     def sim_stamp_ns(self) -> int:
         """Return the ROS time [ns] of the current simulated instant."""
         return self.clock_origin_ns + round(self.stepper.sim_time * 1e9)
