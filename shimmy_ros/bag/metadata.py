@@ -187,6 +187,24 @@ def decode_run_config(record: Mapping[str, str]) -> dict[str, Any]:
     return {k: (json.loads(v) if k in json_keys else v) for k, v in record.items() if k != _JSON_KEYS}
 
 
+def group_run_config(config: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """Return the run configuration of the wheel group that topic or namespace ``name`` belongs to.
+
+    A bag of several groups keeps each group's configuration under ``groups`` by namespace; the
+    group whose namespace holds ``name`` (the longest such) is returned over the shared entries.
+    A one-group configuration, or a name in no group, comes back as it is.
+    """
+    groups = config.get("groups")
+    if not isinstance(groups, Mapping):
+        return dict(config)
+    name = "/" + name.strip("/")
+    inside = [ns for ns in groups if name == ns or name.startswith(ns.rstrip("/") + "/")]
+    if not inside:
+        return dict(config)
+    shared = {k: v for k, v in config.items() if k != "groups"}
+    return shared | dict(groups[max(inside, key=len)])
+
+
 @dataclass
 class TopicRecord:
     """What ``metadata.yaml`` says about one topic."""

@@ -22,7 +22,7 @@ def default_output_dir(scenario_name: str) -> Path:
 def _run(args: argparse.Namespace) -> int:
     # Imported here so the pure-core subcommands work without a ROS installation.
     from shimmy_ros.nodes.scenario_driver import run_scenario
-    from shimmy_ros.scenario import LEVEL_NAMES, load_scenario, phase_summary
+    from shimmy_ros.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
@@ -46,59 +46,84 @@ def _run(args: argparse.Namespace) -> int:
     }
     for name, node in zip(result.names, result.nodes, strict=True):
         summary["nodes"][name] = {k: getattr(node, k) for k in COUNTERS if hasattr(node, k)}
-    if result.status == 0 and "driver" in nodes:
-        driver, sim = nodes["driver"], nodes["sim"]
-        t, angle = driver.recorded()
-        summary["sim_time_s"] = round(sim.stepper.sim_time, 6)
-        summary["late_callbacks"] = sim.stepper.health.late_calls
-        summary["stopped_reason"] = sim.stepper.stopped_reason
-        summary["events"] = driver.applied
-        summary["phases"] = phase_summary(
-            scenario,
-            t,
-            angle,
-            monitor=driver.monitor_levels(),
-            damper=driver.damper_modes(),
-            rules=driver.monitor_rules(),
-        )
-        level_t, levels = driver.monitor_levels()
-        changed = [i for i in range(len(levels)) if i == 0 or levels[i] != levels[i - 1]]
-        mode_t, modes = driver.damper_modes()
-        # simulated time [s] of each change: when the driver saw the level or mode
-        summary["timeline"] = {
-            "monitor_levels": [[round(float(level_t[i]), 4), LEVEL_NAMES[int(levels[i])]] for i in changed],
-            "damper_modes": [[round(float(t_), 4), m] for t_, m in zip(mode_t, modes, strict=True)],
-        }
+    grouped = scenario.groups and len(nodes.get("groups", {})) == len(scenario.groups)
+    if result.status == 0 and ("driver" in nodes or grouped):
+        if grouped:  # several casters: one summary and angle file per group, by namespace
+            summary["groups"] = {}
+            for ns, roles in nodes["groups"].items():
+                part, (t, angle) = _played(roles["scenario"], roles["driver"], roles["sim"])
+                summary["groups"][ns] = {"namespace": ns, "model": roles["scenario"].model} | part
+                _save_angle(out / f"caster_angle{ns.replace('/', '_')}.csv", t, angle)
+        else:
+            part, (t, angle) = _played(scenario, nodes["driver"], nodes["sim"])
+            summary |= part
+            _save_angle(out / "caster_angle.csv", t, angle)
         recorder = nodes["recorder"]
         summary["published"] = dict(sorted(nodes["published"].counts.items()))
         summary["recorded"] = dict(sorted(recorder.message_counts.items()))
         summary["recorder_error"] = recorder.error
         summary["output"] = str(out)
         summary["bag"] = str(bag_dir)
-        np.savetxt(
-            out / "caster_angle.csv",
-            np.column_stack([t, angle]),
-            delimiter=",",
-            header="t_s,caster_angle_rad",
-            comments="",
-        )
         if recorder.error is None:
             from shimmy_ros.report import build_report
 
-            report = build_report(bag_dir, out / "report")
-            summary["report"] = {
-                "summary_md": str(report.summary_md),
-                "figures": {name: str(path) for name, path in report.figures.items()},
-                "skipped": report.skipped,
-                "failed": report.failed,
-            }
+            # several casters: one report per group in report/<namespace>/
+            where = {ns: out / "report" / ns.strip("/") for ns in summary["groups"]} if grouped else None
+            for ns, report_dir in (where or {"": out / "report"}).items():
+                report = build_report(bag_dir, report_dir, namespace=ns)
+                entry = {
+                    "summary_md": str(report.summary_md),
+                    "figures": {name: str(path) for name, path in report.figures.items()},
+                    "skipped": report.skipped,
+                    "failed": report.failed,
+                }
+                if grouped:
+                    summary["groups"][ns]["report"] = entry
+                else:
+                    summary["report"] = entry
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
-    if "report" in summary:
-        print(f"bag: {summary['bag']}\nreport: {summary['report']['summary_md']}", file=sys.stderr)
-        if summary["report"]["failed"]:
-            return 1
+    reports = [summary["report"]] if "report" in summary else []
+    reports += [g["report"] for g in summary.get("groups", {}).values() if "report" in g]
+    for report in reports:
+        print(f"bag: {summary['bag']}\nreport: {report['summary_md']}", file=sys.stderr)
+    if any(report["failed"] for report in reports):
+        return 1
     return result.status
+
+
+def _played(scenario, driver, sim) -> tuple[dict, tuple[np.ndarray, np.ndarray]]:
+    """Return one caster's part of the summary (phases, timeline, events) and its (t, angle) samples."""
+    from shimmy_ros.scenario import LEVEL_NAMES, phase_summary
+
+    t, angle = driver.recorded()
+    part = {
+        "sim_time_s": round(sim.stepper.sim_time, 6),
+        "late_callbacks": sim.stepper.health.late_calls,
+        "stopped_reason": sim.stepper.stopped_reason,
+        "events": driver.applied,
+        "phases": phase_summary(
+            scenario,
+            t,
+            angle,
+            monitor=driver.monitor_levels(),
+            damper=driver.damper_modes(),
+            rules=driver.monitor_rules(),
+        ),
+    }
+    level_t, levels = driver.monitor_levels()
+    changed = [i for i in range(len(levels)) if i == 0 or levels[i] != levels[i - 1]]
+    mode_t, modes = driver.damper_modes()
+    # simulated time [s] of each change: when the driver saw the level or mode
+    part["timeline"] = {
+        "monitor_levels": [[round(float(level_t[i]), 4), LEVEL_NAMES[int(levels[i])]] for i in changed],
+        "damper_modes": [[round(float(t_), 4), m] for t_, m in zip(mode_t, modes, strict=True)],
+    }
+    return part, (t, angle)
+
+
+def _save_angle(path: Path, t: np.ndarray, angle: np.ndarray) -> None:
+    np.savetxt(path, np.column_stack([t, angle]), delimiter=",", header="t_s,caster_angle_rad", comments="")
 
 
 def add_parser(subparsers) -> None:

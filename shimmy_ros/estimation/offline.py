@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from shimmy_ros.bag.metadata import group_run_config
 from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
 from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.estimation.estimator import EstimatorSettings
@@ -100,7 +101,7 @@ def monitor_bag(
     if state_topic is None:
         raise ParameterError(f"no sensor_msgs/msg/JointState topic in {bag.directory}")
     speed_topic = bag.pick_topic(speed_topic, SPEED_TYPES, "speed")
-    config = dict(bag.run_config or {})
+    config = group_run_config(bag.run_config or {}, state_topic)  # several casters: the topic's group
     given = {k: float(v) for k, v in (parameters or {}).items()}
     parameters = {k: float(v) for k, v in dict(config.get("parameters", {})).items()} | given
     model, parameter_set = str(config.get("model", "")), str(config.get("parameter_set", ""))

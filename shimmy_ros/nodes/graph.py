@@ -90,13 +90,16 @@ def graph_run_config(groups: Sequence[GroupNodes], clock_origin_ns: int | None =
 
 
 def group_factories(
-    groups: Sequence[WheelGroup], made: list[GroupNodes], recorder_overrides: Sequence[Parameter] = ()
+    groups: Sequence[WheelGroup],
+    made: list[GroupNodes],
+    recorder_overrides: Sequence[Parameter] = (),
+    run_config: Callable[[Sequence[GroupNodes], int | None], dict] = graph_run_config,
 ) -> tuple[list[NodeFactory], Callable[[list[Node]], None]]:
     """Return factories for every group's sim, monitor, damper and the one recorder, and the start hook.
 
     ``made`` receives one :class:`GroupNodes` per group. The start hook (call it in ``on_started``,
     before the spin) sets every sim's simulated time 0 to one ROS time, the origin the run
-    configuration names.
+    configuration names. ``run_config(made, origin_ns)`` is what the bag stores.
     """
     if not groups:
         raise NodeConfigError("a graph needs at least one wheel group")
@@ -123,7 +126,7 @@ def group_factories(
     def recorder(context):
         return RecorderNode(
             context=context,
-            run_config=lambda: graph_run_config(made, origin.get("ns")),
+            run_config=lambda: run_config(made, origin.get("ns")),
             namespaces=[g.namespace for g in groups],
             parameter_overrides=list(recorder_overrides),
         )

@@ -19,12 +19,12 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.nodes.damper_node import DamperNode
-from shimmy_ros.nodes.graph import run_graph
+from shimmy_ros.nodes.graph import GroupNodes, group_factories, run_graph
 from shimmy_ros.nodes.monitor_node import MonitorNode
 from shimmy_ros.nodes.recorder_node import RecorderNode
 from shimmy_ros.nodes.runner import RunResult
 from shimmy_ros.nodes.sim_node import SimNode
-from shimmy_ros.scenario import Scenario
+from shimmy_ros.scenario import Scenario, WheelGroup
 
 # Wall-clock slack beyond the scenario's duration for start-up and kernel compilation.
 STARTUP_SLACK_S = 30.0
@@ -158,7 +158,11 @@ def run_scenario(
     configuration (scenario, sim, damper, package version). At the end every node but the recorder
     stops publishing and the graph spins until the recorder holds every message that was published;
     ``nodes["published"]`` is the :class:`PublishCounts` of the run.
+
+    A scenario with groups runs :func:`run_groups` instead.
     """
+    if scenario.groups:
+        return run_groups(scenario, ros_args, bag_dir, extra_run_config)
     sim_params = [
         Parameter("model", value=scenario.model),
         Parameter("parameter_set", value=scenario.parameter_set),
@@ -209,15 +213,7 @@ def run_scenario(
         return nodes["driver"]
 
     def quiesce(graph_nodes):
-        recorder = nodes["recorder"]
-        for node in graph_nodes:
-            for timer in node.timers if node is not recorder else [recorder.diagnostics_timer]:
-                timer.cancel()
-        recorded = set(recorder.topics)
-        published = nodes["published"].counts
-        return lambda: all(
-            recorder.message_counts.get(topic, 0) >= n for topic, n in published.items() if topic in recorded
-        )
+        return _quiesce(graph_nodes, nodes["recorder"], nodes["published"])
 
     factories = [
         make("sim", SimNode, sim_params),
@@ -233,5 +229,113 @@ def run_scenario(
         on_started=nodes["published"].attach,
         until=lambda: "driver" in nodes and nodes["driver"].done,
         on_stopping=quiesce,
+    )
+    return result, nodes
+
+
+def _quiesce(graph_nodes, recorder: RecorderNode, published: PublishCounts):
+    """Stop every timer but the recorder's writing; return: the recorder holds everything published."""
+    for node in graph_nodes:
+        for timer in node.timers if node is not recorder else [recorder.diagnostics_timer]:
+            timer.cancel()
+    recorded = set(recorder.topics)
+    return lambda: all(
+        recorder.message_counts.get(topic, 0) >= n
+        for topic, n in published.counts.items()
+        if topic in recorded
+    )
+
+
+def wheel_group(scenario: Scenario) -> WheelGroup:
+    """Return the graph's wheel group of one scenario group: its sim, first damper and monitor settings."""
+    params = dict(scenario.overrides)
+    start_speed = scenario.speed_at(0.0)
+    if start_speed is not None:  # the sim steps before the driver's first speed message arrives
+        params["towing_speed"] = start_speed
+    return WheelGroup(
+        namespace=scenario.namespace,
+        model=scenario.model,
+        parameter_set=scenario.parameter_set,
+        params=params,
+        options=dict(scenario.options),
+        sim={"initial_caster_angle": scenario.initial_caster_angle},
+        damper=next((s for t, s in scenario.damper if t == 0.0), {}),
+        monitor=dict(scenario.monitor),
+    )
+
+
+def run_groups(
+    scenario: Scenario, ros_args=(), bag_dir: str | None = None, extra_run_config: dict | None = None
+) -> tuple[RunResult, dict]:
+    """Play a scenario with groups on one graph: a sim, monitor, damper and driver per group, one bag.
+
+    Each group's driver plays the group's speed profile, kicks and damper switches in its namespace
+    against its own sim and damper. ``nodes["groups"]`` maps each namespace to its nodes by role
+    (sim, monitor, damper, driver); the recorder and the :class:`PublishCounts` are shared. The bag's
+    run configuration holds the scenario and, under ``groups`` by namespace, each group's sim
+    configuration with its scenario entry, first damper settings and monitor settings.
+    """
+    groups = [wheel_group(g) for g in scenario.groups]
+    made: list[GroupNodes] = []
+    nodes: dict = {"published": PublishCounts(), "groups": {}}
+
+    def run_config(made_groups, origin_ns) -> dict:
+        files = {}
+        by_namespace = {}
+        for g, played in zip(made_groups, scenario.groups, strict=True):
+            config = g.run_config()
+            files.update(config.get("config_files", {}))
+            config.update(scenario=played.as_dict(), map_file=None, map_sha256=None)
+            by_namespace[g.group.namespace or "/"] = config
+        if scenario.path:
+            files[scenario.path] = file_sha256(scenario.path)
+        return {
+            "scenario_name": scenario.name,
+            "scenario": scenario.as_dict(),
+            "config_files": files,
+            "groups": by_namespace,
+            "clock_origin_ns": origin_ns,
+            **(extra_run_config or {}),
+        }
+
+    recorder_params = [Parameter("output_dir", value=str(bag_dir))] if bag_dir else []
+    factories, start = group_factories(groups, made, recorder_params, run_config)
+
+    def make_recorder(context):
+        nodes["recorder"] = factories[-1](context)
+        return nodes["recorder"]
+
+    def make_driver(g: GroupNodes, played: Scenario):
+        def factory(context):
+            ns = {"namespace": played.namespace} if played.namespace else {}
+            driver = ScenarioDriver(context, played, g.sim, g.damper, monitor=g.monitor, **ns)
+            nodes["groups"][played.namespace or "/"] = {
+                "sim": g.sim,
+                "monitor": g.monitor,
+                "damper": g.damper,
+                "driver": driver,
+                "scenario": played,
+            }
+            return driver
+
+        return factory
+
+    drivers = [make_driver(g, played) for g, played in zip(made, scenario.groups, strict=True)]
+
+    def started(graph_nodes):
+        start(graph_nodes)
+        nodes["published"].attach(graph_nodes)
+
+    def done() -> bool:
+        roles = nodes["groups"].values()
+        return len(roles) == len(groups) and all(r["driver"].done for r in roles)
+
+    result = run_graph(
+        ["shimmy_run", *ros_args],
+        duration=scenario.duration + STARTUP_SLACK_S,
+        factories=[*factories[:-1], make_recorder, *drivers],
+        on_started=started,
+        until=done,
+        on_stopping=lambda graph_nodes: _quiesce(graph_nodes, nodes["recorder"], nodes["published"]),
     )
     return result, nodes

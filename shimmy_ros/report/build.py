@@ -297,12 +297,15 @@ def build_report(
     out_dir: str | os.PathLike[str],
     panels: Sequence[Panel] = DEFAULT_PANELS,
     dpi: int = DPI,
+    namespace: str = "",
 ) -> ReportResult:
     """Write the report of the bag in ``bag_dir`` (a directory or an opened Bag) into ``out_dir``.
 
+    ``namespace`` reports one wheel group of a bag of several (:func:`load_run_data`).
+
     ``out_dir`` is created. A missing or unfinished bag raises :class:`~shimmy_ros.bag.writer.BagError`.
     """
-    run = load_run_data(bag_dir)
+    run = load_run_data(bag_dir, namespace)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(run)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from shimmy_ros.bag.metadata import group_run_config
 from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
 
 DIAGNOSTIC_LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")
@@ -351,8 +352,11 @@ class _EstimateCollector:
         return EstimateSeries(np.asarray(self.t), {name: table[:, i] for i, name in enumerate(self.labels)})
 
 
-def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
+def load_run_data(bag: Bag | str | os.PathLike[str], namespace: str = "") -> RunData:
     """Decode ``bag`` (a :class:`Bag` or a bag directory) into :class:`RunData`.
+
+    ``namespace`` picks one wheel group of a bag of several: its topics, its nodes' diagnostic
+    statuses and its run configuration (``groups`` entry).
 
     A missing or unfinished bag raises :class:`~shimmy_ros.bag.writer.BagError` (from
     :func:`~shimmy_ros.bag.reader.read_bag`); a message that does not decode raises ValueError.
@@ -360,14 +364,17 @@ def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
     if not isinstance(bag, Bag):
         bag = read_bag(bag)
     types = {name: rec.type_name for name, rec in bag.topics.items()}
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    if ns:
+        types = {n: t for n, t in types.items() if n.startswith(ns + "/") or n == "/diagnostics"}
     data = RunData(
         bag_dir=bag.directory,
         start_ns=bag.start_ns,
         end_ns=bag.end_ns,
         duration_s=bag.duration_s,
-        run_config=dict(bag.run_config or {}),
+        run_config=group_run_config(bag.run_config or {}, ns) if ns else dict(bag.run_config or {}),
         topic_types=types,
-        topic_counts={name: rec.message_count for name, rec in bag.topics.items()},
+        topic_counts={name: rec.message_count for name, rec in bag.topics.items() if name in types},
         topic_first_s={},
         topic_last_s={},
     )
@@ -423,5 +430,7 @@ def load_run_data(bag: Bag | str | os.PathLike[str]) -> RunData:
     data.towing_speed = result("towing_velocity")
     data.kicks = result("kick")
     data.diagnostics = result("diagnostics") or {}
+    if ns:  # statuses are named "<node fqn>: <concern>": the group's own nodes
+        data.diagnostics = {k: v for k, v in data.diagnostics.items() if k.startswith(ns + "/")}
     data.monitor = result("monitor_estimate")
     return data
