@@ -8,7 +8,7 @@ Several casters (``graph --groups NAME|FILE``, a YAML ``groups:`` list, see
 namespace, with the group's model, set, ``params.*``, damper and monitor settings; the monitor and
 damper follow the sim of their own namespace (``sim_node`` resolves there). One executor, one
 /clock (the first group's sim; the others have ``publish_clock`` false), one timeline (every sim's
-simulated time 0 at one ROS time, set just before the spin starts), one recorder in the root
+simulated time 0 at one ROS time, set as the recorder is made), one recorder in the root
 namespace recording every group's topics into one bag, whose run configuration holds each group's
 under ``groups`` keyed by namespace (one group: the single sim's format, as before).
 """
@@ -94,12 +94,13 @@ def group_factories(
     made: list[GroupNodes],
     recorder_overrides: Sequence[Parameter] = (),
     run_config: Callable[[Sequence[GroupNodes], int | None], dict] = graph_run_config,
-) -> tuple[list[NodeFactory], Callable[[list[Node]], None]]:
-    """Return factories for every group's sim, monitor, damper and the one recorder, and the start hook.
+) -> list[NodeFactory]:
+    """Return factories for every group's sim, monitor, damper, then the one recorder.
 
-    ``made`` receives one :class:`GroupNodes` per group. The start hook (call it in ``on_started``,
-    before the spin) sets every sim's simulated time 0 to one ROS time, the origin the run
-    configuration names. ``run_config(made, origin_ns)`` is what the bag stores.
+    ``made`` receives one :class:`GroupNodes` per group. Before the recorder is made, every sim's
+    simulated time 0 is set to now at one ROS time (none has stepped yet: the executor does not spin
+    before every node is there), the origin the run configuration names; ``run_config(made,
+    origin_ns)`` is what the bag stores.
     """
     if not groups:
         raise NodeConfigError("a graph needs at least one wheel group")
@@ -124,6 +125,9 @@ def group_factories(
         factories += [sim, monitor, damper]
 
     def recorder(context):
+        origin["ns"] = time.time_ns()
+        for g in made:
+            g.sim.start_clock(origin["ns"])
         return RecorderNode(
             context=context,
             run_config=lambda: run_config(made, origin.get("ns")),
@@ -131,18 +135,12 @@ def group_factories(
             parameter_overrides=list(recorder_overrides),
         )
 
-    def start(nodes: list[Node]) -> None:
-        origin["ns"] = time.time_ns()
-        for g in made:
-            g.sim.start_clock(origin["ns"])
-
-    return [*factories, recorder], start
+    return [*factories, recorder]
 
 
 def graph_factories() -> list[NodeFactory]:
     """Return factories for GRAPH_NODES (one group, root namespace); the bag holds the sim's run config."""
-    factories, _ = group_factories([WheelGroup()], [])
-    return factories
+    return group_factories([WheelGroup()], [])
 
 
 def graph_arguments(args: Sequence[str] | None) -> list[str]:
@@ -165,17 +163,11 @@ def run_graph(
     ``groups`` runs those wheel groups (default one at the root), ``made`` receives their nodes;
     ``factories`` replaces the graph's nodes altogether (a scenario builds its own).
     """
-    start = None
     if factories is None:
-        factories, start = group_factories(groups or [WheelGroup()], made if made is not None else [])
-
-    def started(nodes: list[Node]) -> None:
-        if start is not None:
-            start(nodes)
-        if on_started is not None:
-            on_started(nodes)
-
-    return run_nodes(factories, graph_arguments(args), duration=duration, on_started=started, **run_options)
+        factories = group_factories(groups or [WheelGroup()], made if made is not None else [])
+    return run_nodes(
+        factories, graph_arguments(args), duration=duration, on_started=on_started, **run_options
+    )
 
 
 def split_arguments(argv: Sequence[str]) -> tuple[argparse.Namespace, list[str]]:

@@ -299,7 +299,7 @@ def run_groups(
         }
 
     recorder_params = [Parameter("output_dir", value=str(bag_dir))] if bag_dir else []
-    factories, start = group_factories(groups, made, recorder_params, run_config)
+    factories = group_factories(groups, made, recorder_params, run_config)
 
     def make_recorder(context):
         nodes["recorder"] = factories[-1](context)
@@ -322,10 +322,6 @@ def run_groups(
 
     drivers = [make_driver(g, played) for g, played in zip(made, scenario.groups, strict=True)]
 
-    def started(graph_nodes):
-        start(graph_nodes)
-        nodes["published"].attach(graph_nodes)
-
     def done() -> bool:
         roles = nodes["groups"].values()
         return len(roles) == len(groups) and all(r["driver"].done for r in roles)
@@ -334,7 +330,7 @@ def run_groups(
         ["shimmy_run", *ros_args],
         duration=scenario.duration + STARTUP_SLACK_S,
         factories=[*factories[:-1], make_recorder, *drivers],
-        on_started=started,
+        on_started=nodes["published"].attach,
         until=done,
         on_stopping=lambda graph_nodes: _quiesce(graph_nodes, nodes["recorder"], nodes["published"]),
     )
