@@ -132,9 +132,7 @@ def analyse_bag(bag_dir: Path, namespaces: list[str], t0: int, t1: int) -> dict:
     commands = {ns: [] for ns in namespaces}  # (stamp, log time)
     monitor_reports = {ns: [] for ns in namespaces}  # (stamp, states_received)
     damper_reports = {ns: [] for ns in namespaces}  # (stamp, commands_sent)
-    wanted = {f"{ns}/caster/state" for ns in namespaces} | {
-        f"{ns}/damper/torque_command" for ns in namespaces
-    }
+    wanted = {f"{ns}/{topic}" for ns in namespaces for topic in ("caster/state", "damper/torque_command")}
     for msg in bag.messages():
         if msg.topic not in wanted and msg.topic != "/diagnostics":
             continue
@@ -143,13 +141,11 @@ def analyse_bag(bag_dir: Path, namespaces: list[str], t0: int, t1: int) -> dict:
             for status in m.status:
                 ns, _, rest = status.name.rpartition("/")
                 values = {kv.key: kv.value for kv in status.values}
-                if (
-                    ns in monitor_reports
-                    and rest.startswith("shimmy_monitor")
-                    and "states_received" in values
-                ):
+                if ns not in monitor_reports:
+                    continue
+                if rest.startswith("shimmy_monitor") and "states_received" in values:
                     monitor_reports[ns].append((_stamp(m), int(values["states_received"])))
-                if ns in damper_reports and rest.startswith("shimmy_damper") and "commands_sent" in values:
+                if rest.startswith("shimmy_damper") and "commands_sent" in values:
                     damper_reports[ns].append((_stamp(m), int(values["commands_sent"])))
             continue
         ns = msg.topic.rsplit("/", 2)[0]
@@ -198,7 +194,7 @@ def run(layout: list[list[int]]) -> dict:
         mine = {p.pid for p, _, _ in procs} | {os.getpid()}
         other = sum(others1[p] - c for p, c in others0.items() if p in others1 and p not in mine)
         groups = {}
-        for proc, bag, namespaces in procs:
+        for _, bag, namespaces in procs:
             groups.update(analyse_bag(bag, namespaces, t0, t1))
     per_process = [round((b - a) / wall, 4) for a, b in zip(cpu0, cpu1, strict=True)]
     return {
@@ -275,7 +271,8 @@ def main() -> None:
 def print_row(n: int, kind: str, r: dict) -> None:
     """Print one configuration's summary line."""
     print(
-        f"{n} groups, {kind:13s}: CPU {r['cpu_cores']:.3f} cores, states {worst(r, 'states_fraction_of_expected')}, "
+        f"{n} groups, {kind:13s}: CPU {r['cpu_cores']:.3f} cores, "
+        f"states {worst(r, 'states_fraction_of_expected')}, "
         f"monitor {worst(r, 'monitor_states_fraction')}, damper {worst(r, 'damper_commands_fraction')}, "
         f"answered {worst(r, 'answered_fraction_of_recorded_states')}, p99 {p99(r)} ms, keeps up "
         f"{r['keeps_up']}; others {r['other_processes_cores']} cores, load {r['loadavg_before']} -> "
