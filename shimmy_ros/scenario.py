@@ -576,6 +576,10 @@ def play_offline(
     command that many periods more before it applies: the latency of a loaded graph, to try a
     damper law's margin.
     """
+    if scenario.groups:
+        raise ParameterError(
+            f"scenario {scenario.name} has {len(scenario.groups)} groups: play each of scenario.groups"
+        )
     if not (isinstance(loop_delay_periods, int) and loop_delay_periods >= 0):
         raise ParameterError(f"loop_delay_periods must be an integer >= 0, got {loop_delay_periods!r}")
     sim = graph_parameters("shimmy_sim")

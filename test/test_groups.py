@@ -71,6 +71,26 @@ def test_scenario_groups_inherit_the_scenario_and_scale_with_it():
     assert Scenario.from_dict(scenario.as_dict()) == scenario
 
 
+def test_a_scenario_with_groups_is_played_offline_group_by_group():
+    from shimmy_ros.scenario import play_offline
+
+    scenario = load_scenario("trolley_front_casters_kick").scaled(2.0)
+    with pytest.raises(ShimmyError, match="play each of scenario.groups"):
+        play_offline(scenario)
+    left, right = (play_offline(g, monitor=False) for g in scenario.groups)
+    assert np.max(np.abs(left.position)) > 5 * np.max(np.abs(right.position))
+
+
+def test_graph_takes_its_groups_option_before_the_ros_arguments():
+    from shimmy_ros.nodes.graph import split_arguments
+
+    argv = ["graph", "--groups", "trolley_front_casters", "--ros-args", "-p", "a:=1"]
+    options, args = split_arguments(argv)
+    assert options.groups == "trolley_front_casters"
+    assert args == ["graph", "--ros-args", "-p", "a:=1"]
+    assert split_arguments(["graph"])[0].groups is None
+
+
 # ----------------------------------------------------------------- on the wire
 KICKS_RAD_S = {"/left": 25.0, "/right": 5.0}  # at the bistable point: shimmy, and a kick that decays
 DAMPING_NMS = {"/left": 2e-6, "/right": 5e-6}  # passive, small against the wheel's 3e-5 kg m^2
