@@ -21,7 +21,7 @@ def test_shipped_groups_files_load_with_their_namespaces_and_models():
     assert {g.model for g in trolley} == {"rigid_caster"}
     assert trolley[0].sim["initial_caster_angle"] != trolley[1].sim["initial_caster_angle"]
     side_by_side = load_groups("nose_gear_and_trolley")
-    assert [g.model for g in side_by_side] == ["delayed_tyre", "rigid_caster"]
+    assert [g.model for g in side_by_side] == ["brush_sliding", "rigid_caster"]
 
 
 @pytest.mark.parametrize(
