@@ -7,8 +7,11 @@ one sim publishes /clock and one bag holds both groups' topics and run configura
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+from conftest import run_shimmy
 
 from shimmy_ros.bag.metadata import group_run_config
 from shimmy_ros.errors import ShimmyError
@@ -205,3 +208,11 @@ def test_two_groups_in_one_graph_move_by_their_own_kicks_and_dampers_answer_thei
     assert right.run_config["damper"]["passive_damping"] == pytest.approx(DAMPING_NMS["/right"])
     assert right.diagnostics and all(name.startswith("/right/") for name in right.diagnostics)
     assert np.max(np.abs(right.state.angle_rad)) < np.max(np.abs(load_run_data(bag, "/left").state.angle_rad))
+
+    # shimmy monitor picks a group by its topic and judges it with that group's model and map
+    levels = {}
+    for ns in KICKS_RAD_S:
+        done = run_shimmy("monitor", str(bag_dir), "--topic", f"{ns}/caster/state", "--json")
+        assert done.returncode == 0, done.stderr
+        levels[ns] = {entry["level"] for entry in json.loads(done.stdout)["levels"]}
+    assert "ERROR" in levels["/left"] and "ERROR" not in levels["/right"]

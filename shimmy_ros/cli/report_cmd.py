@@ -13,7 +13,7 @@ def _run(args: argparse.Namespace) -> int:
     bag = read_bag(args.bag)
     from shimmy_ros.report import build_report  # matplotlib and scipy load only once the bag is good
 
-    result = build_report(bag, args.out, dpi=args.dpi)
+    result = build_report(bag, args.out, dpi=args.dpi, namespace=args.namespace)
     if args.json:
         print(
             json.dumps(
@@ -48,4 +48,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     parser.add_argument("--dpi", type=int, default=100, help="figure resolution [dots per inch]")
     parser.add_argument("--json", action="store_true", help="print the written paths as JSON")
+    parser.add_argument(
+        "--namespace", default="", help="one caster of a bag of several: its namespace (e.g. /front_left)"
+    )
     parser.set_defaults(func=_run)
