@@ -227,6 +227,7 @@ ROS_MODULES = {
     "test_cli",
     "test_damper_auto",
     "test_graph_checks",
+    "test_lifecycle",
     "test_main_job",
     "test_monitor_node",
     "test_monitor_processes",

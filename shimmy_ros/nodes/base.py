@@ -5,9 +5,17 @@ wrong type given at start-up (``-p rate:=500`` for a double) ends the node with 
 rclpy traceback; it refuses undeclared parameters naming them (rclpy's own message lists none); and it
 reports in its diagnostics when another node in the graph has its fully qualified name, because two
 such nodes mix their topics, services and parameters without any error.
+
+The sim, monitor, damper and recorder are managed (lifecycle) nodes, :class:`ShimmyNode`: they declare
+every parameter in the constructor and build what can fail or is slow in ``configure``, publish only
+while ``active``, and walk configure and activate themselves when ``autostart`` is true (the default),
+so a plain ``ros2 run`` works as before and a lifecycle manager sets ``autostart:=false``.
 """
 
 from __future__ import annotations
+
+import traceback
+from collections.abc import Callable
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.exceptions import (
@@ -15,10 +23,15 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterNotDeclaredException,
 )
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from shimmy_ros.errors import ShimmyError
 from shimmy_ros.nodes.runner import NodeConfigError
+
+# What a failing configure reports as its reason; anything else is a bug and keeps its traceback.
+CONFIG_ERRORS = (ShimmyError, InvalidParameterTypeException, InvalidParameterValueException)
 
 
 class UndeclaredParameterError(ParameterNotDeclaredException):
@@ -37,11 +50,10 @@ def fully_qualified(name: str, namespace: str) -> str:
     return f"{namespace.rstrip('/')}/{name}"
 
 
-class ShimmyNode(Node):
-    """rclpy Node with the package's parameter handling and graph-consistency warnings."""
+class _ShimmyParameters:
+    """Parameter handling and graph warnings, shared by managed and unmanaged nodes (mixin on a Node)."""
 
-    def __init__(self, node_name: str, **kwargs):
-        super().__init__(node_name, **kwargs)
+    def _init_shimmy(self) -> None:
         self.add_pre_set_parameters_callback(self._refuse_undeclared)
         self._logged_graph_warnings: set[str] = set()
 
@@ -64,6 +76,10 @@ class ShimmyNode(Node):
             ) from exc
         except InvalidParameterValueException as exc:  # outside the descriptor's range
             raise NodeConfigError(f"parameter '{name}' refused: {exc}") from exc
+
+    def value(self, name: str):
+        """Return the current value of the declared parameter ``name``."""
+        return self.get_parameter(name).value
 
     def graph_warnings(self) -> list[str]:
         """Return warnings about this node's place in the graph (another node with the same name).
@@ -89,3 +105,186 @@ class ShimmyNode(Node):
     def extra_graph_warnings(self) -> list[str]:
         """Return node-specific graph warnings (subclass hook; the sim checks /clock)."""
         return []
+
+
+class UnmanagedShimmyNode(_ShimmyParameters, Node):
+    """rclpy Node with the package's parameter handling and graph warnings (the replay node)."""
+
+    def __init__(self, node_name: str, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._init_shimmy()
+
+
+class ShimmyNode(_ShimmyParameters, LifecycleNode):
+    """Managed node with the package's parameter handling; subclasses fill the ``_configure`` etc. hooks.
+
+    The subclass declares its parameters in its constructor and ends it with :meth:`start`. Its
+    ``_configure`` builds everything from the parameters' current values, creating publishers,
+    subscriptions, services and clients through :meth:`managed_publisher` and its siblings, so
+    cleanup, shutdown and a failed configure release them all; ``_activate`` creates its timers with
+    :meth:`activation_timer` (cancelled on deactivate). A configure that raises returns FAILURE: the
+    node stays unconfigured, logs the reason and keeps it in :attr:`configure_error`.
+    """
+
+    def __init__(self, node_name: str, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self._init_shimmy()
+        self.configure_error: str | None = None
+        self._configure_exception: BaseException | None = None
+        self.active = False  # read per message: cheaper than asking the state machine
+        self.configured = False
+        self._owned: list[tuple[Callable, object]] = []  # (destroy, entity) made by _configure
+        self._timers: list = []
+        self.autostart = self.declare(
+            "autostart", True, "configure and activate at start-up; false: wait for a lifecycle manager"
+        )
+
+    def start(self) -> None:
+        """End the constructor: with ``autostart`` walk configure and activate, raising a failed configure.
+
+        A configure refused for a reason (ShimmyError, a parameter refused) raises NodeConfigError with
+        it; any other exception is raised as it was (a bug keeps its traceback).
+        """
+        if not self.autostart:
+            self.get_logger().info("unconfigured, waiting for a lifecycle manager (autostart false)")
+            return
+        if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            exc = self._configure_exception
+            if exc is None or isinstance(exc, CONFIG_ERRORS):
+                raise NodeConfigError(self.configure_error or "configure failed") from exc
+            raise exc
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            raise NodeConfigError(f"{self.get_fully_qualified_name()}: activate failed")
+
+    # ----------------------------------------------------------------- what the hooks create
+    def managed_publisher(self, msg_type, topic: str, qos):
+        """Create a lifecycle publisher (publishes only while active), destroyed on cleanup."""
+        pub = self.create_lifecycle_publisher(msg_type, topic, qos)
+        self._owned.append((self.destroy_lifecycle_publisher, pub))
+        return pub
+
+    def managed_subscription(self, msg_type, topic: str, callback, qos, **kwargs):
+        """Create a subscription destroyed on cleanup."""
+        sub = self.create_subscription(msg_type, topic, callback, qos, **kwargs)
+        self._owned.append((self.destroy_subscription, sub))
+        return sub
+
+    def managed_service(self, srv_type, name: str, callback):
+        """Create a service destroyed on cleanup."""
+        srv = self.create_service(srv_type, name, callback)
+        self._owned.append((self.destroy_service, srv))
+        return srv
+
+    def managed_client(self, srv_type, name: str):
+        """Create a service client destroyed on cleanup."""
+        client = self.create_client(srv_type, name)
+        self._owned.append((self.destroy_client, client))
+        return client
+
+    def destroy_managed(self, entity) -> None:
+        """Destroy one entity made by a ``managed_*`` method before cleanup (a re-made subscription)."""
+        for i, (destroy, owned) in enumerate(self._owned):
+            if owned is entity:
+                del self._owned[i]
+                destroy(entity)
+                return
+
+    def activation_timer(self, period_s: float, callback, clock=None):
+        """Create a timer that runs while active (destroyed on deactivate)."""
+        timer = self.create_timer(period_s, callback, clock=clock)
+        self._timers.append(timer)
+        return timer
+
+    # ----------------------------------------------------------------- subclass hooks
+    def _configure(self) -> None:
+        """Build the node from its parameters' current values; raise ShimmyError with the reason."""
+
+    def _activate(self) -> None:
+        """Start stepping, publishing or recording (create the activation timers)."""
+
+    def _deactivate(self) -> None:
+        """Stop what ``_activate`` started, beyond the timers (e.g. flush)."""
+
+    def _cleanup(self) -> None:
+        """Release what ``_configure`` built beyond the managed entities (e.g. close a bag, drop a model)."""
+
+    def _shutdown(self) -> None:
+        """Finish what must not be lost (close a bag); the Python state stays for inspection (counters)."""
+
+    # ----------------------------------------------------------------- transitions
+    def _release(self, hook: Callable[[], None] | None = None) -> None:
+        self._stop_timers()
+        try:
+            (hook or self._cleanup)()
+        finally:
+            for destroy, entity in reversed(self._owned):
+                destroy(entity)
+            self._owned.clear()
+            self.configured = False
+
+    def _stop_timers(self) -> None:
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers.clear()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the node; on failure release what was built and stay unconfigured with the reason."""
+        self.configure_error, self._configure_exception = None, None
+        try:
+            self._configure()
+            self.configured = True
+        except Exception as exc:  # noqa: BLE001 - rclpy drops a callback's exception without a word
+            reason = str(exc) if isinstance(exc, CONFIG_ERRORS) else traceback.format_exc()
+            self.configure_error, self._configure_exception = reason, exc
+            self.get_logger().error(f"configure failed, still unconfigured: {reason}")
+            try:
+                self._release()
+            except Exception:  # noqa: BLE001 - the reason above is what matters
+                self.get_logger().error(f"releasing after the failed configure: {traceback.format_exc()}")
+            return TransitionCallbackReturn.FAILURE
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the publishers, then start the timers."""
+        result = super().on_activate(state)
+        self.active = True
+        self._activate()
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the timers and ignore inputs, then disable the publishers."""
+        self.active = False
+        self._stop_timers()
+        self._deactivate()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything ``_configure`` built: back to unconfigured."""
+        self._release()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Deactivate and release from whatever state the node is in."""
+        if self.active:
+            self.on_deactivate(state)
+        if self.configured:
+            self._release(self._shutdown)
+        return super().on_shutdown(state)
+
+    @property
+    def state_label(self) -> str:
+        """Return the lifecycle state: unconfigured, inactive, active or finalized (or a transition's)."""
+        return self._state_machine.current_state[1]
+
+    def destroy_node(self) -> None:
+        """Walk the shutdown transition unless finalized (a bag is closed, nothing lost), then destroy."""
+        if self.state_label in ("unconfigured", "inactive", "active"):
+            self.trigger_shutdown()
+        super().destroy_node()
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Log the failed transition, release everything and go back to unconfigured."""
+        self.get_logger().error(f"transition from {state.label} failed; releasing, back to unconfigured")
+        self.active = False
+        self._release()
+        return TransitionCallbackReturn.SUCCESS

@@ -66,19 +66,24 @@ class DamperNode(ShimmyNode):
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        values = {}
         for name, default, text in SETTING_PARAMETERS:
             # YAML reads an unquoted `mode:=off` as the boolean false: accept it as 'off'.
-            values[name] = self.declare(name, default, text, dynamic_typing=name == "mode")
-        values["mode"] = mode_name(values["mode"])
+            self.declare(name, default, text, dynamic_typing=name == "mode")
         for name, default, text in SCHEDULE_PARAMETERS:
-            values[name] = self.declare(name, default, text)
-        model = self.declare("model", "", "map schedule: model; empty: the sim's (asked from sim_node)")
-        parameter_set = self.declare("parameter_set", "", "map schedule: its parameter set")
-        self.sim_node = self.declare(
-            "sim_node", "shimmy_sim", "node whose model and params.* the map follows"
-        )
-        self.speed = float(self.declare("towing_speed", 1.0, "speed for the schedule [m/s]"))
+            self.declare(name, default, text)
+        self.declare("model", "", "map schedule: model; empty: the sim's (asked from sim_node)")
+        self.declare("parameter_set", "", "map schedule: its parameter set")
+        self.declare("sim_node", "shimmy_sim", "node whose model and params.* the map follows")
+        self.declare("towing_speed", 1.0, "speed for the schedule [m/s]")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.start()
+
+    def _configure(self) -> None:
+        values = {name: self.value(name) for name, _, _ in (*SETTING_PARAMETERS, *SCHEDULE_PARAMETERS)}
+        values["mode"] = mode_name(values["mode"])
+        model, parameter_set = self.value("model"), self.value("parameter_set")
+        self.sim_node = self.value("sim_node")
+        self.speed = float(self.value("towing_speed"))
         self._speed_from_topic = False
         self._no_model = f"waiting for the model of {self.resolve_topic_name(self.sim_node)}"
         try:
@@ -107,16 +112,12 @@ class DamperNode(ShimmyNode):
         self._command_msg = WrenchStamped()
         self._command_msg.header.frame_id = "kingpin"
         qos = QoSProfile(depth=100)
-        self.command_pub = self.create_publisher(WrenchStamped, "damper/torque_command", qos)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.command_pub = self.managed_publisher(WrenchStamped, "damper/torque_command", qos)
+        self.diag_pub = self.managed_publisher(DiagnosticArray, "/diagnostics", 10)
         # A short queue: a burst of states is answered in order, but no long backlog can build up.
-        self.create_subscription(JointState, "caster/state", self._on_state, 10)
-        self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
-        self.create_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 10)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.01, self._on_watchdog, clock=steady)
-        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.managed_subscription(JointState, "caster/state", self._on_state, 10)
+        self.managed_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
+        self.managed_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 10)
         self.get_logger().info(
             f"damper mode {values['mode']}, torque limit {values['torque_limit']:g} N m; answering "
             f"{self.resolve_topic_name('caster/state')} on {self.resolve_topic_name('damper/torque_command')}"
@@ -124,6 +125,11 @@ class DamperNode(ShimmyNode):
             + (f" {self.laws.schedule_file}" if self.laws.schedule_file else "")
             + (f", gains {self.laws.gains_file}" if self.laws.gains_file else "")
         )
+
+    def _activate(self) -> None:
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.activation_timer(0.01, self._on_watchdog, clock=steady)
+        self.activation_timer(1.0, self._publish_diagnostics, clock=steady)
 
     @property
     def effective_mode(self) -> str:
@@ -173,11 +179,14 @@ class DamperNode(ShimmyNode):
     # -- parameters ----------------------------------------------------------------------------
 
     def _on_set_parameters(self, params) -> SetParametersResult:
+        if not self.configured:  # unconfigured (or configuring): configure validates the values
+            return SetParametersResult(successful=True)
         values = {}
         speed = self.speed
         for p in params:
-            if p.name in ("model", "parameter_set", "sim_node"):
-                return SetParametersResult(successful=False, reason=f"{p.name} is read at start-up only")
+            if p.name in ("model", "parameter_set", "sim_node", "autostart"):
+                reason = f"{p.name} is read at configure only (cleanup, set, configure)"
+                return SetParametersResult(successful=False, reason=reason)
             if p.name == "towing_speed":
                 if not math.isfinite(p.value):
                     return SetParametersResult(successful=False, reason="towing_speed must be finite")
@@ -211,6 +220,8 @@ class DamperNode(ShimmyNode):
         return self._columns
 
     def _on_estimate(self, msg: Float64MultiArray) -> None:
+        if not self.active:
+            return
         now = time.monotonic()
         self.estimates_received += 1
         columns = self._estimate_columns(msg.layout.dim[0].label if msg.layout.dim else "")
@@ -232,6 +243,8 @@ class DamperNode(ShimmyNode):
         self.commands_sent += 1
 
     def _on_state(self, msg: JointState) -> None:
+        if not self.active:  # an inactive damper commands nothing
+            return
         try:
             i = list(msg.name).index("caster")
             angle, rate = msg.position[i], msg.velocity[i]
@@ -245,6 +258,8 @@ class DamperNode(ShimmyNode):
         self._publish(torque, msg.header.stamp)
 
     def _on_watchdog(self) -> None:
+        if not self.active:  # a tick already queued when the timer was destroyed
+            return
         now = time.monotonic()
         self.follower.ask()
         self._report(self.controller.check_monitor(now))

@@ -19,7 +19,8 @@ Topics (relative; SI units):
 
 The estimator and rules are :mod:`shimmy_ros.estimation` (parameters ``estimator.<name>`` and
 ``rules.<name>`` for every field of their settings); the map is :class:`shimmy_ros.maps.lookup.MapLookup`
-(``map_file``, or the shipped map of ``model`` and ``parameter_set``). Without a valid map the node
+(``map_file``, which must exist, or the shipped map of ``model`` and ``parameter_set``). Without a
+valid map (a shipped one missing, or one built for other parameters) the node
 keeps estimating and says why (WARN "no valid map"). The towing speed is unknown (so is the operating
 point) until a ``towing/velocity`` message or the sim's ``params.towing_speed`` arrives.
 """
@@ -29,6 +30,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import fields
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
@@ -52,11 +54,13 @@ NODE_NAME = "shimmy_monitor"
 SPEED_TYPES = {"TwistStamped": TwistStamped, "Twist": Twist, "Odometry": Odometry}
 
 
-def _settings(node: ShimmyNode, prefix: str, cls):
-    values = {}
+def _declare_settings(node: ShimmyNode, prefix: str, cls) -> None:
     for f in fields(cls):
-        default = f.default
-        values[f.name] = node.declare(f"{prefix}.{f.name}", float(default), f"{cls.__name__}.{f.name}")
+        node.declare(f"{prefix}.{f.name}", float(f.default), f"{cls.__name__}.{f.name}")
+
+
+def _settings(node: ShimmyNode, prefix: str, cls):
+    values = {f.name: node.value(f"{prefix}.{f.name}") for f in fields(cls)}
     try:
         return cls(**values)
     except ShimmyError as exc:
@@ -68,22 +72,35 @@ class MonitorNode(ShimmyNode):
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        self.joint = self.declare("joint_name", "caster", "JointState joint to monitor")
-        speed_type = self.declare("speed_msg_type", "TwistStamped", "TwistStamped | Twist | Odometry")
+        self.declare("joint_name", "caster", "JointState joint to monitor")
+        self.declare("speed_msg_type", "TwistStamped", "TwistStamped | Twist | Odometry")
+        self.declare("model", "", "model whose map is used; empty: the sim's (asked from sim_node)")
+        self.declare("parameter_set", "", "its parameter set; with model empty: the sim's")
+        self.declare("map_file", "", "risk map (.nc); empty: config/maps/<model>_<set>.nc")
+        self.declare("sim_node", "shimmy_sim", "node whose model and params.* are followed")
+        self.declare("estimate_rate", 20.0, "rate of monitor/estimate and judging [Hz]")
+        self.declare(
+            "startup_wait", 3.0, "wall time [s] after the first state for the sim's answer and the speed"
+        )
+        _declare_settings(self, "estimator", EstimatorSettings)
+        _declare_settings(self, "rules", RuleSettings)
+        self.start()
+
+    def _configure(self) -> None:
+        self.joint = self.value("joint_name")
+        speed_type = self.value("speed_msg_type")
         if speed_type not in SPEED_TYPES:
             raise NodeConfigError(
                 f"speed_msg_type must be one of {', '.join(SPEED_TYPES)}, not {speed_type!r}"
             )
-        model = self.declare("model", "", "model whose map is used; empty: the sim's (asked from sim_node)")
-        parameter_set = self.declare("parameter_set", "", "its parameter set; with model empty: the sim's")
-        self.map_file = self.declare("map_file", "", "risk map (.nc); empty: config/maps/<model>_<set>.nc")
-        self.sim_node = self.declare("sim_node", "shimmy_sim", "node whose model and params.* are followed")
-        estimate_rate = self.declare("estimate_rate", 20.0, "rate of monitor/estimate and judging [Hz]")
+        model, parameter_set = self.value("model"), self.value("parameter_set")
+        self.map_file, self.sim_node = self.value("map_file"), self.value("sim_node")
+        if self.map_file and not Path(self.map_file).is_file():
+            raise NodeConfigError(f"map_file {self.map_file!r} does not exist")
+        self.estimate_rate = estimate_rate = self.value("estimate_rate")
         if not (math.isfinite(estimate_rate) and estimate_rate > 0):
             raise NodeConfigError(f"estimate_rate must be > 0 Hz, not {estimate_rate}")
-        self.startup_wait = self.declare(
-            "startup_wait", 3.0, "wall time [s] after the first state for the sim's answer and the speed"
-        )
+        self.startup_wait = self.value("startup_wait")
         if not (math.isfinite(self.startup_wait) and self.startup_wait >= 0):
             raise NodeConfigError(f"startup_wait must be >= 0 s, not {self.startup_wait}")
         estimator = _settings(self, "estimator", EstimatorSettings)
@@ -114,21 +131,24 @@ class MonitorNode(ShimmyNode):
         self.state: MonitorState | None = None
         self._published_level: int | None = None
 
-        self.estimate_pub = self.create_publisher(Float64MultiArray, "monitor/estimate", QoSProfile(depth=10))
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "caster/state", self._on_state, 1000)
-        self.create_subscription(SPEED_TYPES[speed_type], "towing/velocity", self._on_speed, 10)
+        qos = QoSProfile(depth=10)
+        self.estimate_pub = self.managed_publisher(Float64MultiArray, "monitor/estimate", qos)
+        self.diag_pub = self.managed_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.managed_subscription(JointState, "caster/state", self._on_state, 1000)
+        self.managed_subscription(SPEED_TYPES[speed_type], "towing/velocity", self._on_speed, 10)
         self._estimate_msg = Float64MultiArray()
         self._estimate_msg.layout.dim = [
             MultiArrayDimension(label=",".join(ESTIMATE_FIELDS), size=len(ESTIMATE_FIELDS), stride=1)
         ]
         self._first_state_wall: float | None = None  # [s] monotonic, when the first state arrived
-        self.create_timer(1.0 / estimate_rate, self._on_tick)
-        self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f"monitoring joint '{self.joint}' of {self.resolve_topic_name('caster/state')}; map: "
             f"{self._map_text()}"
         )
+
+    def _activate(self) -> None:
+        self.activation_timer(1.0 / self.estimate_rate, self._on_tick)
+        self.activation_timer(1.0, self._publish_diagnostics)
 
     @property
     def lookup(self) -> MapLookup | None:
@@ -148,6 +168,8 @@ class MonitorNode(ShimmyNode):
     # -- inputs --------------------------------------------------------------------------------
 
     def _on_state(self, msg: JointState) -> None:
+        if not self.active:  # an inactive monitor judges nothing: no stale window on activate
+            return
         self.states_received += 1
         if self._first_state_wall is None:
             self._first_state_wall = time.monotonic()
@@ -185,6 +207,8 @@ class MonitorNode(ShimmyNode):
     # -- judging and output --------------------------------------------------------------------
 
     def _on_tick(self) -> None:
+        if not self.active:  # a tick already queued when the timer was destroyed
+            return
         self.follower.ask()
         stamps, angles, rates = self._pending
         if stamps:

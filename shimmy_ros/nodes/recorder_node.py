@@ -99,18 +99,37 @@ class RecorderNode(ShimmyNode):
         **kwargs,
     ):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        output_dir = self.declare("output_dir", "", "bag directory to create ('' = rosbag2_<date-time>)")
-        topics = self.declare("topics", list(PACKAGE_TOPICS), "topics to record")
-        self.compression = self.declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
-        self.chunk_size = self.declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size [bytes, uncompressed]")
-        flush_period = self.declare("flush_period", 1.0, "write the open chunk this often [s]; 0 = never")
-        discovery_period = self.declare("discovery_period", 0.5, "look for new topics this often [s]")
-        self.queue_depth = self.declare("queue_depth", 1000, "history depth of each subscription")
-        run_config_json = self.declare("run_config", "", "run configuration to store (JSON object)")
-        self.topic_wait_timeout = self.declare(
-            "topic_wait_timeout", 5.0, "report configured topics not seen after this long [s]"
-        )
-        if flush_period < 0 or discovery_period <= 0 or self.queue_depth < 1 or self.topic_wait_timeout < 0:
+        self._given_run_config = run_config  # a callable is asked at configure (the sim's, in the graph)
+        self.declare("output_dir", "", "bag directory to create ('' = rosbag2_<date-time>)")
+        self.declare("topics", list(PACKAGE_TOPICS), "topics to record")
+        self.declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
+        self.declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size [bytes, uncompressed]")
+        self.declare("flush_period", 1.0, "write the open chunk this often [s]; 0 = never")
+        self.declare("discovery_period", 0.5, "look for new topics this often [s]")
+        self.declare("queue_depth", 1000, "history depth of each subscription")
+        self.declare("run_config", "", "run configuration to store (JSON object)")
+        self.declare("topic_wait_timeout", 5.0, "report configured topics not seen after this long [s]")
+        self.writer: BagWriter | None = None
+        self.recorded: dict[str, _Recorded] = {}
+        self.start()
+
+    def _configure(self) -> None:
+        """Check the settings and create the bag (run configuration included), subscribe the known topics.
+
+        The bag is created here, not on activate, so a directory that cannot hold it shows at once;
+        an inactive recorder keeps it open and records nothing, cleanup closes it.
+        """
+        topics = self.value("topics")
+        self.compression, self.chunk_size = self.value("compression"), self.value("chunk_size")
+        self.flush_period, self.discovery_period = self.value("flush_period"), self.value("discovery_period")
+        self.queue_depth = self.value("queue_depth")
+        self.topic_wait_timeout = self.value("topic_wait_timeout")
+        if (
+            self.flush_period < 0
+            or self.discovery_period <= 0
+            or self.queue_depth < 1
+            or self.topic_wait_timeout < 0
+        ):
             raise NodeConfigError(
                 "recorder needs flush_period >= 0 s, discovery_period > 0 s, queue_depth >= 1 "
                 "and topic_wait_timeout >= 0 s"
@@ -120,13 +139,13 @@ class RecorderNode(ShimmyNode):
         if not self.topics:
             raise NodeConfigError("recorder: 'topics' is empty; nothing to record")
         known = {self.resolve_topic_name(t): cls for t, cls in PACKAGE_TOPICS.items()}
-        self.bag_dir = Path(output_dir or default_bag_name()).absolute()
-        config = self._run_config(run_config, run_config_json)
+        self.bag_dir = Path(self.value("output_dir") or default_bag_name()).absolute()
+        config = self._run_config(self._given_run_config, self.value("run_config"))
 
-        self.recorded: dict[str, _Recorded] = {}
+        self.recorded = {}
         self.dropped = 0  # messages received but not in the bag (bag not created or write failed)
         self.error: str | None = None
-        self.writer: BagWriter | None = None
+        self.writer = None
         try:
             self.writer = BagWriter(
                 self.bag_dir, compression=self.compression, chunk_size=self.chunk_size, metadata=config
@@ -142,16 +161,28 @@ class RecorderNode(ShimmyNode):
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # timers keep running under use_sim_time
         self._steady = steady
         self._started_ns = steady.now().nanoseconds
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        if flush_period > 0:
-            self.create_timer(flush_period, self._flush, clock=steady)
-        self.create_timer(discovery_period, self._discover, clock=steady)
+        self.diag_pub = self.managed_publisher(DiagnosticArray, "/diagnostics", 10)
         self._discover()
         self.get_logger().info(
             f"recording {len(self.topics)} topics ({', '.join(self.topics)}) into {self.bag_dir} "
             f"({self.compression})"
         )
+
+    def _activate(self) -> None:
+        steady = self._steady
+        self.diagnostics_timer = self.activation_timer(1.0, self._publish_diagnostics, clock=steady)
+        if self.flush_period > 0:
+            self.activation_timer(self.flush_period, self._flush, clock=steady)
+        self.activation_timer(self.discovery_period, self._discover, clock=steady)
+
+    def _deactivate(self) -> None:
+        self._flush()  # what was recorded before the pause is on disk
+
+    def _cleanup(self) -> None:
+        self.close()
+
+    def _shutdown(self) -> None:
+        self.close()
 
     def _run_config(self, given, text: str) -> dict[str, Any]:
         config: dict[str, Any] = {}
@@ -183,8 +214,8 @@ class RecorderNode(ShimmyNode):
         qos = qos_from_offered(offered, self.queue_depth) if offered else QoSProfile(depth=self.queue_depth)
         previous = self.recorded.get(topic)
         if previous is not None:
-            self.destroy_subscription(previous.subscription)
-        sub = self.create_subscription(
+            self.destroy_managed(previous.subscription)
+        sub = self.managed_subscription(
             msg_class, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True
         )
         entry = _Recorded(type_name_of(msg_class), sub, qos.reliability == ReliabilityPolicy.RELIABLE)
@@ -210,6 +241,8 @@ class RecorderNode(ShimmyNode):
 
     # ----------------------------------------------------------------- writing
     def _on_message(self, topic: str, data: bytes) -> None:
+        if not self.active:  # configured but inactive: nothing recorded
+            return
         entry = self.recorded[topic]
         entry.received += 1
         writer = self.writer

@@ -35,7 +35,7 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from shimmy_ros.bag.reader import Bag, BagMessage, read_bag
-from shimmy_ros.nodes.base import ShimmyNode
+from shimmy_ros.nodes.base import UnmanagedShimmyNode
 from shimmy_ros.nodes.ros_interop import message_class, qos_like_offered
 
 NODE_NAME = "shimmy_replay"
@@ -80,7 +80,7 @@ def _time_msg(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-class ReplayNode(ShimmyNode):
+class ReplayNode(UnmanagedShimmyNode):
     """Republish a bag's messages paced by their log times (see the module docstring).
 
     ``bag`` is a bag directory or an opened :class:`~shimmy_ros.bag.reader.Bag`; ``topics`` None

@@ -15,11 +15,11 @@ from collections.abc import Callable, Iterable
 
 from rcl_interfaces.msg import ParameterEvent, ParameterType
 from rcl_interfaces.srv import GetParameters
-from rclpy.node import Node
 
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.models import create_model
+from shimmy_ros.nodes.base import ShimmyNode
 
 PARAM_PREFIX = "params."
 
@@ -35,7 +35,7 @@ class SimFollower:
 
     def __init__(
         self,
-        node: Node,
+        node: ShimmyNode,
         sim_node: str,
         model: str = "",
         parameter_set: str = "",
@@ -56,8 +56,9 @@ class SimFollower:
         self._enabled = enabled
         if model:
             self.use_model(model, parameter_set)
-        node.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
-        self._client = node.create_client(GetParameters, f"{self.sim_fqn}/get_parameters")
+        # the node's cleanup destroys both: a follower lives from configure to cleanup
+        node.managed_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
+        self._client = node.managed_client(GetParameters, f"{self.sim_fqn}/get_parameters")
         self._asked = False
 
     def use_model(self, model: str, parameter_set: str) -> None:

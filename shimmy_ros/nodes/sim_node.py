@@ -11,8 +11,9 @@ Topics (relative names, so namespaces and remaps apply; units SI):
 - sub ``towing/velocity`` (geometry_msgs/TwistStamped, twist.linear.x = towing speed [m/s]).
 - sub ``caster/kick`` (std_msgs/Float64): impulsive caster-rate change [rad/s] (a hammer blow).
 Services: ``~/reset`` (std_srvs/Trigger): state back to the initial one, clears a stop.
-Message stamps are simulated time on a clock that starts at the wall time of start-up, so at
-real_time_factor 1 they read like wall time and ``use_sim_time`` nodes follow ``/clock``.
+Message stamps are simulated time on a clock that starts at the wall time of configure, so at
+real_time_factor 1 they read like wall time and ``use_sim_time`` nodes follow ``/clock``; while the
+node is inactive simulated time stands still and resumes, without a jump, on activate.
 """
 
 from __future__ import annotations
@@ -69,26 +70,44 @@ class SimNode(ShimmyNode):
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        model_name = self.declare("model", "rigid_caster", "model name (shimmy models)")
-        pset = self.declare("parameter_set", "takacs2005_trolley", "parameter set in config/models")
-        options = self.declare("model_options", [""], "model variants NAME=VALUE, e.g. contact_law=coulomb")
-        given = {name: self.declare(name, *spec) for name, spec in SimSettings.descriptions().items()}
-        self.settings = SimSettings(**given)  # ParameterError ends the node with the reason
-        self.model_options = _options([o for o in options if o])
-        self.model_name, self.parameter_set = model_name, pset
-        self.model = self._startup_model()
+        self.declare("model", "rigid_caster", "model name (shimmy models)")
+        self.declare("parameter_set", "takacs2005_trolley", "parameter set in config/models")
+        self.declare("model_options", [""], "model variants NAME=VALUE, e.g. contact_law=coulomb")
+        for name, spec in SimSettings.descriptions().items():
+            self.declare(name, *spec)
+        self.model = None  # built by configure, dropped by cleanup
+        self.clock_origin_ns: int | None = None
+        self._params_declared_for: tuple | None = None
+        try:  # so params.* can be set before configure; a model that cannot be built waits for it
+            self._declare_model_parameters(self._model_from_set(*self._model_choice()))
+        except NodeConfigError:
+            pass
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.start()
 
-        settings = self.settings
-        time_step, steps = settings.stepping(self.model.default_time_step)
+    def _model_choice(self) -> tuple[str, str, dict[str, str]]:
+        options = _options([o for o in self.value("model_options") if o])
+        return self.value("model"), self.value("parameter_set"), options
+
+    def _configure(self) -> None:
+        model_name, pset, self.model_options = self._model_choice()
+        given = {name: self.value(name) for name in SimSettings.descriptions()}
+        settings = SimSettings(**given)  # ParameterError: configure fails with the reason
+        self.model_name, self.parameter_set = model_name, pset
+        model = self._startup_model()
+
+        time_step, steps = settings.stepping(model.default_time_step)
         angle = settings.initial_caster_angle
-        initial = {"caster_angle": angle} if "caster_angle" in self.model.state_names() else {}
-        self.model.checked_initial_state(**initial)  # refuse a start outside the model's validity
-        self.stepper = RealTimeStepper(self.model, time_step, steps, initial)
+        initial = {"caster_angle": angle} if "caster_angle" in model.state_names() else {}
+        model.checked_initial_state(**initial)  # refuse a start outside the model's validity
+        self.stepper = RealTimeStepper(model, time_step, steps, initial)
         self._rng = np.random.default_rng(settings.noise_seed)
         self._joint_idx = [
-            (name, self.model.state_index(pos), None if vel is None else self.model.state_index(vel))
-            for name, pos, vel in self.model.joints
+            (name, model.state_index(pos), None if vel is None else model.state_index(vel))
+            for name, pos, vel in model.joints
         ]
+        self.model = model
+        self.settings = settings
         self._build_messages()
         # Compile the model's kernel before any publisher exists (a few seconds on a first start with
         # numba's cache cold), so the node does not show in the graph long before it publishes.
@@ -103,22 +122,19 @@ class SimNode(ShimmyNode):
         self._rejected_reported = (0, 0, 0)
 
         qos = QoSProfile(depth=settings.qos_depth)
-        self.state_pub = self.create_publisher(JointState, "caster/state", qos)
-        self.wrench_pub = self.create_publisher(WrenchStamped, "caster/tyre_wrench", qos)
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", qos) if settings.publish_clock else None
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.state_pub = self.managed_publisher(JointState, "caster/state", qos)
+        self.wrench_pub = self.managed_publisher(WrenchStamped, "caster/tyre_wrench", qos)
+        self.clock_pub = self.managed_publisher(ClockMsg, "/clock", qos) if settings.publish_clock else None
+        self.diag_pub = self.managed_publisher(DiagnosticArray, "/diagnostics", 10)
         # Depth 1: only the newest command matters; a queue of old ones would add latency to the loop.
-        self.create_subscription(WrenchStamped, "damper/torque_command", self._on_command, 1)
-        self.create_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
-        self.create_subscription(Float64, "caster/kick", self._on_kick, 10)
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.managed_subscription(WrenchStamped, "damper/torque_command", self._on_command, 1)
+        self.managed_subscription(TwistStamped, "towing/velocity", self._on_speed, 10)
+        self.managed_subscription(Float64, "caster/kick", self._on_kick, 10)
+        self.managed_service(Trigger, "~/reset", self._on_reset)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # Stamps are origin + simulated time: a pause (deactivate) holds them, it does not jump them.
         self.clock_origin_ns = time.time_ns()
-        self._rebase()
-        self.timer = self.create_timer(self.stepper.period, self._on_timer)
-        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         published = ["caster/state", "caster/tyre_wrench"] + (["/clock"] if settings.publish_clock else [])
         inputs = ["towing/velocity", "damper/torque_command", "caster/kick"]
         self.get_logger().info(
@@ -129,8 +145,20 @@ class SimNode(ShimmyNode):
             f"{', '.join(self.resolve_topic_name(t) for t in inputs)} (none needed to run)"
         )
 
+    def _activate(self) -> None:
+        # Simulated time resumes where it stopped, however long the node was inactive.
+        self._rebase()
+        self.timer = self.activation_timer(self.stepper.period, self._on_timer)
+        self.activation_timer(1.0, self._publish_diagnostics, clock=self._steady)
+
+    def _cleanup(self) -> None:
+        self.model = None
+
     def run_config(self) -> dict:
         """Return what reproduces this sim: model, options, parameters [SI] and the files they came from."""
+        if self.model is None:  # not configured (yet): what its parameters name
+            model_name, pset, options = self._model_choice()
+            return {"model": model_name, "parameter_set": pset, "model_options": options, "parameters": {}}
         files = {}
         if self.parameter_set:
             path = get_parameter_set(self.parameter_set).path
@@ -162,27 +190,47 @@ class SimNode(ShimmyNode):
             for field, name in self.model.wrench_outputs.items()
         ]
 
-    def _startup_model(self):
-        """Build the model from its set, then the ``params.<name>`` given at start-up, validated by the model.
-
-        Every model parameter is declared as ``params.<name>`` (SI units, range in the descriptor) with
-        the set's value as default; what the command line, a params file or ``parameter_overrides``
-        gave instead is what the model is built with, so the physics, the diagnostics and the run
-        configuration all use it. A value the model refuses ends the node (NodeConfigError).
-        """
+    def _model_from_set(self, model_name: str, pset: str, options: dict[str, str]):
         try:
-            from_set = create_model(self.model_name, self.parameter_set or None, None, self.model_options)
+            return create_model(model_name, pset or None, None, options)
         except ParameterError as exc:
             raise NodeConfigError(str(exc)) from exc
-        given = {}
+
+    def _declare_model_parameters(self, from_set) -> None:
+        """Declare ``params.<name>`` of ``from_set``'s model (again, when model, set or options changed).
+
+        Declared with the set's values as defaults, they take what the command line, a params file or
+        ``parameter_overrides`` gave; the parameters of another model or set are undeclared first, so
+        the defaults are always the set's.
+        """
+        choice = self._model_choice()
+        if self._params_declared_for == repr(choice):
+            return
+        for name in [n for n in self._parameters if n.startswith("params.")]:
+            self.undeclare_parameter(name)
         for spec in from_set.parameters:
             extra = {}
             if math.isfinite(spec.low) and math.isfinite(spec.high):
                 extra["floating_point_range"] = [FloatingPointRange(from_value=spec.low, to_value=spec.high)]
-            default = float(from_set.p[spec.name])
             description = f"{spec.description} [{spec.unit}], allowed {spec.range_text()}"
-            value = self.declare(f"params.{spec.name}", default, description, **extra)
-            if value != default:
+            self.declare(f"params.{spec.name}", float(from_set.p[spec.name]), description, **extra)
+        self._params_declared_for = repr(choice)
+
+    def _startup_model(self):
+        """Build the model from its set, then its ``params.<name>`` values, validated by the model.
+
+        Every model parameter is declared as ``params.<name>`` (SI units, range in the descriptor) with
+        the set's value as default; what the command line, a params file, ``parameter_overrides`` or a
+        ``ros2 param set`` before configure gave instead is what the model is built with, so the
+        physics, the diagnostics and the run configuration all use it. A value the model refuses fails
+        the configure (NodeConfigError).
+        """
+        from_set = self._model_from_set(self.model_name, self.parameter_set, self.model_options)
+        self._declare_model_parameters(from_set)
+        given = {}
+        for spec in from_set.parameters:
+            value = self.value(f"params.{spec.name}")
+            if value != float(from_set.p[spec.name]):
                 given[spec.name] = value
         # rclpy drops overrides of undeclared names silently; a misspelt model parameter must not.
         known = {f"params.{spec.name}" for spec in from_set.parameters}
@@ -200,6 +248,8 @@ class SimNode(ShimmyNode):
             raise NodeConfigError(f"start-up model parameter refused: {exc}") from exc
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        if self.model is None:  # unconfigured: configure validates the values
+            return SetParametersResult(successful=True)
         model_changes, setting_changes = {}, {}
         for p in params:
             if p.name.startswith("params."):
@@ -207,7 +257,8 @@ class SimNode(ShimmyNode):
             elif p.name in RUN_TIME_SETTINGS:
                 setting_changes[p.name] = p.value
             else:
-                return SetParametersResult(successful=False, reason=f"'{p.name}' is set at start-up only")
+                reason = f"'{p.name}' is set while unconfigured only (cleanup, set, configure)"
+                return SetParametersResult(successful=False, reason=reason)
         try:  # validate everything before changing anything
             model = self.model.with_params(**model_changes) if model_changes else self.model
             settings = self.settings.with_changes(**setting_changes)
@@ -277,6 +328,8 @@ class SimNode(ShimmyNode):
         return torque
 
     def _on_timer(self) -> None:
+        if not self.active:  # a tick already queued when the timer was destroyed: time stays paused
+            return
         if self.settings.real_time_factor > 0:
             target = self.wall_target()
         else:
