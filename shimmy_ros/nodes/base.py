@@ -23,6 +23,7 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterNotDeclaredException,
 )
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -279,7 +280,12 @@ class ShimmyNode(_ShimmyParameters, LifecycleNode):
     def destroy_node(self) -> None:
         """Walk the shutdown transition unless finalized (a bag is closed, nothing lost), then destroy."""
         if self.state_label in ("unconfigured", "inactive", "active"):
-            self.trigger_shutdown()
+            try:
+                self.trigger_shutdown()
+            except _rclpy.RCLError:  # the context is shut down: no state machine, but close all the same
+                self.active = False
+                if self.configured:
+                    self._release(self._shutdown)
         super().destroy_node()
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:

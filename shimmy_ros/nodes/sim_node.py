@@ -77,7 +77,7 @@ class SimNode(ShimmyNode):
             self.declare(name, *spec)
         self.model = None  # built by configure, dropped by cleanup
         self.clock_origin_ns: int | None = None
-        self._params_declared_for: tuple | None = None
+        self._params_declared_for: str | None = None  # repr of the (model, set, options) declared
         try:  # so params.* can be set before configure; a model that cannot be built waits for it
             self._declare_model_parameters(self._model_from_set(*self._model_choice()))
         except NodeConfigError:
