@@ -337,3 +337,54 @@ def test_recorder_full_walk_records_only_while_active_and_closes_its_bag(make_no
         State.PRIMARY_STATE_UNCONFIGURED,
         State.PRIMARY_STATE_FINALIZED,
     ]
+
+
+def test_graph_recorder_configured_after_its_sim_stores_the_sims_run_configuration(tmp_path):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from shimmy_ros.nodes.graph import graph_factories
+
+    bag = tmp_path / "bag"
+    context = Context()
+    rclpy.init(
+        args=["graph", "--ros-args", "-p", "autostart:=false", "-p", f"output_dir:={bag}"], context=context
+    )
+    executor = SingleThreadedExecutor(context=context)
+    made = []
+
+    def make_node(name):
+        node = rclpy.create_node(name, context=context)
+        executor.add_node(node)
+        made.append(node)
+        return node
+
+    try:
+        sim_factory, _, _, recorder_factory = graph_factories()
+        sim, recorder = sim_factory(context), recorder_factory(context)
+        for node in (sim, recorder):
+            executor.add_node(node)
+            made.append(node)
+        sim_manager = Manager(make_node, executor, "/shimmy_sim")
+        recorder_manager = Manager(make_node, executor, "/shimmy_recorder")
+        assert sim_manager.state() == recorder_manager.state() == "unconfigured"
+        # set after both were constructed: the bag has what the sim was configured with
+        sim_manager.set("params.caster_length", 0.3)
+        for manager in (sim_manager, recorder_manager):
+            assert manager.change(Transition.TRANSITION_CONFIGURE)
+        for manager in (sim_manager, recorder_manager):
+            assert manager.change(Transition.TRANSITION_ACTIVATE)
+        assert spin_until(executor, lambda: recorder.message_counts.get("/caster/state", 0) > 10)
+        assert recorder_manager.change(Transition.TRANSITION_DEACTIVATE)
+        assert recorder_manager.change(Transition.TRANSITION_CLEANUP)  # closes the bag
+        stored = read_bag(bag).run_config
+        assert stored["model"] == sim.model_name and stored["parameters"] == sim.model.params
+        assert stored["parameters"]["caster_length"] == pytest.approx(0.3)
+        assert stored["sim"]["clock_origin_ns"] == sim.clock_origin_ns
+    finally:
+        for node in made:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown(timeout_sec=2.0)
+        rclpy.try_shutdown(context=context)
