@@ -388,3 +388,18 @@ def test_graph_recorder_configured_after_its_sim_stores_the_sims_run_configurati
             node.destroy_node()
         executor.shutdown(timeout_sec=2.0)
         rclpy.try_shutdown(context=context)
+
+
+def test_a_destroyed_managed_node_leaves_the_graph(make_node, executor, ros_context, tmp_path):
+    watcher = make_node("watcher")
+    recorder = RecorderNode(
+        context=ros_context, parameter_overrides=[Parameter("output_dir", value=str(tmp_path / "b"))]
+    )
+
+    def listed() -> bool:
+        return ("shimmy_recorder", "/") in watcher.get_node_names_and_namespaces()
+
+    assert spin_until(executor, listed)
+    recorder.destroy_node()  # still referenced: only the destruction can take it off the graph
+    assert spin_until(executor, lambda: not listed())
+    assert recorder.writer.closed

@@ -287,6 +287,9 @@ class ShimmyNode(_ShimmyParameters, LifecycleNode):
                 if self.configured:
                     self._release(self._shutdown)
         super().destroy_node()
+        # rclpy's LifecycleNode leaves its state machine holding the node handle: without this the node
+        # stays in the graph (a namesake for the next node of that name) until garbage-collected.
+        self._state_machine.destroy_when_not_in_use()
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Log the failed transition, release everything and go back to unconfigured."""
