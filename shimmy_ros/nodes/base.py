@@ -144,13 +144,15 @@ class ShimmyNode(_ShimmyParameters, LifecycleNode):
         """End the constructor: with ``autostart`` walk configure and activate, raising a failed configure.
 
         A configure refused for a reason (ShimmyError, a parameter refused) raises NodeConfigError with
-        it; any other exception is raised as it was (a bug keeps its traceback).
+        it; any other exception is raised as it was (a bug keeps its traceback). The node is destroyed
+        first.
         """
         if not self.autostart:
             self.get_logger().info("unconfigured, waiting for a lifecycle manager (autostart false)")
             return
         if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
             exc = self._configure_exception
+            self.destroy_node()  # the caller never gets it: it must not stay in the graph
             if exc is None or isinstance(exc, CONFIG_ERRORS):
                 raise NodeConfigError(self.configure_error or "configure failed") from exc
             raise exc
