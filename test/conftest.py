@@ -152,6 +152,7 @@ ROS_MODULES = {
     "test_damper_auto",
     "test_graph_checks",
     "test_groups",
+    "test_lifecycle",
     "test_main_job",
     "test_monitor_node",
     "test_monitor_processes",

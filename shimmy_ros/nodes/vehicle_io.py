@@ -32,6 +32,9 @@ __all__ = [
     "declare_speed_msg_type",
     "declare_state_qos",
     "joint_index",
+    "joint_naming",
+    "speed_msg_type",
+    "state_qos",
     "state_publisher_qos",
     "state_subscription_qos",
     "subscribe_towing_speed",
@@ -50,15 +53,16 @@ def _choice(parameter: str, value: str, allowed: Sequence[str]) -> str:
     return value
 
 
-def declare_speed_msg_type(node) -> str:
-    """Declare ``speed_msg_type`` (TwistStamped | Twist | Odometry) on ``node``; return it.
-
-    An unknown type raises NodeConfigError (the node exits 2 with the reason).
-    """
-    text = "towing speed message type: TwistStamped | Twist | Odometry"
-    return _choice(
-        "speed_msg_type", node.declare("speed_msg_type", "TwistStamped", text), tuple(SPEED_MSG_TYPES)
+def declare_speed_msg_type(node) -> None:
+    """Declare ``speed_msg_type`` (TwistStamped | Twist | Odometry) on ``node`` (in its constructor)."""
+    node.declare(
+        "speed_msg_type", "TwistStamped", "towing speed message type: TwistStamped | Twist | Odometry"
     )
+
+
+def speed_msg_type(node) -> str:
+    """Return ``node``'s ``speed_msg_type``; an unknown type raises NodeConfigError (configure fails)."""
+    return _choice("speed_msg_type", node.value("speed_msg_type"), tuple(SPEED_MSG_TYPES))
 
 
 def subscribe_towing_speed(
@@ -69,14 +73,19 @@ def subscribe_towing_speed(
     Every message's speed is passed on, non-finite ones included (the sim counts them as refused).
     """
     msg_class = SPEED_MSG_TYPES[_choice("speed_msg_type", speed_msg_type, tuple(SPEED_MSG_TYPES))]
-    return node.create_subscription(msg_class, topic, lambda msg: callback(towing_speed_of(msg)), depth)
+    return node.managed_subscription(msg_class, topic, lambda msg: callback(towing_speed_of(msg)), depth)
 
 
 def declare_state_qos(
     node, text: str = "QoS of the caster/state subscription: reliable | sensor_data"
-) -> str:
-    """Declare ``state_qos`` (reliable | sensor_data) on ``node``; return it (NodeConfigError if unknown)."""
-    return _choice("state_qos", node.declare("state_qos", "reliable", text), STATE_QOS)
+) -> None:
+    """Declare ``state_qos`` (reliable | sensor_data) on ``node`` (in its constructor)."""
+    node.declare("state_qos", "reliable", text)
+
+
+def state_qos(node) -> str:
+    """Return ``node``'s ``state_qos``; an unknown one raises NodeConfigError (configure fails)."""
+    return _choice("state_qos", node.value("state_qos"), STATE_QOS)
 
 
 def state_publisher_qos(kind: str, depth: int) -> QoSProfile:
@@ -125,13 +134,18 @@ class JointNaming:
         return names
 
 
-def declare_joint_naming(node) -> JointNaming:
-    """Declare ``joint_name``, ``joint_prefix``, ``frame_id``, ``wrench_frame_id`` and return them."""
+def declare_joint_naming(node) -> None:
+    """Declare ``joint_name``, ``joint_prefix``, ``frame_id``, ``wrench_frame_id`` (in the constructor)."""
+    node.declare("joint_name", CASTER_JOINT, "published name of the caster joint")
+    node.declare("joint_prefix", "", "prefix of the model's other joints' names")
+    node.declare("frame_id", "", "header.frame_id of caster/state")
+    node.declare("wrench_frame_id", "contact", "header.frame_id of caster/tyre_wrench")
+
+
+def joint_naming(node) -> JointNaming:
+    """Return ``node``'s joint naming; an empty ``joint_name`` raises NodeConfigError (configure fails)."""
     naming = JointNaming(
-        node.declare("joint_name", CASTER_JOINT, "published name of the caster joint"),
-        node.declare("joint_prefix", "", "prefix of the model's other joints' names"),
-        node.declare("frame_id", "", "header.frame_id of caster/state"),
-        node.declare("wrench_frame_id", "contact", "header.frame_id of caster/tyre_wrench"),
+        *(node.value(n) for n in ("joint_name", "joint_prefix", "frame_id", "wrench_frame_id"))
     )
     if not naming.joint_name:
         raise NodeConfigError("joint_name must not be empty")
