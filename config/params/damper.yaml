@@ -3,6 +3,7 @@
 /**/shimmy_damper:
   ros__parameters:
     use_sim_time: false
+    autostart: true                  # configure and activate at start; false: wait for a lifecycle manager
     mode: "off"                        # off | passive | scheduled | active | auto (quoted: YAML's off is false)
     passive_damping: 0.0               # N m s/rad, passive: T = -c psi'
     angle_gain: 0.0                    # N m/rad, active: k_p

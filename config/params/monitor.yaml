@@ -3,6 +3,7 @@
 /**/shimmy_monitor:
   ros__parameters:
     use_sim_time: false
+    autostart: true                  # configure and activate at start; false: wait for a lifecycle manager
     joint_name: caster                 # JointState joint to monitor
     state_qos: reliable                # caster/state subscription: reliable | sensor_data (best effort)
     speed_msg_type: TwistStamped       # type on towing/velocity: TwistStamped | Twist | Odometry

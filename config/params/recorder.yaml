@@ -3,6 +3,7 @@
 /**/shimmy_recorder:
   ros__parameters:
     use_sim_time: false
+    autostart: true                  # configure and activate at start; false: wait for a lifecycle manager
     output_dir: ""                     # bag directory to create; "" = rosbag2_<date-time> here
     topics:                            # relative names resolve in the node's namespace
       - caster/state

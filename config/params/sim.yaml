@@ -4,6 +4,7 @@
 /**/shimmy_sim:
   ros__parameters:
     use_sim_time: false
+    autostart: true                  # configure and activate at start; false: wait for a lifecycle manager
     model: rigid_caster                # shimmy models
     parameter_set: takacs2005_trolley  # config/models/<name>.yaml
     model_options: [""]                # NAME=VALUE variants, e.g. ["contact_law=linear_creep"]

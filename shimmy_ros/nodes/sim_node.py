@@ -84,6 +84,7 @@ class SimNode(ShimmyNode):
         vehicle_io.declare_speed_msg_type(self)
         self.model = None  # built by configure, dropped by cleanup
         self.clock_origin_ns: int | None = None
+        self._given_clock_origin_ns: int | None = None  # start_clock's, kept for a later configure
         self._params_declared_for: str | None = None  # repr of the (model, set, options) declared
         try:  # so params.* can be set before configure; a model that cannot be built waits for it
             self._declare_model_parameters(self._model_from_set(*self._model_choice()))
@@ -146,7 +147,8 @@ class SimNode(ShimmyNode):
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Stamps are origin + simulated time: a pause (deactivate) holds them, it does not jump them.
-        self.clock_origin_ns = time.time_ns()
+        given = self._given_clock_origin_ns
+        self.clock_origin_ns = time.time_ns() if given is None else given
         published = ["caster/state", "caster/tyre_wrench"] + (["/clock"] if settings.publish_clock else [])
         inputs = ["towing/velocity", "damper/torque_command", "caster/kick"]
         self.get_logger().info(
@@ -350,8 +352,9 @@ class SimNode(ShimmyNode):
 
     def start_clock(self, origin_ns: int) -> None:
         """Start simulated time 0 now at ROS time ``origin_ns`` [ns]: the sims of one graph, one timeline."""
-        self.clock_origin_ns = int(origin_ns)
-        self._rebase()
+        self._given_clock_origin_ns = self.clock_origin_ns = int(origin_ns)
+        if self.model is not None:  # configured: time 0 from now; else configure takes the origin
+            self._rebase()
 
     def sim_stamp_ns(self) -> int:
         """Return the ROS time [ns] of the current simulated instant."""
