@@ -403,3 +403,31 @@ def test_a_destroyed_managed_node_leaves_the_graph(make_node, executor, ros_cont
     recorder.destroy_node()  # still referenced: only the destruction can take it off the graph
     assert spin_until(executor, lambda: not listed())
     assert recorder.writer.closed
+
+
+def test_a_transition_the_state_does_not_offer_is_answered_with_failure(make_node, executor):
+    # rclpy's own ~/change_state raised inside its callback for these and never answered (a manager
+    # waiting on it hung); the node answers success = false at once and stays where it was.
+    make_node(SimNode, parameter_overrides=[MANUAL])
+    manager = Manager(make_node, executor, "/shimmy_sim")
+    for transition in (Transition.TRANSITION_ACTIVATE, Transition.TRANSITION_DEACTIVATE):
+        request = ChangeState.Request(transition=Transition(id=transition))
+        assert not spin_until_future(executor, manager.change_client.call_async(request), 5.0).success
+    by_label = ChangeState.Request(transition=Transition(label="activate"))
+    assert not spin_until_future(executor, manager.change_client.call_async(by_label), 5.0).success
+    assert manager.state() == "unconfigured"
+    assert manager.change(Transition.TRANSITION_CONFIGURE)
+    by_label = ChangeState.Request(transition=Transition(label="activate"))
+    assert spin_until_future(executor, manager.change_client.call_async(by_label), 5.0).success
+    assert manager.state() == "active"
+
+
+def test_destroying_a_managed_node_twice_is_harmless(make_node, executor):
+    # A test (or a stack) destroys a node itself and the harness destroys what it made afterwards:
+    # the second call must not touch the state machine the first one released.
+    probe = make_node("probe")
+    sim = make_node(SimNode)
+    executor.remove_node(sim)
+    sim.destroy_node()
+    sim.destroy_node()  # before, a segmentation fault here
+    assert spin_until(executor, lambda: "shimmy_sim" not in probe.get_node_names(), timeout=10.0)

@@ -274,13 +274,36 @@ class ShimmyNode(_ShimmyParameters, LifecycleNode):
             self._release(self._shutdown)
         return super().on_shutdown(state)
 
+    def _LifecycleNodeMixin__on_change_state(self, request, response):  # noqa: N802 - rclpy's private name
+        # rclpy's ~/change_state raises inside the service callback for a transition the current state
+        # does not offer, so the caller never gets an answer and a lifecycle manager hangs; answer
+        # success = false instead (rclcpp's behaviour), logging what was asked and what is offered.
+        offered = {t[0]: t[1] for t in self._state_machine.available_transitions}
+        wanted = request.transition.label or offered.get(request.transition.id)
+        if request.transition.label not in ("", *offered.values()) or (
+            not request.transition.label and request.transition.id not in offered
+        ):
+            self.get_logger().warning(
+                f"transition {wanted or request.transition.id!r} refused in state {self.state_label}: "
+                f"it offers {', '.join(sorted(offered.values())) or 'none'}"
+            )
+            response.success = False
+            return response
+        return LifecycleNode._LifecycleNodeMixin__on_change_state(self, request, response)
+
     @property
     def state_label(self) -> str:
         """Return the lifecycle state: unconfigured, inactive, active or finalized (or a transition's)."""
         return self._state_machine.current_state[1]
 
     def destroy_node(self) -> None:
-        """Walk the shutdown transition unless finalized (a bag is closed, nothing lost), then destroy."""
+        """Walk the shutdown transition unless finalized (a bag is closed, nothing lost), then destroy.
+
+        A second call does nothing: the state machine is gone after the first (reading it would crash).
+        """
+        if getattr(self, "_destroyed", False):
+            return
+        self._destroyed = True
         if self.state_label in ("unconfigured", "inactive", "active"):
             try:
                 self.trigger_shutdown()
