@@ -404,3 +404,56 @@ def test_vehicle_example_monitor_on_joint_states_with_odometry(make_node, execut
     assert damper.speed == pytest.approx(3.5) and damper.commands_sent > 0 and damper.rejected_states == 0
     assert monitor.malformed == 0 and monitor.state.towing_speed == pytest.approx(3.5)
     assert monitor.lookup is not None and monitor.lookup.reason == ""
+
+
+@pytest.mark.parametrize("speed_type", ["Odometry", "Twist"])
+def test_the_recorder_records_a_speed_topic_of_another_type(make_node, executor, tmp_path, speed_type):
+    # The recorder subscribes towing/velocity as TwistStamped before anything is published; a stack
+    # publishing Odometry or Twist there must still end up in the bag, with its own type.
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.serialization import deserialize_message
+
+    from shimmy_ros.bag.reader import read_bag
+
+    bag = tmp_path / "bag"
+    recorder = make_node(RecorderNode, parameter_overrides=params(output_dir=str(bag), discovery_period=0.1))
+    # The stack is another process on a vehicle: its own DDS participant (one participant refuses a
+    # publisher of another type on a topic it already subscribes with TwistStamped).
+    other = Context()
+    rclpy.init(context=other)
+    try:
+        stack_executor = SingleThreadedExecutor(context=other)
+        stack = rclpy.create_node("stack", context=other)
+        stack_executor.add_node(stack)
+        pub = stack.create_publisher(SPEED_MSG_TYPES[speed_type], "/towing/velocity", 10)
+
+        def both(condition):
+            stack_executor.spin_once(timeout_sec=0.0)
+            return condition()
+
+        assert spin_until(executor, lambda: both(lambda: pub.get_subscription_count() >= 1), timeout=10.0)
+        speeds = [1.0, 2.0, 3.0]
+        for speed in speeds:
+            pub.publish(speed_message(speed_type, speed))
+        recorded = lambda: recorder.message_counts.get("/towing/velocity", 0) >= 3  # noqa: E731
+        assert spin_until(executor, lambda: both(recorded), timeout=10.0)
+        stack_executor.remove_node(stack)
+        stack.destroy_node()
+        stack_executor.shutdown(timeout_sec=2.0)
+    finally:
+        rclpy.try_shutdown(context=other)
+    executor.remove_node(recorder)
+    recorder.destroy_node()  # closes the bag
+    reader = read_bag(bag)
+    got = [
+        deserialize_message(m.data, SPEED_MSG_TYPES[speed_type])
+        for m in reader.messages(["/towing/velocity"])
+    ]
+    assert [speed_message_value(m, speed_type) for m in got] == speeds
+
+
+def speed_message_value(msg, type_name: str) -> float:
+    twist = msg if type_name == "Twist" else msg.twist if type_name == "TwistStamped" else msg.twist.twist
+    return twist.linear.x

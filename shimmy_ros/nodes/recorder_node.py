@@ -47,6 +47,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from shimmy_ros import __version__
 from shimmy_ros.bag.metadata import qos_profile_dict
+from shimmy_ros.bag.schema import full_type_name
 from shimmy_ros.bag.writer import DEFAULT_CHUNK_SIZE, BagError, BagWriteError, BagWriter
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
@@ -222,6 +223,11 @@ class RecorderNode(ShimmyNode):
     def _offered(self, topic: str) -> list[dict[str, Any]]:
         return [qos_profile_dict(info.qos_profile) for info in self.get_publishers_info_by_topic(topic)]
 
+    def _published_types(self, topic: str, subscribed: str) -> list[str]:
+        """Return the types ``topic`` is published with when none of its publishers uses ``subscribed``."""
+        types = sorted({full_type_name(i.topic_type) for i in self.get_publishers_info_by_topic(topic)})
+        return [] if not types or full_type_name(subscribed) in types else types
+
     def _subscribe(self, topic: str, msg_class: type) -> None:
         offered = self._offered(topic)
         qos = qos_from_offered(offered, self.queue_depth) if offered else QoSProfile(depth=self.queue_depth)
@@ -246,6 +252,13 @@ class RecorderNode(ShimmyNode):
                     continue
                 try:
                     self._subscribe(topic, message_class(types[topic][0]))
+                except UnknownMessageTypeError as exc:
+                    self.get_logger().warning(f"not recording {topic}: {exc}", throttle_duration_sec=10.0)
+            elif not entry.added_to_bag and (published := self._published_types(topic, entry.type_name)):
+                # A package topic published with another type than the default (towing/velocity as
+                # Odometry or Twist, by the nodes' speed_msg_type): take the publishers' type instead.
+                try:
+                    self._subscribe(topic, message_class(published[0]))
                 except UnknownMessageTypeError as exc:
                     self.get_logger().warning(f"not recording {topic}: {exc}", throttle_duration_sec=10.0)
             elif entry.reliable and any(p["reliability"] != "reliable" for p in self._offered(topic)):
