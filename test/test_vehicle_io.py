@@ -32,7 +32,7 @@ from shimmy_ros.nodes.monitor_node import MonitorNode
 from shimmy_ros.nodes.recorder_node import RecorderNode
 from shimmy_ros.nodes.runner import NodeConfigError
 from shimmy_ros.nodes.sim_node import SimNode
-from shimmy_ros.nodes.vehicle_io import SPEED_MSG_TYPES
+from shimmy_ros.nodes.vehicle_io import SPEED_MSG_TYPES, speed_message
 
 PARAMS_DIR = REPO_ROOT / "config" / "params"
 VEHICLE_FILE = PARAMS_DIR / "vehicle_nose_gear.yaml"
@@ -49,14 +49,6 @@ def params(**values):
 
 def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def speed_message(type_name: str, speed: float):
-    """Return a message of ``type_name`` (speed_msg_type) carrying ``speed`` [m/s] where the type keeps it."""
-    msg = SPEED_MSG_TYPES[type_name]()
-    twist = msg if type_name == "Twist" else msg.twist if type_name == "TwistStamped" else msg.twist.twist
-    twist.linear.x = speed
-    return msg
 
 
 class Wire:
@@ -457,3 +449,40 @@ def test_the_recorder_records_a_speed_topic_of_another_type(make_node, executor,
 def speed_message_value(msg, type_name: str) -> float:
     twist = msg if type_name == "Twist" else msg.twist if type_name == "TwistStamped" else msg.twist.twist
     return twist.linear.x
+
+
+def test_a_scenario_drives_a_sim_set_up_for_a_vehicle(tmp_path):
+    # Odometry speed, a renamed caster joint and best-effort states on every node of the graph: the
+    # scenario's speed profile and kick still reach the sim, and the driver still reads the caster.
+    from shimmy_ros.nodes.scenario_driver import run_scenario
+    from shimmy_ros.scenario import Scenario
+
+    scenario = Scenario(
+        name="vehicle",
+        duration=2.0,
+        model="rigid_caster",
+        parameter_set="takacs2005_trolley",
+        speed_profile=((0.0, 2.0), (1.0, 2.0), (1.2, 3.0)),
+        impulses=((0.5, 5.0),),
+    )
+    vehicle = [
+        "-p",
+        "speed_msg_type:=Odometry",
+        "-p",
+        "joint_name:=nose_caster",
+        "-p",
+        "state_qos:=sensor_data",
+    ]
+    result, nodes = run_scenario(scenario, ros_args=["--ros-args", *vehicle], bag_dir=str(tmp_path / "bag"))
+    assert result.status == 0
+    sim, driver = nodes["sim"], nodes["driver"]
+    assert sim.speed_msg_type == "Odometry" and sim.state_qos == "sensor_data"
+    assert float(sim.model.p["towing_speed"]) == pytest.approx(3.0)  # the profile's last speed arrived
+    assert [a["kick_rad_per_s"] for a in driver.applied] == [5.0]
+    angles = np.array([a for _, a in driver.samples])
+    assert angles.size > 500  # 2 s at 500 Hz, best effort on loopback
+    assert np.max(np.abs(angles)) > 1e-3  # the kick moved the caster the driver reads by its new name
+    from shimmy_ros.bag.reader import read_bag
+
+    speed_topic = read_bag(tmp_path / "bag").topics["/towing/velocity"]  # recorded with the sim's type
+    assert speed_topic.type_name == "nav_msgs/msg/Odometry" and speed_topic.message_count >= 2

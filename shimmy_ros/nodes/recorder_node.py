@@ -169,9 +169,21 @@ class RecorderNode(ShimmyNode):
         except (BagError, ValueError) as exc:  # bad compression or chunk size, unstorable config
             raise NodeConfigError(f"recorder: {exc}") from exc
 
+        graph_types = dict(self.get_topic_names_and_types())
         for topic in self.topics:
-            if topic in known:
-                self._subscribe(topic, known[topic])
+            if topic not in known:
+                continue
+            cls = known[topic]
+            # A topic already in the graph with another type (a sim of this process reading Odometry on
+            # towing/velocity): a participant refuses a second type on one topic, so take the graph's.
+            shown = [full_type_name(t) for t in graph_types.get(topic, [])]
+            if shown and type_name_of(cls) not in shown:
+                try:
+                    cls = message_class(shown[0])
+                except UnknownMessageTypeError as exc:
+                    self.get_logger().warning(f"not recording {topic}: {exc}")
+                    continue
+            self._subscribe(topic, cls)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # timers keep running under use_sim_time
         self._steady = steady
         self._started_ns = steady.now().nanoseconds

@@ -1,6 +1,6 @@
 """scenario_driver: plays a scenario on an in-process graph (speed profile, kicks, damper switches).
 
-It follows the sim's simulated time, publishes ``towing/velocity`` (geometry_msgs/TwistStamped) and
+It follows the sim's simulated time, publishes ``towing/velocity`` (the sim's ``speed_msg_type``) and
 ``caster/kick`` (std_msgs/Float64), switches the damper's parameters at the scenario's times and
 records the caster angle from ``caster/state``, the monitor's level from ``monitor/estimate`` and the
 damper's effective mode (sampled on its timer) for the run summary.
@@ -9,15 +9,14 @@ damper's effective mode (sampled on its timer) for the run summary.
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import TwistStamped
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from shimmy_ros.config_paths import file_sha256
+from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.damper_node import DamperNode
 from shimmy_ros.nodes.graph import GroupNodes, group_factories, run_graph
 from shimmy_ros.nodes.monitor_node import MonitorNode
@@ -51,9 +50,14 @@ class ScenarioDriver(Node):
         self._switches = [(t, s) for t, s in scenario.damper if t > 0.0]
         self.applied: list[dict] = []
         self.samples: list[tuple[float, float]] = []
-        self.speed_pub = self.create_publisher(TwistStamped, "towing/velocity", 10)
+        # the sim's own input type and joint name, so a scenario drives a sim set up for a vehicle too
+        self._speed_type, self._joint = sim.speed_msg_type, sim.naming.joint_name
+        self.speed_pub = self.create_publisher(
+            vehicle_io.SPEED_MSG_TYPES[self._speed_type], "towing/velocity", 10
+        )
         self.kick_pub = self.create_publisher(Float64, "caster/kick", 10)
-        self.create_subscription(JointState, "caster/state", self._on_state, QoSProfile(depth=1000))
+        state_qos = vehicle_io.state_subscription_qos(sim.state_qos, 1000)
+        self.create_subscription(JointState, "caster/state", self._on_state, state_qos)
         self.levels: list[tuple[float, float]] = []  # (simulated time [s], monitor level) at arrival
         self.create_subscription(Float64MultiArray, "monitor/estimate", self._on_estimate, 100)
         self.modes: list[tuple[float, str]] = []  # (simulated time [s], damper mode) at each change
@@ -67,7 +71,9 @@ class ScenarioDriver(Node):
         return self.sim.stepper.sim_time >= self.scenario.duration
 
     def _on_state(self, msg: JointState) -> None:
-        i = list(msg.name).index("caster")
+        i = vehicle_io.joint_index(msg.name, self._joint)
+        if i is None:
+            return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.samples.append(((stamp_ns - self.sim.clock_origin_ns) * 1e-9, msg.position[i]))
 
@@ -82,10 +88,8 @@ class ScenarioDriver(Node):
         # Each new speed rebuilds the model in the sim: send it only when it moved by 1 mm/s.
         if speed is not None and (self._last_speed is None or abs(speed - self._last_speed) >= 1e-3):
             self._last_speed = speed
-            msg = TwistStamped()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.twist.linear.x = speed
-            self.speed_pub.publish(msg)
+            stamp = self.get_clock().now().to_msg()
+            self.speed_pub.publish(vehicle_io.speed_message(self._speed_type, speed, stamp))
         while self._impulses and self._impulses[0][0] <= t:
             at, kick = self._impulses.pop(0)
             self.kick_pub.publish(Float64(data=kick))

@@ -100,8 +100,8 @@ class SimNode(ShimmyNode):
     def _configure(self) -> None:
         # the vehicle settings first: a bad one is refused before the model compiles
         self.naming = vehicle_io.joint_naming(self)
-        qos_kind = vehicle_io.state_qos(self)
-        speed_type = vehicle_io.speed_msg_type(self)
+        self.state_qos = qos_kind = vehicle_io.state_qos(self)
+        self.speed_msg_type = speed_type = vehicle_io.speed_msg_type(self)
         model_name, pset, self.model_options = self._model_choice()
         given = {name: self.value(name) for name in SimSettings.descriptions()}
         settings = SimSettings(**given)  # ParameterError: configure fails with the reason

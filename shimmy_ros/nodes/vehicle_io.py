@@ -33,6 +33,7 @@ __all__ = [
     "declare_state_qos",
     "joint_index",
     "joint_naming",
+    "speed_message",
     "speed_msg_type",
     "state_qos",
     "state_publisher_qos",
@@ -63,6 +64,25 @@ def declare_speed_msg_type(node) -> None:
 def speed_msg_type(node) -> str:
     """Return ``node``'s ``speed_msg_type``; an unknown type raises NodeConfigError (configure fails)."""
     return _choice("speed_msg_type", node.value("speed_msg_type"), tuple(SPEED_MSG_TYPES))
+
+
+def speed_message(speed_msg_type: str, speed: float, stamp=None):
+    """Return a ``speed_msg_type`` message carrying the towing speed ``speed`` [m/s] in linear.x.
+
+    ``stamp`` (builtin_interfaces/Time) goes into the header of the stamped types.
+    """
+    msg = SPEED_MSG_TYPES[_choice("speed_msg_type", speed_msg_type, tuple(SPEED_MSG_TYPES))]()
+    twist = (
+        msg
+        if speed_msg_type == "Twist"
+        else msg.twist
+        if speed_msg_type == "TwistStamped"
+        else msg.twist.twist
+    )
+    twist.linear.x = speed
+    if stamp is not None and speed_msg_type != "Twist":
+        msg.header.stamp = stamp
+    return msg
 
 
 def subscribe_towing_speed(
