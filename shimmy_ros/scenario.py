@@ -145,14 +145,7 @@ def load_scenario(path: str | Path) -> Scenario:
         return _scenario(data, path)
     groups = []
     for entry in entries:
-        if not isinstance(entry, dict) or "namespace" not in entry:
-            raise ValueError(f"scenario {path}: every group needs a namespace, got {entry!r}")
-        unknown = sorted(set(entry) - SCENARIO_GROUP_KEYS)
-        if unknown:
-            raise ValueError(
-                f"scenario {path}: group {entry['namespace']!r} has unknown keys {', '.join(unknown)}; "
-                f"a group takes {', '.join(sorted(SCENARIO_GROUP_KEYS))}"
-            )
+        _check_group_entry(entry, SCENARIO_GROUP_KEYS, f"scenario {path}: ")
         merged = {k: v for k, v in data.items() if k != "groups"} | dict(entry)
         merged["overrides"] = dict(data.get("overrides") or {}) | dict(entry.get("params") or {})
         merged["monitor"] = dict(data.get("monitor") or {}) | dict(entry.get("monitor") or {})
@@ -258,20 +251,25 @@ def _unique_namespaces(namespaces) -> None:
         seen.add(ns)
 
 
+def _check_group_entry(entry, allowed: set[str], where: str = "") -> None:
+    """Refuse a group entry that is no mapping, has no namespace or has keys outside ``allowed``."""
+    if not isinstance(entry, dict) or "namespace" not in entry:
+        raise ParameterError(f"{where}every group needs a namespace, got {entry!r}")
+    unknown = sorted(set(entry) - allowed)
+    if unknown:
+        raise ParameterError(
+            f"{where}group {entry['namespace']!r} has unknown keys {', '.join(unknown)}; "
+            f"a group takes {', '.join(sorted(allowed))}"
+        )
+
+
 def wheel_groups(entries) -> tuple[WheelGroup, ...]:
     """Return the checked groups of a ``groups:`` list (dicts with the keys of :class:`WheelGroup`)."""
     if not isinstance(entries, list) or not entries:
         raise ParameterError(f"'groups' must be a non-empty list of groups, got {entries!r}")
     groups = []
     for entry in entries:
-        if not isinstance(entry, dict) or "namespace" not in entry:
-            raise ParameterError(f"every group needs a namespace, got {entry!r}")
-        unknown = sorted(set(entry) - GROUP_KEYS)
-        if unknown:
-            raise ParameterError(
-                f"group {entry['namespace']!r} has unknown keys {', '.join(unknown)}; "
-                f"a group takes {', '.join(sorted(GROUP_KEYS))}"
-            )
+        _check_group_entry(entry, GROUP_KEYS)
         maps = {k: entry.get(k) or {} for k in ("params", "options", "sim", "damper", "monitor")}
         for key, value in maps.items():
             if not isinstance(value, dict):
