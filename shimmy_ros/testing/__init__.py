@@ -6,7 +6,7 @@ Add ``pytest_plugins = ["shimmy_ros.testing.pytest_plugin"]`` to a conftest.py f
 ``ros_harness`` and ``ros_events_harness``. Only the plugin module needs pytest.
 """
 
-from shimmy_ros.testing.harness import (
+from shimmy_ros.nodes.harness import (
     DEFAULT_TIMEOUT_S,
     NODE_CLASSES,
     Collector,
@@ -16,7 +16,7 @@ from shimmy_ros.testing.harness import (
     RosHarness,
     spin_executor_until,
 )
-from shimmy_ros.testing.isolation import claim_free_domain, isolate_process, isolated_domain_id, process_env
+from shimmy_ros.nodes.isolation import claim_free_domain, isolate_process, isolated_domain_id, process_env
 
 __all__ = [
     "DEFAULT_TIMEOUT_S",

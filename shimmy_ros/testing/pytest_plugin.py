@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from shimmy_ros.testing.harness import RosHarness
+from shimmy_ros.nodes.harness import RosHarness
 
 
 @pytest.fixture

@@ -27,7 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64
 
 from shimmy_ros.errors import ShimmyError
-from shimmy_ros.testing.isolation import isolated_domain_id, prepare_discovery_and_logs, process_env
+from shimmy_ros.nodes.isolation import isolated_domain_id, prepare_discovery_and_logs, process_env
 
 __all__ = [
     "DEFAULT_TIMEOUT_S",
