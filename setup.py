@@ -19,11 +19,11 @@ def _share_tree(folder: str) -> list[tuple[str, list[str]]]:
 
 
 EXECUTABLES = {
-    "sim_node": "shimmy_ros.nodes.sim_node:main",
-    "monitor_node": "shimmy_ros.nodes.monitor_node:main",
-    "damper_node": "shimmy_ros.nodes.damper_node:main",
-    "recorder_node": "shimmy_ros.nodes.recorder_node:main",
-    "graph": "shimmy_ros.nodes.graph:main",
+    "sim_node": "shimmy_ros.nodes.entry:sim_node",
+    "monitor_node": "shimmy_ros.nodes.entry:monitor_node",
+    "damper_node": "shimmy_ros.nodes.entry:damper_node",
+    "recorder_node": "shimmy_ros.nodes.entry:recorder_node",
+    "graph": "shimmy_ros.nodes.entry:graph",
     "shimmy": "shimmy_ros.cli.main:main",
 }
 

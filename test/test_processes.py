@@ -80,3 +80,28 @@ def test_unknown_model_exits_nonzero_naming_the_known_models():
     assert proc.returncode != 0
     assert "no_such_model" in proc.stderr and "rigid_caster" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def _importing_numpy(pid: int) -> bool:
+    """Return whether the process maps numpy's core (importing the node's modules, not yet running it)."""
+    try:
+        return "_multiarray_umath" in open(f"/proc/{pid}/maps").read()
+    except OSError:
+        return False
+
+
+def test_a_stop_during_the_imports_ends_the_node_without_a_second_signal():
+    # Before, Ctrl-C in the first second or so (rclpy, numpy, numba importing) was swallowed there and
+    # the node ran on until a second one: a test that stopped a freshly started process hung.
+    import signal
+
+    proc = start_node_process("shimmy_ros.nodes.sim_node", "--ros-args", "-p", "publish_clock:=false")
+    deadline = time.monotonic() + 20.0
+    while not _importing_numpy(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)  # polling the process's memory map, not waiting for a result
+    assert _importing_numpy(proc.pid), "the process never got to its imports"
+    status, err, seconds = stop_process(proc, signal.SIGINT, timeout=30.0)
+    print(f"\nTIMING stop during imports: ended {seconds:.2f} s after SIGINT")
+    assert status == 0, err
+    assert "stepping" not in err  # it never started stepping: the stop was honoured before the nodes
+    assert "Traceback" not in err

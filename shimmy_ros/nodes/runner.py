@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from shimmy_ros.errors import ShimmyError
+from shimmy_ros.nodes import early_stop
 
 
 class NodeConfigError(ShimmyError):
@@ -51,9 +52,14 @@ def make_executor(context: Context):
 
 
 def _install_stop_handlers(stop: threading.Event) -> dict:
-    """Make SIGINT and SIGTERM set ``stop``; return the handlers to restore (main thread only)."""
+    """Make SIGINT and SIGTERM set ``stop``; return the handlers to restore (main thread only).
+
+    A stop asked for during the executable's imports (:mod:`shimmy_ros.nodes.early_stop`) sets it at once.
+    """
     if threading.current_thread() is not threading.main_thread():
         return {}
+    if early_stop.requested.is_set():
+        stop.set()
     previous = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
         previous[sig] = signal.signal(sig, lambda *_: stop.set())
@@ -110,11 +116,13 @@ def run_nodes(
     names: list[str] = []
     try:
         for factory in factories:
+            if stop.is_set():  # asked to stop while starting: build no more
+                break
             nodes.append(factory(context))
         for node in nodes:
             executor.add_node(node)
         names = [node.get_fully_qualified_name() for node in nodes]
-        if on_started is not None:
+        if on_started is not None and not stop.is_set():
             on_started(nodes)
         deadline = time.monotonic() + (duration if duration is not None else float("inf"))
         while not stop.is_set() and context.ok() and time.monotonic() < deadline:
