@@ -199,9 +199,15 @@ def test_joint_names_and_frames_arrive_and_the_damper_and_monitor_follow_the_nam
     c = 0.05  # N m s/rad; from 5 mrad the trolley (l = 0.05 m, 5 m/s: bistable) rings down
     damper = make_node(
         DamperNode,
-        # the slew limit out of the way: every command is the law's answer to its state
+        # slew and torque limits out of the way: every command is the law's answer to its state, also
+        # if the loop's latency on a loaded machine lets the bistable trolley reach its cycle (a fresh
+        # clone saw 218 rad/s, so the 10 N m limit cut the answer)
         parameter_overrides=params(
-            mode="passive", passive_damping=c, joint_name="nose_caster", torque_rate_limit=1e6
+            mode="passive",
+            passive_damping=c,
+            joint_name="nose_caster",
+            torque_rate_limit=1e6,
+            torque_limit=1e6,
         ),
     )
     # another damper on the same states, looking for the default joint name: nothing to answer
