@@ -25,12 +25,16 @@ Unstable cycles converge as well as stable ones: Newton does not care about the 
 Floquet multipliers are those of the Poincare map on that section (:func:`_multipliers`), because the
 raw monodromy eigenvalue along the flow is not 1 on a sliding cycle of the discretised model.
 
-The discretised brush model is not only piecewise smooth but jumps slightly where a patch node
-switches its difference stencil (its downstream neighbour reaching the friction limit). Near such
-a point no exact fixed point exists and Newton stagnates (seen on both sides of the damped fold,
-l = 0.02 m, b_t = 0.61 N m s, V ~ 0.1636-0.164 m/s, at scaled residuals 2e-5 to 1e-3): continuation
-then tries a chord Jacobian, smaller and larger steps, and keeps the best iterate below ``accept``
-(noted in the branch). Single shooting raises :class:`ConvergenceError` there.
+The discretised brush model is piecewise smooth but continuous in its state and parameters: its
+friction-limit switches (a bristle's outward rate frozen, the fully upwind stencil ahead of it, the
+rear zone's last sticking node) blend across a band of 1e-3 of the limit, and the rear zone's excess
+over the limit is integrated continuously in its coefficients
+(:mod:`~shimmy_ros.models.brush_sliding.rear_zone`). With hard switches the map jumped by O(h) between
+states 1e-12 apart, so Newton stagnated wherever a fixed point sat on a jump and whether a branch
+passed its fold depended on the 12th digit of a parameter (l = 0.02 m, b_t = 0.61 N m s near the
+fold at 0.1636 m/s); test/test_roundoff_invariance.py keeps that. Should Newton still stall on a
+kink, continuation tries a chord Jacobian, smaller and larger steps, and keeps the best iterate below
+``accept`` (noted in the branch); single shooting raises :class:`ConvergenceError`.
 
 Continuation (:func:`continue_by_shooting`) is pseudo-arclength in scaled unknowns, starting on the
 small cycle at a Hopf point of straight rolling (the linear mode of the critical root; for the brush
@@ -129,6 +133,7 @@ class TreadmillResult:
     """Outcome of the treadmill bisection: threshold kick [rad/s] and the near-threshold amplitude [rad].
 
     ``bracket`` is the final (decays, shimmies) kick pair, ``tol`` the bracket tolerance asked for;
+    ``final_amplitudes`` the pair's largest |caster angle| [rad] over the last period of the whole run;
     ``amplitude`` is the caster-angle amplitude of the near-threshold trajectories while they linger
     near the unstable cycle, ``amplitude_spread`` how far the two bracketing trajectories differ
     there, ``linger`` the (start, end) time [s] of that lingering window.
@@ -380,7 +385,7 @@ def _newton(
                 history = [norm]
                 continue
             if accept is not None and best[-1] < accept:
-                # No exact fixed point: the discretised map jumps here (see continue_by_shooting).
+                # No exact fixed point within tol: a kink of the map (see continue_by_shooting).
                 return best
             raise ConvergenceError(
                 f"{where}: Newton stagnated at scaled residual {norm:.3g} (tol {tol:g}) after {it} iterations"
@@ -616,10 +621,8 @@ def continue_by_shooting(
     tol, max_iter : float, int
         Newton tolerance (see :func:`periodic_orbit_by_shooting`) and iterations per corrector.
     accept : float
-        Where Newton stagnates (the discretised map of the brush tyre jumps where a patch node switches
-        its stencil as its neighbour reaches the friction limit, so near such a point no exact fixed point
-        exists; seen near the damped fold), the best iterate is kept if its scaled residual is below
-        ``accept``; such points are counted in the notes.
+        Where Newton stagnates (a kink of the piecewise-smooth map), the best iterate is kept if its
+        scaled residual is below ``accept``; such points are counted in the notes.
     parameter_set : str
         Name written into the branch metadata.
     progress : callable, optional
@@ -806,9 +809,8 @@ def continue_by_shooting(
                 )
             except (ConvergenceError, ParameterError) as exc:
                 if not retries:
-                    # Halve, then (the discretised map may jump here: a patch node switches its stencil
-                    # when its neighbour reaches the friction limit, and no orbit lies close by) step over
-                    # the jump from the last orbit with larger steps.
+                    # Halve, then (a predictor far past a fold, or a kink of the map with no orbit
+                    # close by) step over it from the last orbit with larger steps.
                     retries = [f * step for f in (0.5, 0.25, 0.125, 0.0625)] + [
                         f * step for f in (2.0, 4.0, 8.0, 16.0)
                     ]
@@ -826,7 +828,7 @@ def continue_by_shooting(
             if norm > tol:
                 approximate.append(norm)
             if failures > 3:
-                branch.notes.append(f"stepped over a jump of the discretised map near {param_name} = {p:.6g}")
+                branch.notes.append(f"stepped over a hard stretch of the branch near {param_name} = {p:.6g}")
             failures = 0
             z_new = np.concatenate([x, [t, p]]) / weights
             new_tangent = _null_vector(jz * weights[None, :], tangent)
@@ -842,7 +844,7 @@ def continue_by_shooting(
                 target = point if turn_is_new else prev
                 if target.point_type == "":
                     target.point_type = "LP"
-                _note_fold(branch, points_z, weights, n)
+                _note_fold(branch, z_prev, z_new, tangent, new_tangent, weights, n)
             cls = _classify(point.multipliers)
             if sum(cls) != sum(last_class):
                 cls = _confirm_stability(pmap, point, k_angle)
@@ -876,7 +878,7 @@ def continue_by_shooting(
     if approximate:
         branch.notes.append(
             f"{len(approximate)} orbit(s) kept at a scaled residual up to {max(approximate):.2g} > tol "
-            "(Newton stagnated: the discretised map jumps there)"
+            "(Newton stagnated on a kink of the discretised map)"
         )
     if timings:
         branch.notes.append(
@@ -910,19 +912,37 @@ def _confirm_stability(pmap: _PeriodMap, point: OrbitPoint, k: int) -> tuple[int
     return classes[pick]
 
 
-def _note_fold(branch: Branch, points_z, weights, n) -> None:
-    """Note the fold's parameter from a parabola through the last three points (by arclength)."""
-    if len(points_z) < 3:
-        return
-    z = np.array(points_z[-3:])
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(z, axis=0), axis=1))])
-    c = np.polyfit(s, z[:, n + 1] * weights[n + 1], 2)
-    if c[0] == 0:
-        return
-    s_star = -c[1] / (2 * c[0])
-    p_star = float(np.polyval(c, s_star))
-    amp = [p.amplitudes["caster_angle"] for p in branch.points[-3:]]
-    a_star = float(np.interp(s_star, s, amp))
+def _fold_between(z0, z1, tau0, tau1, k: int) -> tuple[float, float]:
+    """Return (fraction along the step, scaled parameter) of the fold between two branch points.
+
+    The parameter along the step is the cubic Hermite interpolant of the two points' parameters and
+    of their tangents' parameter components (arclength derivatives of opposite sign, so its derivative,
+    a quadratic, has a root in the step). Unlike a parabola through the last three points, this only
+    uses the two orbits that bracket the turn and their tangents, so an unevenly spaced earlier point
+    cannot throw the estimate off.
+    """
+    step = float(np.linalg.norm(z1 - z0))
+    p0, p1 = float(z0[k]), float(z1[k])
+    m0, m1 = float(tau0[k]) * step, float(tau1[k]) * step
+    # p(u) = h00 p0 + h10 m0 + h01 p1 + h11 m1 on u in [0, 1]; p'(u) = a u^2 + b u + c.
+    qa = 6.0 * p0 + 3.0 * m0 - 6.0 * p1 + 3.0 * m1
+    qb = -6.0 * p0 - 4.0 * m0 + 6.0 * p1 - 2.0 * m1
+    qc = m0
+    roots = np.roots([qa, qb, qc]) if abs(qa) > 1e-300 else np.array([-qc / qb])
+    roots = [r.real for r in np.atleast_1d(roots) if abs(r.imag) < 1e-12 and -1e-9 <= r.real <= 1 + 1e-9]
+    u = min(roots, key=lambda r: abs(r - 0.5)) if roots else 0.5
+    u = min(max(u, 0.0), 1.0)
+    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+    return u, h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+
+
+def _note_fold(branch: Branch, z0, z1, tau0, tau1, weights, n) -> None:
+    """Note the fold's parameter and amplitude, located between the two points that bracket the turn."""
+    u, p_scaled = _fold_between(z0, z1, tau0, tau1, n + 1)
+    amp = [p.amplitudes["caster_angle"] for p in branch.points[-2:]]
+    a_star = amp[0] + u * (amp[1] - amp[0])
+    p_star = p_scaled * weights[n + 1]
     branch.notes.append(f"fold (LP) at {branch.param_name} = {p_star:.8g}, caster amplitude {a_star:.6g} rad")
 
 
@@ -1052,6 +1072,12 @@ def treadmill_threshold(
             lo, psi_lo = float(kicks[first - 1]), psi[:, first - 1]
         if first < kicks.size:
             hi, psi_hi = float(kicks[first]), psi[:, first]
+    if rounds:
+        # A round stops each run once it is decided, so its last samples sit just past the decision
+        # level, wherever the check fell; the final pair is run to the full duration, so the envelopes
+        # and final amplitudes are those of the whole experiment, whatever the check instants.
+        ends, _, _ = run(np.array([lo, hi]), None)
+        psi_lo, psi_hi = ends[:, 0], ends[:, 1]
     times_lo, env_lo = _envelope(psi_lo, dt)
     _, env_hi = _envelope(psi_hi, dt)
     count = min(env_lo.size, env_hi.size)

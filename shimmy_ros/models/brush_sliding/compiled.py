@@ -3,8 +3,10 @@
 The same method-of-lines system and time stepping as the numpy path of
 :class:`~shimmy_ros.models.brush_sliding.model.BrushSliding` (beregi2019brush, eqs (2), (6)-(9), (32)):
 the transport PDE of sticking bristles on the upwind grid (the fully upwind stencil ahead of a node at
-the friction limit), rates frozen where a bristle at the limit would move outwards, the trapezoidal tyre
-torque plus the exact rear sliding zone (:mod:`~shimmy_ros.models.brush_sliding.rear_zone`), and
+the friction limit), rates frozen where a bristle at the limit would move outwards (both switches, and
+the rear zone's last sticking node, blended over the band of
+:func:`~shimmy_ros.models.brush_sliding.rear_zone.limit_weight`), the trapezoidal tyre torque plus
+the exact rear sliding zone (:mod:`~shimmy_ros.models.brush_sliding.rear_zone`), and
 three-stage SSP-RK3 with projection onto the friction limits after every stage (the stage arithmetic
 of :mod:`~shimmy_ros.models.delayed_tyre.stepping`). Written per member on floats with loops over the
 patch nodes; the members are looped inside the compiled code, so one call advances a whole ensemble by
@@ -26,7 +28,7 @@ import numpy as np
 
 from shimmy_ros.integrate import compiled as integrate_compiled
 from shimmy_ros.integrate.compiled import jitable
-from shimmy_ros.models.brush_sliding.rear_zone import rear_zone_terms
+from shimmy_ros.models.brush_sliding.rear_zone import limit_weight, rear_zone_terms
 from shimmy_ros.models.delayed_tyre import stepping
 from shimmy_ros.models.delayed_tyre.stepping import ssprk3_final, ssprk3_first, ssprk3_second
 
@@ -123,24 +125,27 @@ def _rates(psi, om, q, yaw, P, N, start, weights, wq, at, qdot):
     moment = 0.0
     force = 0.0
     for j in range(n1):
-        at[j] = abs(q[j]) >= N[_BOUND, j]
+        at[j] = limit_weight(q[j], N[_BOUND, j])
         moment += wq[0, j] * q[j]
         force += wq[1, j] * q[j]
     inv_a = P[_INV_A]
     # Stick rates (brush (2)), frozen where a bristle at the limit would move outwards (6); the rear
     # node's rate is 0 (q(-a) = 0 there, the zero-pressure edge).
     qd = -P[_RELAX] * q[0]
-    qdot[0] = 0.0 if at[0] and q[0] * qd > 0.0 else qd
+    qdot[0] = qd * (1.0 - at[0]) if q[0] * qd > 0.0 else qd
     for j in range(1, n):
-        # A node whose downstream neighbour is at the limit reads no value across the kink.
-        s = 1 if at[j + 1] else 0
-        lo = start[s, j]
-        dq = (
-            (weights[s, j, 0] * q[lo] + weights[s, j, 1] * q[lo + 1]) + weights[s, j, 2] * q[lo + 2]
-        ) + weights[s, j, 3] * q[lo + 3]
+        # A node whose downstream neighbour is at the limit reads no value across the kink: the fully
+        # upwind stencil, blended in over the limit band (rear_zone.limit_weight).
+        dq = 0.0
+        for s in range(2):
+            lo = start[s, j]
+            ds = (
+                (weights[s, j, 0] * q[lo] + weights[s, j, 1] * q[lo + 1]) + weights[s, j, 2] * q[lo + 2]
+            ) + weights[s, j, 3] * q[lo + 3]
+            dq += ds * (at[j + 1] if s == 1 else 1.0 - at[j + 1])
         u = uc - q[j] * om if P[_NK] != 0.0 else uc
         qd = vs + N[_LEVER, j] * om + (dq * inv_a) * u
-        qdot[j] = 0.0 if at[j] and q[j] * qd > 0.0 else qd
+        qdot[j] = qd * (1.0 - at[j]) if q[j] * qd > 0.0 else qd
     qdot[n] = 0.0
     a, l = P[_A], P[_L]
     torque = P[_KA] * (a * moment - l * force)
@@ -151,30 +156,34 @@ def _rates(psi, om, q, yaw, P, N, start, weights, wq, at, qdot):
             sd0 += qdot[j] * wq[0, j]
             sd1 += qdot[j] * wq[1, j]
         torque = torque + P[_CDA] * (a * sd0 - l * sd1)
-    # Rear zone: every node behind the last sticking node j* (none sticking: as if j* = n - 1).
-    js = n - 1
-    for j in range(n - 1, -1, -1):
-        if not at[j]:
-            js = j
+    # Rear zone: every node behind the last sticking node j* (j* >= 2; none sticking: as if j* = 2).
+    # Each candidate j is weighted by how far it sticks while every node behind it is at the limit
+    # (the limit weights' product), so the zone moves continuously as nodes reach or leave their limit.
+    corr = 0.0
+    behind = 1.0
+    for jj in range(n - 1, 1, -1):
+        share = behind * (1.0 - at[jj]) if jj > 2 else behind
+        behind *= at[jj]
+        if share > 0.0:
+            corr += share * rear_zone_terms(
+                q[jj],
+                q[jj - 1],
+                q[jj - 2],
+                q[jj + 1],
+                N[_XN, jj + 1],
+                N[_XN, jj],
+                N[_BOUND, jj + 1],
+                N[_T0, jj],
+                N[_T1, jj],
+                N[_P0, jj + 1],
+                N[_P1, jj + 1],
+                P[_H],
+                P[_NB],
+                -l,
+                1.0,
+            )
+        if behind == 0.0:
             break
-    js = max(js, 2)
-    corr = rear_zone_terms(
-        q[js],
-        q[js - 1],
-        q[js - 2],
-        q[js + 1],
-        N[_XN, js + 1],
-        N[_XN, js],
-        N[_BOUND, js + 1],
-        N[_T0, js],
-        N[_T1, js],
-        N[_P0, js + 1],
-        N[_P1, js + 1],
-        P[_H],
-        P[_NB],
-        -l,
-        1.0,
-    )
     torque = torque + P[_K] * corr
     return om, (torque - P[_BT] * om + yaw) * P[_INV_JA]
 
@@ -195,14 +204,16 @@ def _advance_members(x, P, N, start, weights, wq, yaw, dt, nsub, n_steps):
     q1 = np.empty(n1)
     q2 = np.empty(n1)
     k = np.empty(n1)
-    at = np.empty(n1, dtype=np.bool_)
+    at = np.empty(n1)
     h = dt / nsub
     for i in range(m):
         Pi, Ni, u = P[i], N[i], yaw[i]
         bound = Ni[_BOUND]
         psi, om = x[i, 0], x[i, 1]
+        # A state off the admissible set (a shooting iterate, a perturbed edge node) is projected onto
+        # it first, so the map does not depend on values the model can never hold.
         for j in range(n1):
-            q[j] = x[i, 2 + j]
+            q[j] = _project(x[i, 2 + j], bound[j])
         for _ in range(n_steps * nsub):
             d1p, d1o = _rates(psi, om, q, u, Pi, Ni, start, weights, wq, at, k)
             p1, o1 = ssprk3_first(psi, h, d1p), ssprk3_first(om, h, d1o)

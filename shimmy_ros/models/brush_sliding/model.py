@@ -32,6 +32,13 @@ Chebyshev collocation, and trapezoidal force integrals (the ``upwind`` and ``upw
   Other sliding zones (front, interior, at large amplitude) are integrated by the trapezoid,
   O(h^2): with the whole patch sliding the force is 0.24 % below mu F_z at 20 nodes.
 
+Every switch on "a node at its friction limit" (the outward rate frozen, the stencil ahead of it, the
+rear zone's last sticking node j*) blends across a band of 1e-3 of the limit
+(:func:`~shimmy_ros.models.brush_sliding.rear_zone.limit_weight`, C1, exactly the hard switch outside
+the band), and a state is projected onto the limits before it is stepped, so one step is continuous in
+state and parameters (hard switches made states 1e-12 apart step O(h) apart, and shooting's answers
+depended on round-off; the band changes trajectories by far less than the grid's own error).
+
 Time stepping: three-stage SSP-RK3 (Shu-Osher) on the stick rates with sliding nodes frozen,
 projecting every node onto [-N (a^2 - x^2), N (a^2 - x^2)] after each stage; Courant number
 V dt / h kept <= 1 by equal sub-steps (the one-sided stencils are unstable with RK schemes well
@@ -71,7 +78,7 @@ import numpy as np
 from shimmy_ros.integrate import compiled as integrate_compiled
 from shimmy_ros.models.base import Parameter, Signal
 from shimmy_ros.models.brush_sliding.compiled import advance_members, operands
-from shimmy_ros.models.brush_sliding.rear_zone import rear_zone_terms
+from shimmy_ros.models.brush_sliding.rear_zone import limit_weight, rear_zone_terms
 from shimmy_ros.models.delayed_tyre import DelayedTyre, contact_patch
 
 __all__ = ["BrushSliding"]
@@ -201,23 +208,38 @@ class BrushSliding(DelayedTyre):
         ensemble's shape + (nodes,); returns the ensemble shape (a float for one system).
         """
         n = self.patch.n
-        at = np.abs(q) >= self._bound
-        stick = ~at[..., n - 1 :: -1]
-        js = np.maximum(n - 1 - np.argmax(stick, axis=-1), 2)  # no sticking node: as if j* = n - 1
+        weight = limit_weight(q, self._bound)
         flat = self._flat
         if self._single:  # Python floats: several times cheaper than arithmetic on 0-d arrays
-            j = int(js)
-            nodes = [q.item(j + o) for o in (0, -1, -2, 1)]
-            grid = [flat[name].item(j + o) for name, o in _ZONE_GRID]
-            return float(rear_zone_terms(*nodes, *grid, self._h_phys, self._nb_s, g0, g1))
-        js = js.reshape(-1)
+            out, behind = 0.0, 1.0
+            for j in range(n - 1, 1, -1):
+                w = weight.item(j)
+                share = behind * (1.0 - w) if j > 2 else behind
+                behind *= w
+                if share > 0.0:
+                    nodes = [q.item(j + o) for o in (0, -1, -2, 1)]
+                    grid = [flat[name].item(j + o) for name, o in _ZONE_GRID]
+                    out += share * float(rear_zone_terms(*nodes, *grid, self._h_phys, self._nb_s, g0, g1))
+                if behind == 0.0:
+                    break
+            return out
         shape = q.shape[:-1]
         rows = self._rows
         qf = q.reshape(-1, n + 1)
-        # Flat fancy indexing: one gather per array.
-        nodes = [qf[rows, js + o].reshape(shape) for o in (0, -1, -2, 1)]
-        grid = [flat[name][rows, js + o].reshape(shape) for name, o in _ZONE_GRID]
-        return rear_zone_terms(*nodes, *grid, self._h_phys, self._nb_s, g0, g1)
+        wf = weight.reshape(-1, n + 1)
+        out = np.zeros(shape)
+        behind = np.ones(rows.size)
+        for j in range(n - 1, 1, -1):
+            share = behind * (1.0 - wf[:, j]) if j > 2 else behind
+            behind = behind * wf[:, j]
+            if np.any(share > 0.0):
+                nodes = [qf[:, j + o].reshape(shape) for o in (0, -1, -2, 1)]
+                grid = [flat[name][:, j + o].reshape(shape) for name, o in _ZONE_GRID]
+                terms = rear_zone_terms(*nodes, *grid, self._h_phys, self._nb_s, g0, g1)
+                out = out + np.where(share.reshape(shape) > 0.0, share.reshape(shape) * terms, 0.0)
+            if not np.any(behind > 0.0):
+                break
+        return out
 
     # ----------------------------------------------------------------- dynamics
     def _extra_derivatives(self) -> list[np.ndarray]:
@@ -231,12 +253,12 @@ class BrushSliding(DelayedTyre):
         stencil, so no sticking node reads across the kink of a sliding zone.
         """
         n1 = self._n1
-        at = np.abs(q) >= self._bound
-        dq = y[..., :n1]
-        np.copyto(dq[..., :-1], y[..., n1 + 2 : n1 + 1 + n1 + 1][..., :-1], where=at[..., 1:])
+        weight = limit_weight(q, self._bound)
+        ahead = weight[..., 1:]
+        dq = np.array(y[..., :n1])
+        dq[..., :-1] = dq[..., :-1] * (1.0 - ahead) + y[..., n1 + 2 : n1 + 1 + n1 + 1][..., :-1] * ahead
         qdot = super()._q_rates(psi, om, q, y, dq)
-        sliding = at & (q * qdot > 0.0)
-        np.copyto(qdot, 0.0, where=sliding)
+        np.multiply(qdot, 1.0 - weight, out=qdot, where=q * qdot > 0.0)
         qdot[..., -1] = 0.0
         return qdot
 
@@ -280,7 +302,8 @@ class BrushSliding(DelayedTyre):
 
     def numpy_step(self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
         """Advance by ``dt`` [s] through numpy: the compiled path's reference, and the path without numba."""
-        return super().step(x, dt, yaw_torque)
+        # Projected first, as the compiled path does (a state off the admissible set steps as its projection).
+        return super().step(self._project_state(x), dt, yaw_torque)
 
     def _compiled(self, x, dt, n_steps, yaw_torque) -> np.ndarray | None:
         """Return the state after ``n_steps`` compiled steps, or None where numpy must step it.

@@ -2,50 +2,106 @@
 
 Small oscillations of the brush tyre slide only in a zone at the rear edge whose length grows with the
 amplitude (x* + a = H / (2 a N), brush (32)). The cell ahead of that zone integrates the sticking field
-extrapolated from the three nodes ahead of it (a quadratic), the zone itself the exact parabola
-N (a^2 - x^2), with the stick/slip point x* in closed form (see
-:mod:`~shimmy_ros.models.brush_sliding.model`). These functions are elementwise arithmetic: called
-with numpy arrays they serve a whole ensemble (the numpy path gathers each member's nodes first),
-compiled by numba they serve one member inside the compiled stepper
+extrapolated from the three nodes ahead of it (a quadratic), clipped to the limiting parabola
+N (a^2 - x^2) on either side: the excess over the limit is integrated exactly over the parts of the
+cell where it is positive (:func:`positive_part_integral`), which puts the stick/slip point x* at the
+quadratic's root in closed form and, unlike an integral up to a selected root, is continuous in the
+nodes' values. :func:`limit_weight` says how far a node is at its limit, across a narrow band, for
+the stepping's switches (see :mod:`~shimmy_ros.models.brush_sliding.model`). These functions are
+elementwise arithmetic: called with numpy arrays they serve a whole ensemble (the numpy path gathers
+each member's nodes first), compiled by numba they serve one member inside the compiled stepper
 (:mod:`~shimmy_ros.models.brush_sliding.compiled`); both paths form the same sums in the same order.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from shimmy_ros.integrate.compiled import jitable, select
 
-__all__ = ["first_root", "rear_zone_terms"]
+__all__ = ["LIMIT_BAND", "limit_weight", "positive_part_integral", "rear_zone_terms"]
+
+
+# Width of the band below the friction limit, relative to it, in which a node counts as partly at the
+# limit (:func:`limit_weight`). The stepping's switches (a bristle's outward rate frozen, the fully upwind
+# stencil ahead of it, the last sticking node j*) blend across it instead of flipping at |q| = B, so the
+# discretised map is continuous in state and parameters: with a hard switch a state 1e-12 away from
+# another stepped into a different branch of the map (an O(h) jump), and Newton on the period map
+# stagnated wherever its fixed point sat on such a jump. 1e-3 B is far wider than the round-off and
+# the finite-difference steps of shooting (1e-7), and far narrower than any motion resolved by the grid.
+LIMIT_BAND = 1e-3
 
 
 @jitable
-def first_root(f0, f1, f2):
-    """Return the smallest eta in [0, 1] where f0 + f1 eta + f2 eta^2 falls to 0 (0 if f0 <= 0, 1 if none).
+def limit_weight(q, bound):
+    """Return how far a node is at its friction limit: 0 below (1 - LIMIT_BAND) B, 1 at B, C1 between.
 
     Parameters
     ----------
-    f0, f1, f2 : float or numpy.ndarray
-        Coefficients of the quadratic in the cell coordinate eta (0 at the cell's front node).
+    q : float or numpy.ndarray
+        Deformation [m] at the node.
+    bound : float or numpy.ndarray
+        Its friction limit B = N (a^2 - x^2) [m] (0 at the patch edges, which always count as at it).
 
     Returns
     -------
     float or numpy.ndarray
-        The first root in the cell, with the conventions above.
+        The weight in [0, 1]; exactly 1 iff |q| >= B, exactly 0 well inside.
+    """
+    ratio = np.abs(q) / select(bound > 0.0, bound, 1.0)
+    t = np.minimum(np.maximum((ratio - (1.0 - LIMIT_BAND)) / LIMIT_BAND, 0.0), 1.0)
+    return select(bound > 0.0, t * t * (3.0 - 2.0 * t), 1.0)
+
+
+@jitable
+def _primitive(eta, c0, c1, c2, c3):
+    """Return int_0^eta (c0 + c1 e + c2 e^2 + c3 e^3) de."""
+    return eta * (c0 + eta * (c1 / 2.0 + eta * (c2 / 3.0 + eta * c3 / 4.0)))
+
+
+@jitable
+def positive_part_integral(f0, f1, f2, g0, g1):
+    """Return int_0^1 (g0 + g1 eta) max(f0 + f1 eta + f2 eta^2, 0) d eta, exactly.
+
+    The cell is split at the quadratic's real roots inside it and the polynomial is integrated over
+    the pieces where it is positive (sign at each piece's midpoint). Unlike the integral up to the
+    first root, this is continuous in the coefficients: a root entering the cell, a double root, or
+    the quadratic's sign at eta = 0 changing moves the result by as little as the coefficients move.
+
+    Parameters
+    ----------
+    f0, f1, f2 : float or numpy.ndarray
+        Coefficients of the quadratic in the cell coordinate eta.
+    g0, g1 : float or numpy.ndarray
+        The linear weight g0 + g1 eta.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        The integral (per unit eta).
     """
     disc = f1 * f1 - 4.0 * f2 * f0
     real = disc >= 0.0
     sq = np.sqrt(select(real, disc, 0.0))
     qq = -0.5 * (f1 + select(f1 >= 0.0, sq, -sq))
-    # The numerically stable pair of roots qq / f2 and f0 / qq; the denominators are replaced where
-    # they vanish (that root is then absent) so that neither path divides by zero.
-    r1 = select(f2 != 0.0, qq / select(f2 != 0.0, f2, 1.0), math.inf)
-    r2 = select(qq != 0.0, f0 / select(qq != 0.0, qq, 1.0), math.inf)
-    r1 = select(real & (r1 >= 0.0) & (r1 <= 1.0), r1, math.inf)
-    r2 = select(real & (r2 >= 0.0) & (r2 <= 1.0), r2, math.inf)
-    return select(f0 <= 0.0, 0.0, np.minimum(np.minimum(r1, r2), 1.0))
+    # The numerically stable pair of roots qq / f2 and f0 / qq; an absent root is put outside the cell.
+    r1 = select(real & (f2 != 0.0), qq / select(f2 != 0.0, f2, 1.0), 2.0)
+    r2 = select(real & (qq != 0.0), f0 / select(qq != 0.0, qq, 1.0), 2.0)
+    u1 = np.minimum(np.maximum(np.minimum(r1, r2), 0.0), 1.0)
+    u2 = np.minimum(np.maximum(np.maximum(r1, r2), 0.0), 1.0)
+    c0 = g0 * f0
+    c1 = g0 * f1 + g1 * f0
+    c2 = g0 * f2 + g1 * f1
+    c3 = g1 * f2
+    total = 0.0 * f0
+    lo = 0.0 * f0
+    for hi in (u1, u2, 1.0 + 0.0 * f0):
+        mid = 0.5 * (lo + hi)
+        positive = f0 + mid * (f1 + mid * f2) > 0.0
+        piece = _primitive(hi, c0, c1, c2, c3) - _primitive(lo, c0, c1, c2, c3)
+        total = total + select(positive, piece, 0.0)
+        lo = hi
+    return total
 
 
 @jitable
@@ -83,18 +139,13 @@ def rear_zone_terms(p1, p2, p3, qn, xc, xj, bc, t0, t1, e0c, e1c, h, nb, g0, g1)
     e1 = (p2 - p1) - 3.0 * e2
     e0 = 3.0 * p1 - 3.0 * p2 + p3
     s = select(qn > 0, 1.0, select(qn < 0, -1.0, select(e0 >= 0, 1.0, -1.0)))
-    # The sticking quadratic minus the limiting parabola along the cell, in eta (0 at j* + 1, 1 at j*).
-    f0 = s * e0 - bc
-    f1 = s * e1 - -2.0 * nb * xc * h
-    f2 = s * e2 - -nb * h * h
-    eta = first_root(f0, f1, f2)
+    # The sticking quadratic minus the limiting parabola along the cell, in eta (0 at j* + 1, 1 at j*),
+    # on either side: where it is positive the bristles slide on that side's limit instead.
+    b1, b2 = -2.0 * nb * xc * h, -nb * h * h
     g0c, g1h = g0 + g1 * xc, g1 * h
-    c0 = g0c * f0
-    c1 = g0c * f1 + g1h * f0
-    c2 = g0c * f2 + g1h * f1
-    c3 = g1h * f2
-    zone = h * eta * (c0 + eta * (c1 / 2.0 + eta * (c2 / 3.0 + eta * c3 / 4.0)))
+    beyond = positive_part_integral(e0 - bc, e1 - b1, e2 - b2, g0c, g1h)
+    below = positive_part_integral(-e0 - bc, -e1 - b1, -e2 - b2, g0c, g1h)
     cell = h * (g0c * (e0 + e1 / 2.0 + e2 / 3.0) + g1h * (e0 / 2.0 + e1 / 3.0 + e2 / 4.0))
     tail = 0.5 * h * (g0 + g1 * xj) * p1 + s * (g0 * t0 + g1 * t1)
     exact_sliding = s * (g0 * e0c + g1 * e1c)
-    return exact_sliding + cell - s * zone - tail
+    return exact_sliding + cell - h * (beyond - below) - tail
