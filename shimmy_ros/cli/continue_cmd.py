@@ -6,10 +6,27 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from shimmy_ros.cli.options import add_model_arguments, model_from_args, name_value
-from shimmy_ros.errors import ParameterError
+from shimmy_ros.errors import ParameterError, ShimmyError
+
+# A settle run's verdict. Amplitudes are half peak-to-peak of the oscillation state over one period.
+# Below the floor an amplitude is round-off of straight rolling, not a cycle: the absolute part is the
+# analysis' own (it refuses a cycle under 1e-9 peak-to-peak), the relative part follows the run's
+# largest swing (a kick of another size or unit). A relative change is never taken of such amplitudes.
+_ROUND_OFF_FLOOR = 1e-9
+_ROUND_OFF_FRACTION = 1e-6
+# The analysis takes a run as settled when its amplitude changes by at most this per period.
+_SETTLED_CHANGE = 1e-2
+# A run far below its largest swing that shrinks by more than that per period over its last periods,
+# at a ratio that does not rise towards 1, is on its way to straight rolling: a decay keeps its ratio
+# (linear) or shrinks faster (below an unstable cycle), a run approaching a cycle shrinks by less and less.
+_DECAYING_FRACTION = 1e-3
+_RATIO_RISE = 0.1  # of the mean shrinkage per period
 
 
 def parse_range(text: str) -> tuple[str, float, float]:
@@ -45,17 +62,208 @@ def _start_state(model, args):
     return model.checked_initial_state(**dict(args.from_state))
 
 
+@dataclass(frozen=True)
+class _SettleRun:
+    """Where a ``--from-state`` run is made: the model's value of the continued parameter, and whence."""
+
+    state: dict[str, float]
+    settle: float  # s
+    name: str
+    value: float
+    unit: str
+    value_from: str
+    lo: float
+    hi: float
+
+    @classmethod
+    def of(cls, model, args, name: str, lo: float, hi: float) -> _SettleRun:
+        """Return the run ``args`` ask for: at the model's value of ``name`` (set, --set or default)."""
+        if name in dict(args.set):
+            value_from = "--set"
+        elif name == "towing_speed" and args.speed is not None:
+            value_from = "--speed"
+        elif args.params:
+            value_from = "the parameter set's value"
+        else:
+            value_from = "the model's default"
+        return cls(
+            dict(args.from_state),
+            float(args.settle),
+            name,
+            float(model.params[name]),
+            model.parameter(name).unit,
+            value_from,
+            lo,
+            hi,
+        )
+
+    @property
+    def at_start(self) -> bool:
+        return math.isclose(self.value, self.lo, rel_tol=1e-12, abs_tol=0.0)
+
+    @property
+    def in_range(self) -> bool:
+        return self.lo <= self.value <= self.hi
+
+    def where(self) -> str:
+        """``from caster_rate=40 at caster_length = 0.05 m (the parameter set's value)``."""
+        given = ", ".join(f"{k}={v:g}" for k, v in self.state.items())
+        return f"from {given} at {self.name} = {self.value:.6g} {self.unit} ({self.value_from})"
+
+    def note(self) -> str:
+        """One line for the branch's notes: the value the settle run was made at, against the range."""
+        if self.at_start:
+            against = "the range's start"
+        elif self.in_range:
+            against = f"not at the range's start {self.lo:.6g} {self.unit}"
+        else:
+            against = f"outside the range {self.lo:.6g}:{self.hi:.6g} {self.unit}"
+        return f"settle run ({self.settle:g} s) {self.where()}, {against}"
+
+    def summary(self) -> dict:
+        return {
+            "from_state": self.state,
+            "settle_s": self.settle,
+            "param": self.name,
+            "value": self.value,
+            "unit": self.unit,
+            "value_from": self.value_from,
+            "range": [self.lo, self.hi],
+            "at_range_start": self.at_start,
+        }
+
+    def refuse_outside(self) -> None:
+        # A cycle found outside the range starts no branch inside it: collocation would write the start
+        # point outside the range and end at once, shooting refuses with less to go on.
+        if not self.in_range:
+            raise ParameterError(
+                f"the run {self.where()} settled on a cycle outside the range {self.lo:.6g}:{self.hi:.6g} "
+                f"{self.unit}: nothing to continue in it; set {self.name} inside the range "
+                f"(--set {self.name}=VALUE)"
+            )
+
+
+def _settle_signal(model, state, settle: float):
+    """Return (t [s], oscillation state) of the settle run on the model's own stepping; None if it stops.
+
+    The run ``shimmy simulate`` makes: the analysis' adaptive run of smooth models stops resolving an
+    amplitude below its absolute tolerance (1e-12), the fixed step follows a decay to any depth.
+    """
+    run, _ = model.simulate_run(np.asarray(state, dtype=float), settle, dt=float(model.default_time_step))
+    if run.stopped_reason:
+        return None
+    return np.asarray(run.t), np.asarray(run.x[:, model.state_index(_oscillation_state(model))])
+
+
+def _oscillation_state(model) -> str:
+    # The state whose zero crossings the analysis cuts periods at (shooting reads caster_angle).
+    return (
+        "caster_angle" if type(model).periodic_orbit_method == "shooting" else type(model).oscillation_state
+    )
+
+
+def _why_not_settled(model, run: _SettleRun, t: np.ndarray, sig: np.ndarray) -> str | None:
+    """Say why a settle run gives no cycle: it decayed to straight rolling, or it still changes.
+
+    None when the run looks settled by the analysis' own measure after all (it refused for a reason
+    not read here).
+    """
+    osc = _oscillation_state(model)
+    unit = next((s.unit for s in type(model).states if s.name == osc), "")
+    swing = 0.5 * float(np.ptp(sig))  # the run's largest, for a kick its first
+    floor = max(_ROUND_OFF_FLOOR, _ROUND_OFF_FRACTION * swing)
+    ups = np.flatnonzero((sig[:-1] < 0) & (sig[1:] >= 0))
+    amps = np.array([0.5 * np.ptp(sig[a : b + 1]) for a, b in zip(ups[:-1], ups[1:], strict=True)])
+    # Without two full periods the last tenth of the run stands for its end.
+    end = float(amps[-1]) if amps.size else 0.5 * float(np.ptp(sig[int(0.9 * sig.size) :]))
+    after = f"after {run.settle:g} s"
+    if run.in_range:
+        advice = f"start from a larger state or at another {run.name} (--set {run.name}=VALUE)"
+    else:
+        advice = (
+            f"start at a {run.name} inside the range {run.lo:.6g}:{run.hi:.6g} {run.unit} "
+            f"(--set {run.name}=VALUE) or from a larger state"
+        )
+    if end < floor:
+        return (
+            f"the run {run.where()} decayed to straight rolling ({osc} amplitude {end:.2g} {unit} {after}): "
+            f"no cycle to continue there; {advice}"
+        )
+    last = amps[-5:]
+    ratios = last[1:] / last[:-1] if last.size == 5 and last.min() >= floor else np.array([])
+    if ratios.size and ratios.max() < 1.0 - _SETTLED_CHANGE and end < _DECAYING_FRACTION * swing:
+        if ratios[-1] - ratios[0] <= _RATIO_RISE * (1.0 - float(np.mean(ratios))):
+            return (
+                f"the run {run.where()} decays to straight rolling ({osc} amplitude {end:.2g} {unit} "
+                f"{after}, down by {100 * (1 - float(ratios[-1])):.2g} % per period): no cycle to continue "
+                f"there; {advice}"
+            )
+    # The analysis judges the run's second half: fewer than 3 periods there is a refusal of its own.
+    late = int(np.count_nonzero(t[ups] >= 0.5 * run.settle))
+    if amps.size < 2:
+        return (
+            f"the run {run.where()} shows fewer than 2 full periods of {osc} in {run.settle:g} s: no cycle "
+            "to measure; settle longer (--settle) or start from another state"
+        )
+    few = ""
+    if amps[-2] < floor:
+        change = f"amplitude still grows from round-off to {end:.2g} {unit} over its last period"
+    else:
+        rel = float(amps[-1] / amps[-2] - 1.0)
+        change = (
+            f"amplitude ({end:.2g} {unit}) still {'grows' if rel > 0 else 'shrinks'} by "
+            f"{100 * abs(rel):.2g} % per period"
+        )
+        if abs(rel) <= _SETTLED_CHANGE:
+            if late >= 3:
+                return None
+            full = max(late - 1, 0)
+            periods = f"{full} full period{'' if full == 1 else 's'}"
+            few = f" (but the run's second half holds {periods}, 2 are needed)"
+    return (
+        f"the run {run.where()} has not settled on a cycle {after}: its {osc} {change}{few}; "
+        "settle longer (--settle)"
+    )
+
+
+def _settled_start(model, args, name, lo, hi, find, refused: type[ShimmyError]):
+    """Run ``find(state)``, the analysis' settle run and cut; explain its refusal (``refused``) by the run."""
+    run = _SettleRun.of(model, args, name, lo, hi)
+    state = _start_state(model, args)
+    try:
+        start = find(state)
+    except refused as refusal:
+        # The analysis' refusal can quote a relative change of round-off (a decayed run) and advise a
+        # larger state either way: run again on the model's stepping and say which way the run went.
+        signal = _settle_signal(model, state, args.settle)
+        why = None if signal is None else _why_not_settled(model, run, *signal)
+        if why is None:
+            raise
+        raise ParameterError(why) from refusal
+    run.refuse_outside()
+    return start, run
+
+
 def _collocation_branch(model, args, name, lo, hi, settings):
     from shimmy_ros.analysis.collocation import CollocationMesh
-    from shimmy_ros.analysis.continuation import continue_orbits, orbit_from_simulation
+    from shimmy_ros.analysis.continuation import ContinuationError, continue_orbits, orbit_from_simulation
 
     start: object = "hopf"
+    run = None
     if args.from_state:
         mesh = CollocationMesh(args.ntst, settings.ncol)
-        start = orbit_from_simulation(model, _start_state(model, args), args.settle, mesh)
+        start, run = _settled_start(
+            model,
+            args,
+            name,
+            lo,
+            hi,
+            lambda state: orbit_from_simulation(model, state, args.settle, mesh),
+            ContinuationError,
+        )
     bar = _progress_bar(args.json, "orbits")
     try:
-        return continue_orbits(
+        branch = continue_orbits(
             model,
             name,
             lo,
@@ -70,17 +278,27 @@ def _collocation_branch(model, args, name, lo, hi, settings):
     finally:
         if bar is not None:
             bar.close()
+    return branch, run
 
 
 def _shooting_branch(model, args, name, lo, hi):
-    from shimmy_ros.analysis.shooting import continue_by_shooting, cycle_guess_from_run
+    from shimmy_ros.analysis.shooting import ConvergenceError, continue_by_shooting, cycle_guess_from_run
 
     start: object = "hopf"
+    run = None
     if args.from_state:
-        start = cycle_guess_from_run(model, _start_state(model, args), args.settle)
+        start, run = _settled_start(
+            model,
+            args,
+            name,
+            lo,
+            hi,
+            lambda state: cycle_guess_from_run(model, state, args.settle),
+            ConvergenceError,
+        )
     bar = _progress_bar(args.json, "orbits")
     try:
-        return continue_by_shooting(
+        branch = continue_by_shooting(
             model,
             name,
             lo,
@@ -94,6 +312,7 @@ def _shooting_branch(model, args, name, lo, hi):
     finally:
         if bar is not None:
             bar.close()
+    return branch, run
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -117,9 +336,11 @@ def _run(args: argparse.Namespace) -> int:
             "--folds needs a smooth ODE model (collocation); this one is continued by shooting"
         )
     if method == "shooting":
-        branch = _shooting_branch(model, args, name, lo, hi)
+        branch, settle_run = _shooting_branch(model, args, name, lo, hi)
     else:
-        branch = _collocation_branch(model, args, name, lo, hi, settings)
+        branch, settle_run = _collocation_branch(model, args, name, lo, hi, settings)
+    if settle_run is not None:  # the branch file, the text and the JSON say where its first orbit was found
+        branch.notes.insert(0, settle_run.note())
     written = [str(write_branch(branch, args.out))]
     out = Path(args.out)
     folds_summary = []
@@ -202,6 +423,7 @@ def _run(args: argparse.Namespace) -> int:
         ],
         "folds": folds_summary,
         "hopf_curves": hopf_summary,
+        "settle_run": settle_run.summary() if settle_run is not None else None,
         "notes": branch.notes,
         "written": written,
     }
