@@ -27,7 +27,7 @@ raw monodromy eigenvalue along the flow is not 1 on a sliding cycle of the discr
 
 The discretised brush model is piecewise smooth but continuous in its state and parameters: its
 friction-limit switches (a bristle's outward rate frozen, the fully upwind stencil ahead of it, the
-rear zone's last sticking node) blend across a band of 1e-3 of the limit, and the rear zone's excess
+rear zone's last sticking node) blend across a band of 1 % of the limit, and the rear zone's excess
 over the limit is integrated continuously in its coefficients
 (:mod:`~shimmy_ros.models.brush_sliding.rear_zone`). With hard switches the map jumped by O(h) between
 states 1e-12 apart, so Newton stagnated wherever a fixed point sat on a jump and whether a branch

@@ -39,8 +39,8 @@ _V, _INV_A, _A, _L, _KA, _CDA, _BT, _INV_JA, _K, _NB, _H, _RELAX, _NK = range(13
 _N_SCALARS = 13
 # Rows of the per-member node arrays N: l - x, friction limit, x, trapezoidal integrals of the limit
 # (and x times it) behind each node, exact integrals of both from the rear edge to each node.
-_LEVER, _BOUND, _XN, _T0, _T1, _P0, _P1 = range(7)
-_N_NODE_ROWS = 7
+_LEVER, _BOUND, _XN, _T0, _T1, _P0, _P1, _BAND0, _BAND_INV = range(9)
+_N_NODE_ROWS = 9
 # Nodes read by one row of the patch derivative (third-order upwind-biased: two upstream, one downstream);
 # the kernel's sum is written out for this many, which lets the compiler unroll it.
 _STENCIL_WIDTH = 4
@@ -98,7 +98,8 @@ def operands(model) -> tuple[np.ndarray, ...]:
     flat = model._flat
     N = np.empty((m, _N_NODE_ROWS, n1))
     N[:, _LEVER] = np.broadcast_to(model._lever, shape + (n1,)).reshape(m, n1)
-    for row, name in ((_BOUND, "b"), (_XN, "xn"), (_T0, "t0"), (_T1, "t1"), (_P0, "p0"), (_P1, "p1")):
+    rows = ((_BOUND, "b"), (_XN, "xn"), (_T0, "t0"), (_T1, "t1"), (_P0, "p0"), (_P1, "p1"))
+    for row, name in rows + ((_BAND0, "band0"), (_BAND_INV, "band_inv")):
         N[:, row] = flat[name]
     start, weights = _stencils(model.patch.diff, *model._extra_derivatives())
     w0, w1 = model._force_weights()
@@ -125,7 +126,7 @@ def _rates(psi, om, q, yaw, P, N, start, weights, wq, at, qdot):
     moment = 0.0
     force = 0.0
     for j in range(n1):
-        at[j] = limit_weight(q[j], N[_BOUND, j])
+        at[j] = limit_weight(q[j], N[_BOUND, j], N[_BAND0, j], N[_BAND_INV, j])
         moment += wq[0, j] * q[j]
         force += wq[1, j] * q[j]
     inv_a = P[_INV_A]
@@ -136,13 +137,17 @@ def _rates(psi, om, q, yaw, P, N, start, weights, wq, at, qdot):
     for j in range(1, n):
         # A node whose downstream neighbour is at the limit reads no value across the kink: the fully
         # upwind stencil, blended in over the limit band (rear_zone.limit_weight).
+        ahead = at[j + 1]
         dq = 0.0
         for s in range(2):
+            share = ahead if s == 1 else 1.0 - ahead
+            if share == 0.0:  # outside the band only one stencil counts
+                continue
             lo = start[s, j]
             ds = (
                 (weights[s, j, 0] * q[lo] + weights[s, j, 1] * q[lo + 1]) + weights[s, j, 2] * q[lo + 2]
             ) + weights[s, j, 3] * q[lo + 3]
-            dq += ds * (at[j + 1] if s == 1 else 1.0 - at[j + 1])
+            dq += ds * share
         u = uc - q[j] * om if P[_NK] != 0.0 else uc
         qd = vs + N[_LEVER, j] * om + (dq * inv_a) * u
         qdot[j] = qd * (1.0 - at[j]) if q[j] * qd > 0.0 else qd

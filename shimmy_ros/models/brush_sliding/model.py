@@ -33,7 +33,7 @@ Chebyshev collocation, and trapezoidal force integrals (the ``upwind`` and ``upw
   O(h^2): with the whole patch sliding the force is 0.24 % below mu F_z at 20 nodes.
 
 Every switch on "a node at its friction limit" (the outward rate frozen, the stencil ahead of it, the
-rear zone's last sticking node j*) blends across a band of 1e-3 of the limit
+rear zone's last sticking node j*) blends across a band of 1 % of the limit
 (:func:`~shimmy_ros.models.brush_sliding.rear_zone.limit_weight`, C1, exactly the hard switch outside
 the band), and a state is projected onto the limits before it is stepped, so one step is continuous in
 state and parameters (hard switches made states 1e-12 apart step O(h) apart, and shooting's answers
@@ -78,7 +78,7 @@ import numpy as np
 from shimmy_ros.integrate import compiled as integrate_compiled
 from shimmy_ros.models.base import Parameter, Signal
 from shimmy_ros.models.brush_sliding.compiled import advance_members, operands
-from shimmy_ros.models.brush_sliding.rear_zone import limit_weight, rear_zone_terms
+from shimmy_ros.models.brush_sliding.rear_zone import limit_band, limit_weight, rear_zone_terms
 from shimmy_ros.models.delayed_tyre import DelayedTyre, contact_patch
 
 __all__ = ["BrushSliding"]
@@ -165,6 +165,7 @@ class BrushSliding(DelayedTyre):
         bound[..., -1] = 0.0
         self._bound = np.ascontiguousarray(bound)
         self._neg_bound = -self._bound
+        self._band_start, self._band_inverse = limit_band(self._bound)
         w = a[..., None] * self.patch.weights
         # Suffix sums of the trapezoid of B and x B behind node j, exact integrals from the rear edge.
         wb0, wb1 = w * bound, w * xn * bound
@@ -193,6 +194,8 @@ class BrushSliding(DelayedTyre):
                 ("t1", self._tb1),
                 ("p0", self._pb0),
                 ("p1", self._pb1),
+                ("band0", self._band_start),
+                ("band_inv", self._band_inverse),
             )
         }
         self._compiled_ops = None  # built on the first compiled step
@@ -208,7 +211,7 @@ class BrushSliding(DelayedTyre):
         ensemble's shape + (nodes,); returns the ensemble shape (a float for one system).
         """
         n = self.patch.n
-        weight = limit_weight(q, self._bound)
+        weight = limit_weight(q, self._bound, self._band_start, self._band_inverse)
         flat = self._flat
         if self._single:  # Python floats: several times cheaper than arithmetic on 0-d arrays
             out, behind = 0.0, 1.0
@@ -253,7 +256,7 @@ class BrushSliding(DelayedTyre):
         stencil, so no sticking node reads across the kink of a sliding zone.
         """
         n1 = self._n1
-        weight = limit_weight(q, self._bound)
+        weight = limit_weight(q, self._bound, self._band_start, self._band_inverse)
         ahead = weight[..., 1:]
         dq = np.array(y[..., :n1])
         dq[..., :-1] = dq[..., :-1] * (1.0 - ahead) + y[..., n1 + 2 : n1 + 1 + n1 + 1][..., :-1] * ahead

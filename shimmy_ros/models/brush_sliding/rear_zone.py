@@ -19,7 +19,7 @@ import numpy as np
 
 from shimmy_ros.integrate.compiled import jitable, select
 
-__all__ = ["LIMIT_BAND", "limit_weight", "positive_part_integral", "rear_zone_terms"]
+__all__ = ["LIMIT_BAND", "limit_band", "limit_weight", "positive_part_integral", "rear_zone_terms"]
 
 
 # Width of the band below the friction limit, relative to it, in which a node counts as partly at the
@@ -27,13 +27,29 @@ __all__ = ["LIMIT_BAND", "limit_weight", "positive_part_integral", "rear_zone_te
 # stencil ahead of it, the last sticking node j*) blend across it instead of flipping at |q| = B, so the
 # discretised map is continuous in state and parameters: with a hard switch a state 1e-12 away from
 # another stepped into a different branch of the map (an O(h) jump), and Newton on the period map
-# stagnated wherever its fixed point sat on such a jump. 1e-3 B is far wider than the round-off and
-# the finite-difference steps of shooting (1e-7), and far narrower than any motion resolved by the grid.
-LIMIT_BAND = 1e-3
+# stagnated wherever its fixed point sat on such a jump. With a band of 1e-3 B the map was continuous
+# but the branch near the folds of beregi2019brush Figs 7 and 10 still had a staircase of micro-folds
+# 1.3e-4 m/s wide (nodes reaching their limits one by one, resolved with small continuation steps),
+# so the fold the continuation sampled moved by 1.1e-4 m/s with its step sequence; 1e-2 B smooths it
+# into one fold whose speed is the same to 1e-9 m/s under every perturbation of
+# test/test_roundoff_invariance.py, and moves the folds by 5e-5 (b_t = 0) and 1e-4 m/s (b_t = 0.61)
+# against 1e-3 B, inside the 20-node grid's own error (0.7 % in amplitude).
+LIMIT_BAND = 1e-2
+
+
+def limit_band(bound):
+    """Return (start, inverse width) of the limit band at each node, the operands of :func:`limit_weight`.
+
+    Precomputed once per model, so a weight costs a subtraction and a product, not a division.
+    """
+    bound = np.asarray(bound, dtype=float)
+    start = (1.0 - LIMIT_BAND) * bound
+    inverse = np.where(bound > 0.0, 1.0 / np.where(bound > 0.0, LIMIT_BAND * bound, 1.0), 0.0)
+    return start, inverse
 
 
 @jitable
-def limit_weight(q, bound):
+def limit_weight(q, bound, band_start, band_inverse):
     """Return how far a node is at its friction limit: 0 below (1 - LIMIT_BAND) B, 1 at B, C1 between.
 
     Parameters
@@ -42,15 +58,17 @@ def limit_weight(q, bound):
         Deformation [m] at the node.
     bound : float or numpy.ndarray
         Its friction limit B = N (a^2 - x^2) [m] (0 at the patch edges, which always count as at it).
+    band_start, band_inverse : float or numpy.ndarray
+        (1 - LIMIT_BAND) B [m] and 1 / (LIMIT_BAND B) [1/m] (0 at the edges), from :func:`limit_band`.
 
     Returns
     -------
     float or numpy.ndarray
-        The weight in [0, 1]; exactly 1 iff |q| >= B, exactly 0 well inside.
+        The weight in [0, 1]; exactly 1 iff |q| >= B, exactly 0 below the band.
     """
-    ratio = np.abs(q) / select(bound > 0.0, bound, 1.0)
-    t = np.minimum(np.maximum((ratio - (1.0 - LIMIT_BAND)) / LIMIT_BAND, 0.0), 1.0)
-    return select(bound > 0.0, t * t * (3.0 - 2.0 * t), 1.0)
+    size = np.abs(q)
+    t = np.minimum(np.maximum((size - band_start) * band_inverse, 0.0), 1.0)
+    return select(size >= bound, 1.0, t * t * (3.0 - 2.0 * t))
 
 
 @jitable
@@ -93,14 +111,17 @@ def positive_part_integral(f0, f1, f2, g0, g1):
     c1 = g0 * f1 + g1 * f0
     c2 = g0 * f2 + g1 * f1
     c3 = g1 * f2
-    total = 0.0 * f0
-    lo = 0.0 * f0
-    for hi in (u1, u2, 1.0 + 0.0 * f0):
-        mid = 0.5 * (lo + hi)
-        positive = f0 + mid * (f1 + mid * f2) > 0.0
-        piece = _primitive(hi, c0, c1, c2, c3) - _primitive(lo, c0, c1, c2, c3)
-        total = total + select(positive, piece, 0.0)
-        lo = hi
+    one = 1.0 + 0.0 * f0
+    at1, at2, at3 = (
+        _primitive(u1, c0, c1, c2, c3),
+        _primitive(u2, c0, c1, c2, c3),
+        _primitive(one, c0, c1, c2, c3),
+    )
+    # The pieces [0, u1], [u1, u2], [u2, 1], each counted where the quadratic is positive at its midpoint.
+    m1, m2, m3 = 0.5 * u1, 0.5 * (u1 + u2), 0.5 * (u2 + one)
+    total = select(f0 + m1 * (f1 + m1 * f2) > 0.0, at1, 0.0)
+    total = total + select(f0 + m2 * (f1 + m2 * f2) > 0.0, at2 - at1, 0.0)
+    total = total + select(f0 + m3 * (f1 + m3 * f2) > 0.0, at3 - at2, 0.0)
     return total
 
 
