@@ -74,8 +74,8 @@ def test_the_fold_and_the_stable_return_survive_perturbations_of_the_caster_leng
         )
         folds.append(lps[0].param)
         refined.append(_fold_note(branch))
-    # Newton converges to tol at (nearly) every orbit: none kept above it here, 1 of the table's ~200
-    # when every parameter was moved by +3e-12 as well (a kink of the projected stepping, 2.7e-5).
+    # Newton converges to tol at every orbit: none kept above it here, nor with every parameter moved by
+    # +-3e-12 as well (with the limit band at 0.1 % one of the table's ~200 orbits stalled at 2.7e-5).
     assert kept <= 2
     assert np.max(np.abs(np.array(folds) - folds[0])) < 1e-4
     assert np.max(np.abs(np.array(refined) - refined[0])) < 1e-4
