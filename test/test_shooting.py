@@ -141,7 +141,8 @@ def test_treadmill_bisection_finds_the_unstable_cycle_of_shooting(undamped, tmp_
     result = treadmill_threshold(model, kick_lo=0.2, kick_hi=0.5, tol=1e-4, duration=25.0, kicks_per_round=24)
     assert result.bracket[1] - result.bracket[0] <= 1e-4
     assert result.bracket[0] < result.threshold < result.bracket[1]
-    assert result.threshold == pytest.approx(0.33368, abs=2e-4)  # measured 0.33368 rad/s
+    # measured 0.33412 rad/s (0.33368 before the friction-limit switches blended over 1 % of the limit)
+    assert result.threshold == pytest.approx(0.33412, abs=2e-4)
     assert result.final_amplitudes[0] < 0.5 * result.amplitude < result.final_amplitudes[1]
     assert result.linger[1] - result.linger[0] > 3.0  # it lingers several periods
     # shoot the unstable cycle at exactly this speed from the nearest branch point
