@@ -48,12 +48,24 @@ Methods, and why:
    at the dominant frequency over the last period (what on-board detectors compare per cycle).
 6. **Sliding RMS** of the band-passed signal over ``rms_window_s`` (the EN 14363 / UIC 518
    running-stability quantity when the band is ``f0 +- 2 Hz``).
+7. **Restart on a kick or a stop**: the RMS over half a period of the mode rising fourfold (a
+   kick, :meth:`~OscillationEstimator._onset`) or, for a lone tracked mode, falling fourfold
+   (:mod:`.change_detection`: a damper or a stick phase catching the wheel) is more than any mode
+   within ``max_damping_ratio`` does in half a period; the fit window and the periods seen
+   restart there, since any exponential model fits a window reaching back across it as growth
+   (a kick) or as the old amplitude slowly decaying (0.056 rad read for 6e-6 rad, six seconds
+   after a damper stopped a 0.2 rad cycle).
 
 Validity: a mode is valid when it lies in the band, is damped less than ``max_damping_ratio``,
 has an amplitude of at least ``noise_floor`` and a detection SNR (matched filter: twice its energy
 in the window over the noise density, white input noise assumed; the density comes from the fit's
-residual) of at least ``detection_snr_db``, has at least 1.5 periods in the window, and
-``min_periods`` of it have been seen since the (re)start. The growth rate's standard deviation is
+residual) of at least ``detection_snr_db``, has at least 1.5 periods in the window,
+``min_periods`` of it have been seen since the (re)start, the band-passed signal can hold it (at
+most 4/pi, a square wave's fundamental, times its largest |sample| over the mode's last period,
+allowing for growth and for what a second mode cancels there; a fit with a mode it cannot hold
+leaves the modes tracked as they were), and no in-band pole too damped or growing too fast to
+oscillate is larger at the window's end (then that is the motion: a kick's onset, or what a
+damper leaves of a stopped cycle). The growth rate's standard deviation is
 the Cramer-Rao value ``sqrt(6 / snr) / window`` times the pencil's measured scatter over it (2).
 Frequency and growth rate are window averages that refer to ``reference_ns`` (the window's centre
 less the filters' group delay: a swept frequency lags by about half a window); amplitudes and the
@@ -70,13 +82,14 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from functools import lru_cache
 
 import numpy as np
 from scipy import signal, special
 
 from shimmy_ros.errors import ParameterError
+from shimmy_ros.estimation.change_detection import amplitudes_held, drop_index
 from shimmy_ros.estimation.pencil import MatrixPencil, least_squares_amplitudes
 from shimmy_ros.estimation.ring import RingBuffer
 
@@ -369,6 +382,8 @@ class OscillationEstimator:
         self._high_settle_s = 7.0 / float(np.min(np.abs(self._high_poles.real)))
         longest = max(s.window_periods / s.band_low_hz, s.rms_window_s)
         self._ring = RingBuffer(int(math.ceil(1.1 * longest * self._fs_c)) + _MIN_POINTS)
+        # the same samples before the high-pass, whose transient outlasts a stop by a period or two
+        self._low_ring = RingBuffer(self._ring.size)
         self._rms_ring = RingBuffer(int(math.ceil(s.rms_window_s * self._fs_c)) + 1)
         self._n_rms = max(1, int(round(s.rms_window_s * self._fs_c)))
         self._n_search = int(round(s.window_periods / s.band_low_hz * self._fs_c))
@@ -528,10 +543,12 @@ class OscillationEstimator:
         self._band.settle(0.0)
         self._carry = np.empty(0)
         self._ring.clear()
+        self._low_ring.clear()
         self._rms_ring.clear()
         self._refits_since_search = 0
         self._t_last_c = t
         self._tracked = ()
+        self._largest_hz = math.nan  # the last fit's largest mode that the signal can hold
 
     def _ingest(self, stamps: np.ndarray, x: np.ndarray) -> None:
         if self._origin is None:
@@ -571,6 +588,7 @@ class OscillationEstimator:
             return
         wide = self._high.filter(low)
         self._ring.extend(wide)
+        self._low_ring.extend(low)
         band = self._band.filter(wide)
         self._rms_ring.extend(band)
         # time of the newest band-passed sample: the last grid sample of its block
@@ -712,6 +730,10 @@ class OscillationEstimator:
         onset = self._onset(wide, min(m.frequency_hz for m in self._tracked) if self._tracked else freqs[0])
         if onset is not None:
             wide = wide[onset:]
+        stop = self._stop(self._low_ring.last(wide.size), wide) if self._tracked else None
+        if stop is not None:
+            wide = wide[stop:]
+        if onset is not None or stop is not None:
             n_avail = wide.size
             if n_avail < _MIN_POINTS:
                 return Estimate(**base)
@@ -722,10 +744,21 @@ class OscillationEstimator:
         window_s = k * d1 / self._fs_c
         t_seen = self._t_last_c - self._t_start
         modes = self._modes(MatrixPencil(y, min(k // 3, _MAX_PENCIL)), d1, t_seen)
+        # the amplitudes as the fit's samples have them, through the chain
+        gains = [self._gain(2j * math.pi * m.frequency_hz, 1) for m in modes]
+        seen = [
+            (m.frequency_hz, m.amplitude * g, m.growth_rate_1_s) for m, g in zip(modes, gains, strict=True)
+        ]
+        held = amplitudes_held(wide, self._fs_c, seen)
+        modes = [m if ok else replace(m, valid=False) for m, ok in zip(modes, held, strict=True)]
         valid = [m for m in modes if m.valid]
         # A much weaker second mode does not set the window: in a swept frequency the one-mode
-        # model's misfit shows up as one, slower, and lengthening the window after it smears.
-        self._tracked = tuple(m for m in valid[:2] if m.amplitude >= _TRACK_RATIO * valid[0].amplitude)
+        # model's misfit shows up as one, slower, and lengthening the window after it smears. Nor
+        # does a fit with a mode the signal cannot hold: a search's spurious slow peak had made the
+        # window too long for a decay (0.065 rad read at 0.016), and would again at every refit.
+        if all(held):
+            self._tracked = tuple(m for m in valid[:2] if m.amplitude >= _TRACK_RATIO * valid[0].amplitude)
+        self._largest_hz = next((m.frequency_hz for m, ok in zip(modes, held, strict=True) if ok), math.nan)
         if not modes:
             return Estimate(**base, window_s=window_s)
         # The largest mode is the motion, valid or not yet: a harmonic of a large, young cycle that
@@ -798,6 +831,32 @@ class OscillationEstimator:
             self._t_start = t_onset
         return onset
 
+    def _stop(self, low: np.ndarray, wide: np.ndarray) -> int | None:
+        """Return the index in ``low`` (the fit's samples before the high-pass) where the motion stopped.
+
+        :func:`.drop_index` in half periods of the tracked mode, when it is alone and the last fit's
+        largest: a larger motion looks stopped near its peaks in shorter blocks, and two modes'
+        RMS about a half period's mean can fall fourfold from one to the next (0.1 at 2 Hz with
+        0.05 at 4.4 Hz). A second mode growing twofold across the window is no mode but the fit's
+        answer to a stop (a 0.7 Hz tone quenched in 0.1 s read as a 1 Hz mode growing in
+        antiphase). As after a kick, the periods seen and the window restart there, the modes
+        tracked forgotten. None: no stop.
+        """
+        mode, *second = self._tracked
+        if not abs(self._largest_hz / mode.frequency_hz - 1.0) <= 0.1:  # also for NaN
+            return None
+        if second and second[0].growth_rate_1_s * self._estimate.window_s < math.log(2.0):
+            return None
+        half = max(_ONSET_MIN_BLOCK, int(round(0.5 * self._fs_c / mode.frequency_hz)))
+        floor_rms = self.settings.noise_floor / math.sqrt(2.0)  # a sinusoid's at the floor
+        stop = drop_index(low, wide, half, floor_rms)
+        if stop is None:
+            return None
+        t_stop = self._t_last_c - (low.size - 1 - stop) / self._fs_c
+        self._t_start = max(self._t_start, min(t_stop, self._t_last_c))
+        self._tracked = ()
+        return stop
+
     def _noise_bandwidth(self, d1: int) -> float:
         """Return the integral [Hz] of the chain's squared gain (decimating by ``d1``) to half the input rate.
 
@@ -868,11 +927,18 @@ class OscillationEstimator:
             known = np.concatenate((own, [p for p in known if np.min(np.abs(p - own)) > 0.05 * abs(p)]))
         zl = z.tolist()
         snr, std, amplitude, frequency = self._refit(y, [zl[i] for i in chosen], known, d1)
+        # An in-band pole too damped or growing too fast to oscillate, larger at the window's end
+        # than every mode, is the motion: a kick's onset, or what a damper leaves of a stopped cycle
+        # (0.01 rad left at 1 Hz read as a valid 4e-4 rad mode at 3.5 Hz, the faster one's ripple).
+        heavy = ~real & ~oscillating & in_band & (z.imag > 0)
+        ends = 2.0 * np.abs(amplitudes[heavy]) * mag[heavy] ** (k - 1)
+        moving = bool(ends.size) and float(ends.max()) >= max(amplitude)
         modes = []
         for j in sorted(range(len(chosen)), key=lambda j: -amplitude[j]):
             i = chosen[j]
             valid = bool(
-                amplitude[j] >= st.noise_floor
+                not moving
+                and amplitude[j] >= st.noise_floor
                 and snr[j] >= self._snr_min
                 and t_seen * f[i] >= st.min_periods
                 and window_s * f[i] >= _MIN_WINDOW_PERIODS
