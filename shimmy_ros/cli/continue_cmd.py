@@ -11,22 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from shimmy_ros.analysis.settle_run import SETTLED_CHANGE, oscillation_state, settle_outcome, settle_signal
 from shimmy_ros.cli.options import add_model_arguments, model_from_args, name_value
 from shimmy_ros.errors import ParameterError, ShimmyError
-
-# A settle run's verdict. Amplitudes are half peak-to-peak of the oscillation state over one period.
-# Below the floor an amplitude is round-off of straight rolling, not a cycle: the absolute part is the
-# analysis' own (it refuses a cycle under 1e-9 peak-to-peak), the relative part follows the run's
-# largest swing (a kick of another size or unit). A relative change is never taken of such amplitudes.
-_ROUND_OFF_FLOOR = 1e-9
-_ROUND_OFF_FRACTION = 1e-6
-# The analysis takes a run as settled when its amplitude changes by at most this per period.
-_SETTLED_CHANGE = 1e-2
-# A run far below its largest swing that shrinks by more than that per period over its last periods,
-# at a ratio that does not rise towards 1, is on its way to straight rolling: a decay keeps its ratio
-# (linear) or shrinks faster (below an unstable cycle), a run approaching a cycle shrinks by less and less.
-_DECAYING_FRACTION = 1e-3
-_RATIO_RISE = 0.1  # of the mean shrinkage per period
 
 
 def parse_range(text: str) -> tuple[str, float, float]:
@@ -143,39 +130,16 @@ class _SettleRun:
             )
 
 
-def _settle_signal(model, state, settle: float):
-    """Return (t [s], oscillation state) of the settle run on the model's own stepping; None if it stops.
-
-    The run ``shimmy simulate`` makes: the analysis' adaptive run of smooth models stops resolving an
-    amplitude below its absolute tolerance (1e-12), the fixed step follows a decay to any depth.
-    """
-    run, _ = model.simulate_run(np.asarray(state, dtype=float), settle, dt=float(model.default_time_step))
-    if run.stopped_reason:
-        return None
-    return np.asarray(run.t), np.asarray(run.x[:, model.state_index(_oscillation_state(model))])
-
-
-def _oscillation_state(model) -> str:
-    # The state whose zero crossings the analysis cuts periods at (shooting reads caster_angle).
-    return (
-        "caster_angle" if type(model).periodic_orbit_method == "shooting" else type(model).oscillation_state
-    )
-
-
 def _why_not_settled(model, run: _SettleRun, t: np.ndarray, sig: np.ndarray) -> str | None:
     """Say why a settle run gives no cycle: it decayed to straight rolling, or it still changes.
 
     None when the run looks settled by the analysis' own measure after all (it refused for a reason
     not read here).
     """
-    osc = _oscillation_state(model)
+    outcome = settle_outcome(t, sig, run.settle)
+    osc = oscillation_state(model)
     unit = next((s.unit for s in type(model).states if s.name == osc), "")
-    swing = 0.5 * float(np.ptp(sig))  # the run's largest, for a kick its first
-    floor = max(_ROUND_OFF_FLOOR, _ROUND_OFF_FRACTION * swing)
-    ups = np.flatnonzero((sig[:-1] < 0) & (sig[1:] >= 0))
-    amps = np.array([0.5 * np.ptp(sig[a : b + 1]) for a, b in zip(ups[:-1], ups[1:], strict=True)])
-    # Without two full periods the last tenth of the run stands for its end.
-    end = float(amps[-1]) if amps.size else 0.5 * float(np.ptp(sig[int(0.9 * sig.size) :]))
+    end = outcome.end
     after = f"after {run.settle:g} s"
     if run.in_range:
         advice = f"start from a larger state or at another {run.name} (--set {run.name}=VALUE)"
@@ -184,40 +148,35 @@ def _why_not_settled(model, run: _SettleRun, t: np.ndarray, sig: np.ndarray) -> 
             f"start at a {run.name} inside the range {run.lo:.6g}:{run.hi:.6g} {run.unit} "
             f"(--set {run.name}=VALUE) or from a larger state"
         )
-    if end < floor:
+    if outcome.kind == "settled":
+        return None
+    if outcome.kind == "decayed":
         return (
             f"the run {run.where()} decayed to straight rolling ({osc} amplitude {end:.2g} {unit} {after}): "
             f"no cycle to continue there; {advice}"
         )
-    last = amps[-5:]
-    ratios = last[1:] / last[:-1] if last.size == 5 and last.min() >= floor else np.array([])
-    if ratios.size and ratios.max() < 1.0 - _SETTLED_CHANGE and end < _DECAYING_FRACTION * swing:
-        if ratios[-1] - ratios[0] <= _RATIO_RISE * (1.0 - float(np.mean(ratios))):
-            return (
-                f"the run {run.where()} decays to straight rolling ({osc} amplitude {end:.2g} {unit} "
-                f"{after}, down by {100 * (1 - float(ratios[-1])):.2g} % per period): no cycle to continue "
-                f"there; {advice}"
-            )
-    # The analysis judges the run's second half: fewer than 3 periods there is a refusal of its own.
-    late = int(np.count_nonzero(t[ups] >= 0.5 * run.settle))
-    if amps.size < 2:
+    if outcome.kind == "decaying":
+        return (
+            f"the run {run.where()} decays to straight rolling ({osc} amplitude {end:.2g} {unit} "
+            f"{after}, down by {100 * outcome.shrink:.2g} % per period): no cycle to continue "
+            f"there; {advice}"
+        )
+    if outcome.kind == "too_few":
         return (
             f"the run {run.where()} shows fewer than 2 full periods of {osc} in {run.settle:g} s: no cycle "
             "to measure; settle longer (--settle) or start from another state"
         )
     few = ""
-    if amps[-2] < floor:
+    rel = outcome.change
+    if rel is None:
         change = f"amplitude still grows from round-off to {end:.2g} {unit} over its last period"
     else:
-        rel = float(amps[-1] / amps[-2] - 1.0)
         change = (
             f"amplitude ({end:.2g} {unit}) still {'grows' if rel > 0 else 'shrinks'} by "
             f"{100 * abs(rel):.2g} % per period"
         )
-        if abs(rel) <= _SETTLED_CHANGE:
-            if late >= 3:
-                return None
-            full = max(late - 1, 0)
+        if abs(rel) <= SETTLED_CHANGE:
+            full = max(outcome.late_periods - 1, 0)
             periods = f"{full} full period{'' if full == 1 else 's'}"
             few = f" (but the run's second half holds {periods}, 2 are needed)"
     return (
@@ -235,7 +194,7 @@ def _settled_start(model, args, name, lo, hi, find, refused: type[ShimmyError]):
     except refused as refusal:
         # The analysis' refusal can quote a relative change of round-off (a decayed run) and advise a
         # larger state either way: run again on the model's stepping and say which way the run went.
-        signal = _settle_signal(model, state, args.settle)
+        signal = settle_signal(model, state, args.settle)
         why = None if signal is None else _why_not_settled(model, run, *signal)
         if why is None:
             raise
