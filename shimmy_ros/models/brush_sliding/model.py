@@ -204,7 +204,10 @@ class BrushSliding(DelayedTyre):
     def rear_zone_correction(self, q, g0, g1):
         """Return exact minus trapezoidal int (g0 + g1 x) q dx over the rear sliding zone's cells.
 
-        The rear zone is every node behind the last sticking node j*. In the cell ahead of the zone
+        The rear zone is every node behind the last sticking node j*; each candidate j counts with the
+        weight that it sticks while every node behind it is at its limit (the product of their
+        :func:`~shimmy_ros.models.brush_sliding.rear_zone.limit_weight`), so the zone moves continuously
+        as nodes reach or leave their limits (outside the band: exactly one j*). In the cell ahead of the zone
         the sticking field is the quadratic through nodes j*, j*-1, j*-2, the sliding part is the
         exact parabola; the stick/slip point x* is their intersection (closed form, brush (32);
         :func:`~shimmy_ros.models.brush_sliding.rear_zone.rear_zone_terms`). ``q`` has the
