@@ -86,20 +86,37 @@ def bench_build(model_name: str, workers_list, quick: bool) -> dict:
     parameter_set, axis, kick = CASES[model_name]
     settings = MapSettings(kick_max=kick)
     out = {"grid": [axis.name, axis.lo, axis.hi, axis.n], "kick_max": kick}
+    # compiled code is built (and cached) once per process: not part of either timing
+    warm = GridAxis(axis.name, axis.lo, axis.hi, 2)
+    build_map(model_name, [warm], parameter_set=parameter_set, settings=settings, quiet=True, refine_depth=1)
+    maps = {}
     for workers in workers_list:
         t0 = time.perf_counter()
-        build_map(
+        maps[workers] = build_map(
             model_name, [axis], parameter_set=parameter_set, settings=settings, workers=workers, quiet=True
         )
         wall = time.perf_counter() - t0
-        out[f"workers_{workers}"] = {"wall_s": wall, "points_per_s_per_core": axis.n / wall / workers}
+        points = axis.n + maps[workers].refinement.size
+        out[f"workers_{workers}"] = {
+            "wall_s": wall,
+            "points": points,
+            "points_per_s_per_core": points / wall / workers,
+        }
     # Peer: the same map one grid point at a time (chunks of one point: no ensemble), as a sweep of
-    # per-point simulations does it; same settings, same fields.
+    # per-point simulations does it; same settings, same fields (checked bit for bit).
     t0 = time.perf_counter()
-    build_map(model_name, [axis], parameter_set=parameter_set, settings=settings, chunk_points=1, quiet=True)
+    peer = build_map(
+        model_name, [axis], parameter_set=parameter_set, settings=settings, chunk_points=1, quiet=True
+    )
     peer_wall = time.perf_counter() - t0
+    ours = maps[workers_list[0]]
+    out["fields_equal_bit_for_bit"] = all(
+        np.array_equal(ours.fields[k], peer.fields[k], equal_nan=True) for k in FIELDS
+    ) and all(
+        np.array_equal(ours.refinement.fields[k], peer.refinement.fields[k], equal_nan=True) for k in FIELDS
+    )
     out["peer"] = "the same build one grid point per chunk (no ensemble), 1 worker"
-    out["peer_points_per_s"] = axis.n / peer_wall
+    out["peer_points_per_s"] = (axis.n + peer.refinement.size) / peer_wall
     out["ratio_ours_w1_over_peer"] = out["workers_1"]["points_per_s_per_core"] / out["peer_points_per_s"]
     return out
 

@@ -8,6 +8,8 @@ is private to this test run and logs go to a temporary directory. Each ROS fixtu
 
 from __future__ import annotations
 
+import itertools
+import math
 import signal
 import subprocess
 import sys
@@ -182,3 +184,50 @@ def run_shimmy(*args: str, cwd=None, timeout: float = 300) -> subprocess.Complet
     """Run the ``shimmy`` command of this checkout in a fresh interpreter; capture its output."""
     command = [sys.executable, "-m", "shimmy_ros.cli.main", *args]
     return subprocess.run(command, capture_output=True, text=True, cwd=cwd, timeout=timeout)
+
+
+def leaf_corners(risk_map, point: dict[str, float]) -> tuple[list[dict], float]:
+    """Return the field values at the corners of the smallest cell holding ``point``, and its speed extent.
+
+    Found afresh from a risk map's grid and refined points, without the query's code: the grid cell,
+    then down the split cells (a split cell's centre is a refined point) to the leaf.
+    """
+    refined = risk_map.refinement
+    scale = 2**refined.depth
+    fields = risk_map.fields
+    table = {}
+    for grid_index in itertools.product(*(range(a.n) for a in risk_map.axes)):
+        table[tuple(i * scale for i in grid_index)] = {k: fields[k][grid_index] for k in fields}
+    for row, index in enumerate(refined.index.tolist()):
+        table[tuple(index)] = {k: refined.fields[k][row] for k in refined.fields}
+    active = [i for i, a in enumerate(risk_map.axes) if a.n > 1]
+    u = [0.0] * len(risk_map.axes)
+    lo = [0] * len(risk_map.axes)
+    for i in active:
+        axis = risk_map.axes[i]
+        u[i] = (point[axis.name] - axis.lo) / ((axis.hi - axis.lo) / (axis.n - 1)) * scale
+        lo[i] = min(max(math.floor(u[i] / scale), 0), axis.n - 2) * scale
+    size = scale
+    while size > 1:
+        centre = tuple(lo[i] + (size // 2 if i in active else 0) for i in range(len(lo)))
+        if centre not in table:
+            break
+        size //= 2
+        for i in active:
+            if u[i] - lo[i] >= size:
+                lo[i] += size
+    corners = []
+    for bits in itertools.product((0, 1), repeat=len(active)):
+        corner = list(lo)
+        for bit, i in zip(bits, active, strict=True):
+            corner[i] += bit * size
+        at = {
+            a.name: a.lo + corner[i] / scale * ((a.hi - a.lo) / (a.n - 1) if a.n > 1 else 0.0)
+            for i, a in enumerate(risk_map.axes)
+        }
+        corners.append({**table[tuple(corner)], "_at": at})
+    speed = next(a for a in risk_map.axes if a.name == "towing_speed")
+    pocket = any(list(row[:-1]) == lo and row[-1] == size for row in refined.pockets.tolist())
+    for corner in corners:
+        corner["_pocket"] = pocket  # the cell holds a linear-stability pocket (maps.pockets)
+    return corners, (speed.hi - speed.lo) / (speed.n - 1) * size / scale

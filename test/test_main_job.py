@@ -7,7 +7,8 @@ import time
 from collections import Counter
 
 import numpy as np
-from conftest import node_subprocess_env
+import pytest
+from conftest import REPO_ROOT, node_subprocess_env
 from matplotlib.image import imread
 from mcap_ros2.reader import read_ros2_messages
 from rosbags.rosbag2 import Reader
@@ -78,6 +79,18 @@ def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_supp
     assert numbers["run"]["model"] == "brush_sliding" and numbers["run"]["caster_length_m"] == 0.02
     assert f"{published['/caster/state']}" in (tmp_path / "report" / "summary.md").read_text()
     assert_the_story(summary, tmp_path / "caster_angle.csv", 0.05, 0.15, "main job")
+    # The ramp's ERROR is the map's conservative answer: it starts where the answer at l = 0.02 m turns
+    # into the linearly unstable boundary cell that holds V_cr = 0.1556 m/s (0.150-0.156 m/s).
+    from shimmy_ros.maps import MapQuery, read_map
+
+    ramp_error = next(
+        t for t, level in summary["timeline"]["monitor_levels"] if level == "ERROR" and t > 14.0
+    )
+    speed = float(np.interp(ramp_error, [14.0, 24.0], [0.13, 0.152]))  # the scenario's speed profile
+    query = MapQuery(read_map(REPO_ROOT / "config" / "maps" / "brush_sliding_beregi_table1.nc"))
+    before, at = (query.at(towing_speed=v, caster_length=0.02) for v in (speed - 0.001, speed + 0.0005))
+    assert before["linearly_stable"] and before["region"] == "bistable"
+    assert at["boundary_cell"] and not at["linearly_stable"]
     # the report, from the bag, says the same per phase (its clock: the states' receive times)
     for live, from_bag in zip(summary["phases"], numbers["phases"], strict=True):
         assert live["monitor_level_at_end"] == from_bag["monitor_level_at_end"]
@@ -146,9 +159,19 @@ def assert_the_story(
     # trolley isola 0.6 s, 0.0 s, under 1 s
     assert error_s - kick_s < 8.0 and active_s - error_s < 0.5 and suppressed_s < 3.0
     # 4. The speed ramp towards a region boundary: the monitor warns of the map's margin before
-    # anything grows.
-    assert "near_boundary" in rules[3] and ramp["monitor_highest_level"] == "WARN"
-    assert ramp["final_amplitude_rad"] < 0.01 and "active" not in in_mode[3]
+    # anything grows. Where the ramp enters the map's cell that holds the boundary, the map cannot say
+    # on which side the point is and answers for the cell's worst corner (linearly unstable): ERROR,
+    # and the damper goes active before anything grows, never after.
+    assert "near_boundary" in rules[3] and ramp["final_amplitude_rad"] < 0.01
+    assert ramp["peak_abs_caster_angle_rad"] < 0.01
+    ramp_errors = [t for t, level in summary["timeline"]["monitor_levels"]
+                   if level == "ERROR" and t >= ramp["start_s"]]  # fmt: skip
+    if ramp_errors:
+        assert "linearly_unstable" in rules[3]
+        assert spent[3]["WARN"] > spent[3]["ERROR"]  # the margin's WARN came first, for most of the ramp
+        assert in_mode[3].get("active", 0.0) == pytest.approx(spent[3]["ERROR"], abs=0.1)
+    else:
+        assert ramp["monitor_highest_level"] == "WARN" and "active" not in in_mode[3]
     assert [e.get("damper", {}).get("mode") for e in summary["events"] if "damper" in e] == []
 
 

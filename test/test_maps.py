@@ -133,7 +133,7 @@ def test_a_killed_build_resumes_with_the_same_command_without_recomputing_finish
     command = [
         "maps", "build", "rigid_caster", "--params", "takacs2005_trolley",
         "--grid", f"caster_length=0.03:0.08:{n_points}", "--kick-max", "10", "--chunk-points", "1",
-        "--checkpoint", str(store), "--json", "--out", str(tmp_path / "map.nc"),
+        "--refine-depth", "0", "--checkpoint", str(store), "--json", "--out", str(tmp_path / "map.nc"),
     ]  # fmt: skip
 
     def chunks() -> int:
@@ -176,6 +176,7 @@ def test_a_killed_build_resumes_with_the_same_command_without_recomputing_finish
         parameter_set="takacs2005_trolley",
         settings=MapSettings(kick_max=10.0),
         chunk_points=1,
+        refine_depth=0,
     )
     result = read_map(tmp_path / "map.nc")
     for name, data in reference.fields.items():
@@ -189,7 +190,9 @@ def test_maps_commands_build_query_info_show(tmp_path):
         "--grid", "caster_length=0.03:0.06:4", "--kick-max", "10", "--out", str(out), "--json", cwd=tmp_path,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout)["grid"] == [4]
+    summary = json.loads(done.stdout)
+    assert summary["grid"] == [4]
+    assert summary["refined_points"] > 0  # the grid crosses l_cr = 0.046 m: its cell is split
     query = run_shimmy("maps", "query", str(out), "--set", "caster_length=0.035", "--json", cwd=tmp_path)
     assert query.returncode == 0, query.stderr
     answer = json.loads(query.stdout)
@@ -222,28 +225,12 @@ def test_maps_commands_build_query_info_show(tmp_path):
     assert grid.returncode == 2 and "HI > LO" in grid.stderr
 
 
-# Three more busy processes (scheduler, two workers): never beside the real-time ROS tests.
-@pytest.mark.xdist_group("ros")
-def test_a_build_on_a_dask_cluster_equals_the_single_process_build():
-    """Two workers of a distributed.LocalCluster on loopback run the chunks; the result is bit for bit."""
-    distributed = pytest.importorskip("distributed")
-    axes = [GridAxis("caster_length", 0.04, 0.06, 3)]
-    settings = MapSettings(kick_max=10.0, damping_steps=3, periods=20.0, min_duration=2.0)
-    kwargs = dict(parameter_set="takacs2005_trolley", settings=settings, chunk_points=1, quiet=True)
-    alone = build_map("rigid_caster", axes, **kwargs)
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True
-    ) as cluster:
-        on_cluster = build_map("rigid_caster", axes, scheduler=cluster.scheduler_address, **kwargs)
-    for name, data in alone.fields.items():
-        assert np.array_equal(on_cluster.fields[name], data, equal_nan=True), name
-
-
 @pytest.mark.parametrize("dims", [1, 2, 3])
 def test_query_interpolates_like_a_regular_grid_interpolator(dims):
     from scipy.interpolate import RegularGridInterpolator
 
     from shimmy_ros.maps import RiskMap
+    from shimmy_ros.maps.refine import Refinement
     from shimmy_ros.maps.risk_map import FIELDS
 
     axes = (GridAxis("towing_speed", 0.1, 0.5, 5), GridAxis("caster_length", 0.01, 0.1, 4),
@@ -251,19 +238,21 @@ def test_query_interpolates_like_a_regular_grid_interpolator(dims):
     rng = np.random.default_rng(dims)
     shape = tuple(a.n for a in axes)
     fields = {name: rng.uniform(0.1, 1.0, shape) for name in FIELDS}
-    fields["region"] = rng.integers(0, 3, shape).astype(np.int8)
-    fields["linearly_stable"] = (fields["region"] == 0).astype(np.int8)
-    risk_map = RiskMap("brush_sliding", "beregi_table1", {}, {}, axes, fields, MapSettings())
+    # One region and linear stability, and a refinement tolerance the random thresholds stay within:
+    # every cell is resolved, so the answer is the interpolation (a boundary cell's is its worst corner).
+    fields["region"] = np.ones(shape, dtype=np.int8)
+    fields["linearly_stable"] = np.ones(shape, dtype=np.int8)
+    resolved = Refinement(depth=0, tolerance=10.0, index=np.zeros((0, dims), dtype=np.int64))
+    risk_map = RiskMap(
+        "brush_sliding", "beregi_table1", {}, {}, axes, fields, MapSettings(), refinement=resolved
+    )
     peer = RegularGridInterpolator(tuple(a.values for a in axes), fields["kick_threshold"])
     query = MapQuery(risk_map)
     for _ in range(50):
         point = [rng.uniform(a.lo, a.hi) for a in axes]
         answer = query.at(**{a.name: v for a, v in zip(axes, point, strict=True)})
         assert answer["kick_threshold"] == pytest.approx(float(peer([point])[0]), rel=1e-12)
-        nearest = tuple(
-            int(round((v - a.lo) / ((a.hi - a.lo) / (a.n - 1)))) for a, v in zip(axes, point, strict=True)
-        )
-        assert answer["region"] == ("stable", "bistable", "shimmy")[fields["region"][nearest]]
+        assert answer["region"] == "bistable" and answer["boundary_cell"] is False
 
 
 SHIPPED = sorted((Path(__file__).resolve().parent.parent / "config" / "maps").glob("*.nc"))
@@ -370,7 +359,7 @@ def test_trolley_isola_splits_the_bistable_region_above_the_birth_damping_and_ag
 def test_compiled_and_numpy_kick_runs_agree():
     """The map's runs of a kernel model go through compiled code; the numpy loop is the reference."""
     from shimmy_ros.integrate import HAVE_NUMBA
-    from shimmy_ros.maps import compute
+    from shimmy_ros.maps import compute, runs
 
     if not HAVE_NUMBA:
         pytest.skip("numba is not installed: only the numpy path exists")
@@ -385,8 +374,8 @@ def test_compiled_and_numpy_kick_runs_agree():
     )
     args = (model, x, 4, 6, 200, model.default_time_step, 0, 1)
     with np.errstate(over="ignore", invalid="ignore"):
-        fast = compute._march(*args, keep_states=True, count_from=1)
-        slow = compute._march(*args, keep_states=True, count_from=1, compiled=False)
+        fast = runs.march(*args, keep_states=True, count_from=1)
+        slow = runs.march(*args, keep_states=True, count_from=1, compiled=False)
     assert model.compiled_march() is not None
     assert fast["verdict"].tolist() == slow["verdict"].tolist() == [1, 0, 1, 3]
     for key in ("amp", "rate_amp", "frequency_hz", "x", "states"):

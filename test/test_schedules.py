@@ -40,10 +40,11 @@ def test_map_schedule_applies_the_maps_required_damping_times_the_factor():
     schedule = MapDampingSchedule(lookup, safety_factor=1.5)
     for i in (4, 5, 10):  # grid speeds 0.125, 0.15 (bistable) and 0.275 m/s (shimmy)
         assert schedule.damping_at(speeds[i]) == pytest.approx(1.5 * required[i], rel=1e-9)
-    # between grid speeds the map interpolates linearly
-    between = np.interp(BISTABLE_SPEED, speeds, required)
-    assert schedule.damping_at(BISTABLE_SPEED) == pytest.approx(1.5 * between, rel=1e-9)
-    assert 0.4 < between < 0.5  # N m s/rad: far more than linear stability asks there
+    # between grid speeds, the map's answer there (in the refined cell of 0.13 m/s, whose thresholds
+    # differ by more than the refinement's tolerance, the largest of its corners)
+    answer = lookup.answer(towing_speed=BISTABLE_SPEED)
+    assert schedule.damping_at(BISTABLE_SPEED) == pytest.approx(1.5 * answer["required_damping"], rel=1e-9)
+    assert 0.4 < answer["required_damping"] < 0.5  # N m s/rad: far more than linear stability asks there
     linear = MapDampingSchedule(lookup, field="required_damping_linear", safety_factor=2.0)
     assert linear.damping_at(BISTABLE_SPEED) == pytest.approx(0.0, abs=1e-12)  # linearly stable
     _, needed = map_line(lookup, "required_damping_linear", 0.02)
@@ -272,7 +273,8 @@ def test_active_gains_suppress_the_shimmy_cycle_with_the_torque_inside_its_limit
     assert 0.1 < peak < torque_limit  # N m: it acts, never saturated
     slew = float(np.max(np.abs(np.diff(np.concatenate(([0.0], torque))))) / PERIOD)
     print(f"active: peak torque {peak:.3f} N m, slew {slew:.1f} N m/s, settled in {settled_s:.2f} s")
-    assert slew < rate_limit  # N m/s
+    # N m/s: switched on while the wheel shimmies, the command jumps, so the slew limit acts at once
+    assert slew <= rate_limit * (1 + 1e-12)
 
 
 # ----------------------------------------------------------------- shimmy schedule

@@ -5,26 +5,44 @@ Cartesian grid of up to three parameter axes. The grid is cut into chunks of poi
 one ensemble (numpy vectorises over it), one task for a process pool or a Dask cluster, and one file
 in the optional checkpoint directory, keyed by a hash of what it computes, so a sweep that was
 interrupted continues where it stopped and a changed sweep never reuses stale chunks.
+
+Every chunk is written to the checkpoint as soon as it is done. A stop (SIGINT, SIGTERM, under a
+:class:`~shimmy_ros.analysis.sweep_guard.SweepSession`) kills the local worker processes instead of
+waiting for their chunks, or cancels the Dask tasks; a worker process or scheduler that goes away is
+one :class:`~shimmy_ros.analysis.sweep_guard.SweepLostError` saying how many chunks the checkpoint keeps.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import functools
 import hashlib
+import itertools
 import json
+import logging
 import math
 import os
+import queue
+import signal
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from shimmy_ros.errors import ParameterError
+from shimmy_ros.analysis.sweep_guard import CheckpointLock, SweepLostError, active_session, chunk_files
+from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.models import create_model
 
-__all__ = ["GridAxis", "SweepSpec", "parse_axis", "run_sweep"]
+__all__ = ["GridAxis", "SchedulerError", "SweepLostError", "SweepSpec", "parse_axis", "run_sweep"]
+
+
+class SchedulerError(ShimmyError, ConnectionError):
+    """The Dask scheduler of a sweep cannot be reached, or has no workers."""
 
 
 @dataclass(frozen=True)
@@ -67,13 +85,18 @@ def parse_axis(text: str) -> GridAxis:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """What a sweep evaluates: a model (name, set, fixed parameters, options) over grid axes."""
+    """What a sweep evaluates: a model (name, set, fixed parameters, options) over grid axes.
+
+    ``listed`` (each axis parameter an array of one length) replaces the grid by those points: a
+    map's refinement computes the points it adds this way, as one flat sweep.
+    """
 
     model: str
     parameter_set: str | None
     fixed: Mapping[str, float]
     options: Mapping[str, str]
     axes: tuple[GridAxis, ...]
+    listed: Mapping[str, np.ndarray] | None = None
 
     def check(self) -> None:
         """Raise ParameterError for an unknown or repeated axis parameter, or a bad model/point."""
@@ -100,11 +123,15 @@ class SweepSpec:
 
     @property
     def shape(self) -> tuple[int, ...]:
-        """Grid shape, one dimension per axis in order."""
+        """Grid shape, one dimension per axis in order (listed points: their number)."""
+        if self.listed is not None:
+            return (int(np.asarray(next(iter(self.listed.values()))).size),)
         return tuple(a.n for a in self.axes)
 
     def points(self) -> dict[str, np.ndarray]:
-        """Return each axis parameter at every grid point, flattened in C order."""
+        """Return each axis parameter at every grid point, flattened in C order (or the listed points)."""
+        if self.listed is not None:
+            return {a.name: np.asarray(self.listed[a.name], dtype=float).ravel() for a in self.axes}
         mesh = np.meshgrid(*(a.values for a in self.axes), indexing="ij")
         return {a.name: m.ravel() for a, m in zip(self.axes, mesh, strict=True)}
 
@@ -117,6 +144,11 @@ class SweepSpec:
                 "fixed": {k: float(v) for k, v in sorted(self.fixed.items())},
                 "options": dict(sorted(self.options.items())),
                 "axes": [[a.name, a.lo, a.hi, a.n] for a in self.axes],
+                "listed": None
+                if self.listed is None
+                else hashlib.sha256(
+                    np.stack([np.asarray(v, dtype=float) for v in self.points().values()]).tobytes()
+                ).hexdigest(),
                 "what": what,
             },
             sort_keys=True,
@@ -148,7 +180,7 @@ def run_sweep(
     spec: SweepSpec,
     fn: ChunkFunction,
     what: str,
-    chunk_points: int = 500,
+    chunk_points: int | Callable[[int], int] = 500,
     workers: int = 1,
     checkpoint_dir: str | os.PathLike[str] | None = None,
     quiet: bool = False,
@@ -165,12 +197,14 @@ def run_sweep(
         Picklable function of a model ensemble of shape ``(k,)`` returning arrays of shape ``(k, ...)``.
     what : str
         Name of what ``fn`` computes (part of the checkpoint key: change it when ``fn`` changes).
-    chunk_points : int
-        Grid points per ensemble (one task, one checkpoint file).
+    chunk_points : int or callable
+        Grid points per ensemble (one task, one checkpoint file), or a function of the number of
+        tasks that run at once (``workers``, or the Dask cluster's threads) returning it.
     workers : int
         Processes on this machine (1 = in this process).
     checkpoint_dir : path, optional
-        Directory for finished chunks; a rerun with the same spec skips them (resume).
+        Directory for finished chunks, each written as soon as it is done; a rerun with the same spec
+        skips them (resume). Locked for the sweep (:class:`~shimmy_ros.analysis.sweep_guard.CheckpointLock`).
     quiet : bool
         No progress bar (``--json`` mode).
     scheduler : str, optional
@@ -182,54 +216,74 @@ def run_sweep(
     -------
     dict of numpy.ndarray
         Each key of ``fn``'s result with shape ``spec.shape + trailing``.
+
+    Raises
+    ------
+    SweepLostError
+        A worker process or the scheduler went away; the finished chunks stay in the checkpoint.
+    SchedulerError
+        The scheduler cannot be reached or has no workers (nothing is left in ``checkpoint_dir``).
     """
+    session = active_session()
     points = spec.points()
     total = int(np.prod(spec.shape))
-    bounds = [(i, min(i + chunk_points, total)) for i in range(0, total, chunk_points)]
-    store = Path(checkpoint_dir) / spec.key(what) if checkpoint_dir else None
-    if store is not None:
-        store.mkdir(parents=True, exist_ok=True)
-    results: dict[int, dict[str, np.ndarray]] = {}
-    todo = []
-    for index, (lo, hi) in enumerate(bounds):
-        path = store / f"chunk_{index:06d}.npz" if store is not None else None
-        if path is not None and path.exists():
-            with np.load(path) as data:
-                results[index] = {k: data[k] for k in data.files}
-        else:
-            todo.append((index, {k: v[lo:hi] for k, v in points.items()}))
-    if log is not None:
-        log(f"{len(bounds) - len(todo)} of {len(bounds)} chunks from the checkpoint, {len(todo)} to compute")
-    bar = _progress(total, quiet)
-    if bar is not None:
-        bar.update(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in results))
-
-    def finished(index: int, out: dict[str, np.ndarray]) -> None:
-        results[index] = out
-        if store is not None:
-            tmp = store / f"chunk_{index:06d}.tmp.npz"
-            np.savez(tmp, **out)
-            tmp.replace(store / f"chunk_{index:06d}.npz")  # a chunk file is complete or absent
+    with contextlib.ExitStack() as stack:
+        if checkpoint_dir and not (session is not None and session.holds(checkpoint_dir)):
+            stack.enter_context(CheckpointLock(checkpoint_dir, note=log))
+        backend = stack.enter_context(_Dask(scheduler) if scheduler else _Processes(workers))
+        size = int(chunk_points(backend.slots) if callable(chunk_points) else chunk_points)
+        if size < 1:
+            raise ParameterError(f"chunk_points must be >= 1, not {size}")
+        bounds = [(i, min(i + size, total)) for i in range(0, total, size)]
+        # The chunk size fixes which points a checkpoint file holds: part of the key.
+        store = Path(checkpoint_dir) / spec.key(f"{what} chunks of {size}") if checkpoint_dir else None
+        if store is not None and not store.exists():
+            store.mkdir(parents=True)
+            stack.callback(_remove_if_empty, store)  # a sweep that finished nothing leaves nothing
+        if session is not None:
+            session.track(store, len(bounds))
+        results: dict[int, dict[str, np.ndarray]] = {}
+        todo = []
+        for index, (lo, hi) in enumerate(bounds):
+            path = store / f"chunk_{index:06d}.npz" if store is not None else None
+            if path is not None and path.exists():
+                with np.load(path) as data:
+                    results[index] = {k: data[k] for k in data.files}
+            else:
+                todo.append((index, {k: v[lo:hi] for k, v in points.items()}))
+        line = f"{len(results)} of {len(bounds)} chunks from the checkpoint, {len(todo)} to compute"
+        if log is not None:
+            log(line)
+        elif session is not None and results:  # a command that logs nothing else still says it resumed
+            session.log(line)
+        bar = _progress(total, quiet)
         if bar is not None:
-            lo, hi = bounds[index]
-            bar.update(hi - lo)
+            stack.callback(bar.close)
+            bar.update(sum(hi - lo for i, (lo, hi) in enumerate(bounds) if i in results))
+        writing = session.deferred_stop if session is not None else contextlib.nullcontext
 
-    try:
-        if scheduler:
-            _run_on_dask(scheduler, spec, fn, todo, finished)
-        elif workers > 1 and len(todo) > 1:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = {pool.submit(_evaluate, (spec, fn, chunk)): i for i, chunk in todo}
-                # In completion order: a chunk is stored as soon as it is done, so a kill loses only
-                # the chunks still running.
-                for future in as_completed(futures):
-                    finished(futures[future], future.result())
-        else:
-            for index, chunk in todo:
-                finished(index, _evaluate((spec, fn, chunk)))
-    finally:
-        if bar is not None:
-            bar.close()
+        def finished(index: int, out: dict[str, np.ndarray]) -> None:
+            results[index] = out
+            if store is not None:
+                with writing():  # a stop waits for this chunk's file: it is kept
+                    tmp = store / f"chunk_{index:06d}.tmp.npz"
+                    np.savez(tmp, **out)
+                    tmp.replace(store / f"chunk_{index:06d}.npz")  # a chunk file is complete or absent
+            if bar is not None:
+                lo, hi = bounds[index]
+                bar.update(hi - lo)
+
+        try:
+            backend.run(spec, fn, todo, finished, session)
+        except SweepLostError as exc:
+            kept = chunk_files(store)
+            if store is None:
+                where = "no checkpoint directory: a rerun starts over"
+            elif not kept:
+                where = f"no chunk had finished (0 of {len(bounds)}): a rerun starts over"
+            else:
+                where = f"{kept} of {len(bounds)} chunks are kept in {checkpoint_dir}: a rerun resumes"
+            raise SweepLostError(f"lost {exc}; {where}") from None
     ordered = [results[i] for i in range(len(bounds))]
     return {
         k: np.concatenate([r[k] for r in ordered]).reshape(spec.shape + ordered[0][k].shape[1:])
@@ -237,13 +291,176 @@ def run_sweep(
     }
 
 
-def _run_on_dask(address: str, spec: SweepSpec, fn: ChunkFunction, todo: Sequence, finished) -> None:
-    """Run the chunks on the Dask scheduler at ``address``, a bounded number in flight."""
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise ParameterError("--scheduler needs dask.distributed (pip install 'dask[distributed]')") from None
-    with Client(address) as client:
-        futures = {client.submit(_evaluate, (spec, fn, chunk), pure=False): index for index, chunk in todo}
-        for future in as_completed(futures):
-            finished(futures[future], future.result())
+def _remove_if_empty(directory: Path) -> None:
+    with contextlib.suppress(OSError):
+        directory.rmdir()
+
+
+def _worker_init() -> None:
+    """Leave the stop to the main process: it kills its workers (a Ctrl-C at a terminal reaches them too)."""
+    signal.set_wakeup_fd(-1)  # inherited through fork: the main process's watchdog pipe
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _kill_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGKILL every worker process of ``pool`` without waiting for it (safe from any thread)."""
+    # ProcessPoolExecutor ends busy workers only from Python 3.14 on (kill_workers); before, through
+    # its process table.
+    with contextlib.suppress(Exception):
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            with contextlib.suppress(Exception):
+                process.kill()
+
+
+class _Processes:
+    """Chunks in this process (1 worker) or in a pool of local processes, a bounded number queued."""
+
+    def __init__(self, workers: int):
+        self.slots = max(int(workers), 1)
+
+    def __enter__(self) -> _Processes:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def run(self, spec, fn, todo: Sequence, finished, session) -> None:
+        if self.slots == 1:
+            for index, chunk in todo:
+                finished(index, _evaluate((spec, fn, chunk)))
+            return
+        if not todo:
+            return
+        pool = ProcessPoolExecutor(max_workers=min(self.slots, len(todo)), initializer=_worker_init)
+        kill = functools.partial(_kill_workers, pool)
+        pending = iter(todo)
+        running: dict = {}
+
+        def refill() -> None:
+            # Two per worker: none idles between chunks, and a stop has little queued to cancel.
+            for index, chunk in itertools.islice(pending, 2 * self.slots - len(running)):
+                running[pool.submit(_evaluate, (spec, fn, chunk))] = index
+
+        try:
+            with session.on_stop(kill) if session is not None else contextlib.nullcontext():
+                refill()
+                while running:
+                    done, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for future in done:
+                        index = running.pop(future)
+                        try:
+                            out = future.result()
+                        except BrokenProcessPool:
+                            raise SweepLostError(
+                                "a worker process (it ended abruptly: killed, or out of memory)"
+                            ) from None
+                        finished(index, out)
+                    refill()
+        except BaseException:
+            kill()  # terminated, not waited for: a stop ends within seconds, not after the chunks running
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+
+
+class _Dask:
+    """Chunks on an existing Dask cluster, a bounded number in flight."""
+
+    def __init__(self, address: str):
+        self.address = address
+        self.slots = 1
+        self.client = None
+
+    def __enter__(self) -> _Dask:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ParameterError(
+                "--scheduler needs dask.distributed (pip install 'dask[distributed]')"
+            ) from None
+        try:
+            # The connect timeout is Dask's (distributed.comm.timeouts.connect, 30 s by default).
+            self.client = Client(self.address, set_as_default=False)
+        except (OSError, ValueError) as exc:
+            raise SchedulerError(
+                f"cannot reach the Dask scheduler at {self.address}: {_first_line(exc)}"
+            ) from None
+        try:
+            self.slots = sum(self.client.nthreads().values())
+            if not self.slots:
+                raise SchedulerError(f"the Dask scheduler at {self.address} has no workers")
+        except BaseException:
+            self._close()
+            raise
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        self._close(quiet=kind is not None)
+
+    def _close(self, quiet: bool = True) -> None:
+        client, self.client = self.client, None
+        if client is None:
+            return
+        # After a loss or a stop, closing cancels the client's reconnection, which distributed logs as
+        # a traceback: the caller's one line says what happened.
+        if quiet:
+            logging.disable(logging.CRITICAL)
+        try:
+            with contextlib.suppress(Exception):
+                client.close(timeout=2)
+        finally:
+            if quiet:
+                logging.disable(logging.NOTSET)
+
+    def run(self, spec, fn, todo: Sequence, finished, session) -> None:
+        client = self.client
+        pending = iter(todo)
+        running: dict = {}
+        done: queue.SimpleQueue = queue.SimpleQueue()
+
+        def refill() -> None:
+            for index, chunk in itertools.islice(pending, 2 * self.slots - len(running)):
+                future = client.submit(_evaluate, (spec, fn, chunk), pure=False)
+                running[future] = index
+                future.add_done_callback(done.put)  # called in a thread of the client
+
+        try:
+            refill()
+            while running:
+                try:
+                    future = done.get(timeout=1.0)
+                except queue.Empty:
+                    # Tasks submitted while the client reconnects wait for its 30 s timeout: a client
+                    # that lost its scheduler is a loss now.
+                    if client.status != "running":
+                        raise SweepLostError(
+                            f"the Dask scheduler at {self.address} (connection closed)"
+                        ) from None
+                    continue
+                finished(running.pop(future), self._result(future))
+                refill()
+        except BaseException:
+            with contextlib.suppress(Exception):
+                client.cancel(list(running))
+            raise
+
+    def _result(self, future):
+        from distributed.scheduler import KilledWorker
+
+        try:
+            return future.result()
+        except KilledWorker as exc:
+            raise SweepLostError(f"the Dask workers running a chunk ({_first_line(exc)})") from None
+        except (CancelledError, asyncio.CancelledError) as exc:
+            reason = getattr(exc, "reason", "") or str(exc)
+            if "connection-lost" in reason or self.client.status not in ("running", "newly-created"):
+                raise SweepLostError(f"the Dask scheduler at {self.address} (connection closed)") from None
+            raise SweepLostError(f"a chunk's task on the Dask cluster at {self.address} ({reason})") from None
+        except OSError:  # the comm to the scheduler broke while fetching the result
+            raise SweepLostError(f"the Dask scheduler at {self.address} (connection closed)") from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

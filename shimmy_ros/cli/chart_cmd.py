@@ -5,32 +5,26 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 
 from shimmy_ros.cli.options import add_model_arguments
 
 
 def _run(args: argparse.Namespace) -> int:
-    from shimmy_ros.analysis.chart_files import write_chart
-    from shimmy_ros.analysis.charts import compute_chart
-    from shimmy_ros.analysis.sweep import parse_axis
+    from shimmy_ros.analysis.sweep_guard import SweepSession
 
-    x_axis, y_axis = parse_axis(args.x), parse_axis(args.y)
-    fixed = dict(args.set)
-    if args.speed is not None:
-        fixed["towing_speed"] = args.speed
-    checkpoint = args.checkpoint or (str(args.out[0]) + ".partial") if args.out else None
-    chart = compute_chart(
-        args.model,
-        x_axis,
-        y_axis,
-        parameter_set=args.params,
-        fixed=fixed,
-        options=dict(args.option),
-        workers=args.workers,
-        quiet=args.json,
-        checkpoint_dir=checkpoint,
-    )
-    written = [str(write_chart(chart, path)) for path in args.out]
+    checkpoint = args.checkpoint or str(args.out[0]) + ".partial"
+    session = SweepSession("chart", checkpoint, log=lambda line: print(line, file=sys.stderr, flush=True))
+    with session:
+        chart, written = _chart(args, checkpoint)
+        if os.path.isdir(checkpoint):
+            import shutil
+
+            shutil.rmtree(checkpoint)  # finished: the chunks are in the written files now
+        session.done = True
+    if session.status is not None:  # stopped: the session printed what the checkpoint keeps
+        return session.status
+    x_axis, y_axis = chart.x_axis, chart.y_axis
     summary = {
         "model": chart.model,
         "parameter_set": chart.parameter_set,
@@ -49,10 +43,6 @@ def _run(args: argparse.Namespace) -> int:
         "notes": chart.notes,
         "written": written,
     }
-    if checkpoint and os.path.isdir(checkpoint):
-        import shutil
-
-        shutil.rmtree(checkpoint)  # finished: the chunks are in the written files now
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -63,6 +53,30 @@ def _run(args: argparse.Namespace) -> int:
         for note in chart.notes:
             print(f"note: {note}")
     return 0
+
+
+def _chart(args: argparse.Namespace, checkpoint: str):
+    """Compute the chart of ``args`` and write its files; return the chart and the written paths."""
+    from shimmy_ros.analysis.chart_files import write_chart
+    from shimmy_ros.analysis.charts import compute_chart
+    from shimmy_ros.analysis.sweep import parse_axis
+
+    x_axis, y_axis = parse_axis(args.x), parse_axis(args.y)
+    fixed = dict(args.set)
+    if args.speed is not None:
+        fixed["towing_speed"] = args.speed
+    chart = compute_chart(
+        args.model,
+        x_axis,
+        y_axis,
+        parameter_set=args.params,
+        fixed=fixed,
+        options=dict(args.option),
+        workers=args.workers,
+        quiet=args.json,
+        checkpoint_dir=checkpoint,
+    )
+    return chart, [str(write_chart(chart, path)) for path in args.out]
 
 
 def add_parser(subparsers) -> None:

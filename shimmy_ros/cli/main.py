@@ -79,7 +79,8 @@ def _dispatch(argv: Sequence[str] | None) -> int:
         raise  # the reader went away: main() ends quietly
     except (ShimmyError, ValueError, OSError) as exc:
         # One place for every subcommand: the package's errors, bad values argparse let through, files.
-        command = " ".join(filter(None, [args.command, getattr(args, "bag_command", None)]))
+        actions = ("bag_command", "maps_command")  # subcommands with actions name both: "maps build"
+        command = " ".join(filter(None, [args.command, *(getattr(args, a, None) for a in actions)]))
         print(f"shimmy {command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -9,52 +9,52 @@ import shlex
 import sys
 
 from shimmy_ros.cli.options import add_model_arguments, name_value
+from shimmy_ros.maps.refine import DEFAULT_DEPTH, DEFAULT_TOLERANCE, MAX_DEPTH
 
 
 def _build(args: argparse.Namespace) -> int:
-    from shimmy_ros.analysis.sweep import parse_axis
-    from shimmy_ros.maps.build import build_map
-    from shimmy_ros.maps.compute import MapSettings
-    from shimmy_ros.maps.risk_map import write_map
+    from shimmy_ros.analysis.sweep_guard import SweepSession
 
-    fixed = dict(args.set)
-    if args.speed is not None:
-        fixed["towing_speed"] = args.speed
-    axes = [parse_axis(text) for text in args.grid]
-    settings = MapSettings(kick_max=args.kick_max, kick_tolerance=args.kick_tolerance)
     checkpoint = args.checkpoint or args.out + ".partial"
-    try:
-        risk_map = _build_map(args, build_map, axes, fixed, settings, checkpoint)
-    except BaseException as exc:
-        # Ctrl-C inside compiled code that called back into Python surfaces as other errors caused by it
-        if not _caused_by_interrupt(exc):
-            raise
-        print(
-            f"shimmy maps build: interrupted; finished chunks are kept in {checkpoint}: "
-            "the same command resumes",
-            file=sys.stderr,
-        )
-        return 130
-    write_map(risk_map, args.out)
-    import shutil
+    session = SweepSession("maps build", checkpoint, log=_stderr)
+    with session:
+        from shimmy_ros.analysis.sweep import parse_axis
+        from shimmy_ros.maps.build import build_map
+        from shimmy_ros.maps.compute import MapSettings
+        from shimmy_ros.maps.risk_map import write_map
 
-    shutil.rmtree(checkpoint, ignore_errors=True)  # finished: the map file holds every chunk
+        fixed = dict(args.set)
+        if args.speed is not None:
+            fixed["towing_speed"] = args.speed
+        axes = [parse_axis(text) for text in args.grid]
+        settings = MapSettings(kick_max=args.kick_max, kick_tolerance=args.kick_tolerance)
+        risk_map = _build_map(args, build_map, axes, fixed, settings, checkpoint)
+        write_map(risk_map, args.out)
+        import shutil
+
+        shutil.rmtree(checkpoint, ignore_errors=True)  # finished: the map file holds every chunk
+        session.done = True
+    if session.status is not None:  # stopped or lost: the session printed why and what is kept
+        return session.status
     counts = {
         name: int((risk_map.region_names().ravel() == name).sum())
         for name in sorted(set(risk_map.region_names().ravel()))
     }
-    summary = {"written": args.out, "model": risk_map.model, "grid": list(risk_map.shape), "regions": counts}
-    print(json.dumps(summary, indent=2) if args.json else f"wrote {args.out}: regions {counts}")
+    added = risk_map.refinement.size
+    summary = {
+        "written": args.out,
+        "model": risk_map.model,
+        "grid": list(risk_map.shape),
+        "refined_points": added,
+        "regions": counts,
+    }
+    text = f"wrote {args.out}: regions {counts} (grid points), {added} points added by refinement"
+    print(json.dumps(summary, indent=2) if args.json else text)
     return 0
 
 
-def _caused_by_interrupt(exc: BaseException | None) -> bool:
-    seen = 0
-    while exc is not None and seen < 20:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        exc, seen = exc.__cause__ or exc.__context__, seen + 1
-    return False
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def _build_map(args, build_map, axes, fixed, settings, checkpoint):
@@ -71,7 +71,9 @@ def _build_map(args, build_map, axes, fixed, settings, checkpoint):
         chunk_points=args.chunk_points,
         quiet=args.json,
         command="shimmy " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
-        log=lambda line: print(line, file=sys.stderr, flush=True),
+        log=_stderr,
+        refine_depth=args.refine_depth,
+        refine_tolerance=args.refine_tolerance,
     )
 
 
@@ -111,6 +113,11 @@ def _info(args: argparse.Namespace) -> int:
             for a in risk_map.axes
         ],
         "regions": {n: int((names == n).sum()) for n in sorted(set(names))},
+        "refinement": {
+            "depth": risk_map.refinement.depth,
+            "tolerance": risk_map.refinement.tolerance,
+            "points_added": risk_map.refinement.size,
+        },
         "settings": risk_map.settings.as_dict(),
         "parameter_hash": risk_map.parameter_hash,
         "package_version": risk_map.package_version,
@@ -136,6 +143,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _depth(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= MAX_DEPTH:
+        raise argparse.ArgumentTypeError(f"must be 0 to {MAX_DEPTH}, got {text}")
+    return value
+
+
 def add_parser(subparsers) -> None:
     """Register ``maps build | query | info | show``."""
     parser = subparsers.add_parser("maps", help="risk maps: where shimmy can start and from how large a kick")
@@ -151,7 +165,9 @@ def add_parser(subparsers) -> None:
     build.add_argument(
         "--kick-tolerance", type=_positive, default=0.05, help="relative threshold width (0.05)"
     )
-    build.add_argument("--workers", type=int, default=1, help="local processes (1)")
+    build.add_argument(
+        "--workers", type=int, help="local processes (1), or with --scheduler the workers to chunk for"
+    )
     build.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://127.0.0.1:8786")
     build.add_argument(
         "--checkpoint", help="directory of finished chunks (default OUT.partial); rerun resumes"
@@ -160,8 +176,24 @@ def add_parser(subparsers) -> None:
         "--chunk-points",
         type=int,
         metavar="N",
-        help="grid points per chunk: one ensemble, one task, one checkpoint file "
-        "(default: one chunk per worker, at most 64 points)",
+        help="grid points per chunk: one ensemble, one task, one checkpoint file, one step of the "
+        "progress bar (default: at least 4 chunks per worker or cluster thread, at most 4 points)",
+    )
+    build.add_argument(
+        "--refine-depth",
+        type=_depth,
+        default=DEFAULT_DEPTH,
+        metavar="D",
+        help="split cells that hold a region change, a fold of cycles or a threshold jump up to D times "
+        f"(each halves the cell along every axis; 0: the grid only; default {DEFAULT_DEPTH})",
+    )
+    build.add_argument(
+        "--refine-tolerance",
+        type=_positive,
+        default=DEFAULT_TOLERANCE,
+        metavar="REL",
+        help="relative change of a threshold or cycle amplitude across a cell that splits it "
+        f"(default {DEFAULT_TOLERANCE})",
     )
     build.add_argument("--out", required=True, help="map file (.nc)")
     build.add_argument("--json", action="store_true", help="JSON summary, no progress bar")

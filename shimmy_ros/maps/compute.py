@@ -16,14 +16,15 @@ the characteristic roots, as in the stability charts. The same for the smooth, d
 models; for the smooth trolley test/test_maps.py checks both cycles against the collocation branch of
 :mod:`shimmy_ros.analysis.continuation`.
 
-Verdict of one run, from the caster-angle amplitude (half peak-to-peak) over windows of two linear
-periods: *sustained* when the last window is at least 85 % of the window half-way through the run (a
-slow decay loses more than that over half the run; a window need not hold whole periods of the cycle,
-which makes the amplitude of a settled cycle jitter by a few per cent), *divergent* when the caster
-angle reaches 0.98 * 90 degrees (every caster model is singular there) or the state stops being finite,
-*decayed* otherwise. A run that leaves validity within its first window (the disturbance itself is
-outside the model, e.g. a tyre model at 80 degrees) counts as no shimmy: only motions that grew there
-are shimmy beyond the model.
+Verdict of one run, from the caster-angle amplitude (half peak-to-peak) over windows of two periods of
+the point's own linear mode (:mod:`shimmy_ros.maps.runs`: no point is timed by another, so a point's
+fields do not depend on its chunk): *sustained* when the last window is at least 85 % of the window
+half-way through the run (a slow decay loses more than that over half the run; a window need not hold
+whole periods of the cycle, which makes the amplitude of a settled cycle jitter by a few per cent),
+*divergent* when the caster angle reaches 0.98 * 90 degrees (every caster model is singular there) or
+the state stops being finite, *decayed* otherwise. A run that leaves validity within its first window
+(the disturbance itself is outside the model, e.g. a tyre model at 80 degrees) counts as no shimmy: only
+motions that grew there are shimmy beyond the model.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import numpy as np
 
 from shimmy_ros.analysis.charts import rightmost_root
 from shimmy_ros.errors import ParameterError, ShimmyError
+from shimmy_ros.maps.runs import DECAYED, DIVERGENT, INVALID, SINGULAR_ANGLE, SUSTAINED, Timing, runs
 from shimmy_ros.models import Model
 
 __all__ = ["REGIONS", "MapSettings", "risk_fields"]
@@ -42,8 +44,8 @@ __all__ = ["REGIONS", "MapSettings", "risk_fields"]
 # Region codes stored in map files (index into this tuple).
 REGIONS = ("stable", "bistable", "shimmy", "micro_shimmy", "divergent")
 
-_SUSTAINED, _DECAYED, _DIVERGENT, _INVALID = 1, 0, 2, 3
-_SINGULAR_ANGLE = 0.98 * 0.5 * math.pi
+_SUSTAINED, _DECAYED, _DIVERGENT, _INVALID = SUSTAINED, DECAYED, DIVERGENT, INVALID
+_SINGULAR_ANGLE = SINGULAR_ANGLE
 
 
 @dataclass(frozen=True)
@@ -111,7 +113,36 @@ def _rightmost(model: Model) -> tuple[np.ndarray, np.ndarray]:
     return np.array([r.real for r in first]), np.array([abs(r.imag) for r in first])
 
 
-def _required_damping(model, settings, stable, any_grows, duration, window):
+def _roots_and_timing(model: Model, settings: MapSettings) -> tuple[np.ndarray, np.ndarray, Timing]:
+    """Rightmost root's real part [1/s] and frequency [rad/s], and each member's own run timing.
+
+    A member's runs are timed by the period of its rightmost oscillatory root (a real root can be
+    rightmost while the shimmy mode is the next one), from the same roots.
+    """
+    if type(model).roots_take_ensembles:
+        roots = np.asarray(model.characteristic_roots()).reshape(model.ensemble_shape[0], -1)
+    else:
+        each = [np.asarray(m.characteristic_roots()).ravel() for m in _members(model)]
+        width = max(r.size for r in each)
+        roots = np.array([np.pad(r, (0, width - r.size), constant_values=np.nan) for r in each])
+    oscillatory = np.abs(roots.imag) > 1e-9
+    first = roots[np.arange(roots.shape[0]), np.argmax(oscillatory, axis=1)]
+    with np.errstate(divide="ignore"):
+        period = np.where(oscillatory.any(axis=1), 2 * math.pi / np.abs(first.imag), np.nan)
+    timing = Timing.of_periods(
+        period, float(model.default_time_step), settings.periods, settings.min_duration, settings.max_duration
+    )
+    return roots[:, 0].real.copy(), np.abs(roots[:, 0].imag), timing
+
+
+def _members(model: Model) -> list[Model]:
+    size = model.ensemble_shape[0]
+    return [
+        model.with_params(**{n: np.asarray(v).ravel()[i] for n, v in model.p.items()}) for i in range(size)
+    ]
+
+
+def _required_damping(model, settings, stable, any_grows, timing):
     """Least yaw damping [N m s/rad] for linear stability, and for no shimmy from kicks up to kick_max.
 
     Bisection over all points at once: each step is one ensemble of characteristic roots (linear) or
@@ -152,8 +183,8 @@ def _required_damping(model, settings, stable, any_grows, duration, window):
         return _rightmost(at(damping, idx))[0] < 0
 
     def globally_safe(damping, idx):
-        runs = _kick_runs(at(damping, idx), np.full(idx.size, settings.kick_max), duration, window)
-        return linear_safe(damping, idx) & ((runs["verdict"] == _DECAYED) | (runs["verdict"] == _INVALID))
+        r = _kick_runs(at(damping, idx), np.full(idx.size, settings.kick_max), timing.take(idx))
+        return linear_safe(damping, idx) & ((r["verdict"] == _DECAYED) | (r["verdict"] == _INVALID))
 
     return bisect(~stable, linear_safe), bisect(~stable | any_grows, globally_safe)
 
@@ -175,98 +206,12 @@ def _tilted(model: Model, angles: np.ndarray) -> np.ndarray:
     return model.initial_state(caster_angle=angles)
 
 
-def _kick_runs(model: Model, kicks: np.ndarray, duration: float, window: float) -> dict[str, np.ndarray]:
+def _kick_runs(model: Model, kicks: np.ndarray, timing: Timing) -> dict[str, np.ndarray]:
     """Run every member of ``model`` (flat ensemble) from straight rolling kicked by ``kicks`` [rad/s]."""
-    return _runs(model, _kicked(model, kicks), duration, window)
+    return runs(model, _kicked(model, kicks), timing)
 
 
-def _runs(model: Model, x: np.ndarray, duration: float, window: float, keep_states: bool = False):
-    """Run every member of ``model`` (flat ensemble) from the start states ``x``; see :func:`_march`."""
-    dt = float(model.default_time_step)
-    per_window = max(2, int(round(window / dt)))
-    windows = max(3, int(math.ceil(duration / (per_window * dt))))
-    i_angle, i_rate = model.state_index("caster_angle"), model.state_index("caster_rate")
-    with np.errstate(over="ignore", invalid="ignore"):  # runs that blow up are flagged divergent below
-        return _march(model, x, x.shape[0], windows, per_window, dt, i_angle, i_rate, keep_states)
-
-
-def _march(
-    model, x, n, windows, per_window, dt, i_angle, i_rate, keep_states=False, count_from=None, compiled=True
-):
-    """Step the kicked ensemble window by window, keeping amplitudes, crossings and divergence.
-
-    Returns the verdict, the caster-angle amplitude per window, the rate amplitude and frequency [Hz]
-    of the last half (from window ``count_from`` on), the final state and (``keep_states``) the state
-    at the end of every window.
-    """
-    count_from = windows // 2 if count_from is None else count_from
-    fast = model.compiled_march() if compiled else None
-    if fast is not None:  # the same RK4 per member in compiled code: numpy's per-call cost dominates here
-        march, members = fast
-        lo, hi, rlo, rhi, ups, first_up, last_up, bad_window, x, states = march(
-            np.ascontiguousarray(x, dtype=float), members, dt, per_window, windows, i_angle, i_rate,
-            _SINGULAR_ANGLE, count_from, keep_states,
-        )  # fmt: skip
-        return _verdicts(0.5 * (hi - lo), 0.5 * (rhi - rlo), bad_window, ups, first_up, last_up, x, states)
-    amp = np.zeros((n, windows))
-    rate_amp = np.zeros(n)
-    bad_window = np.full(n, -1)
-    ups = np.zeros(n)
-    first_up = np.full(n, -1.0)
-    last_up = np.full(n, -1.0)
-    states = np.zeros((n, windows) + x.shape[1:]) if keep_states else None
-    for w in range(windows):
-        lo = np.full(n, np.inf)
-        hi = np.full(n, -np.inf)
-        rlo, rhi = lo.copy(), hi.copy()
-        previous = x[:, i_angle].copy()
-        for s in range(per_window):
-            x = model.step(x, dt)
-            bad = ~np.all(np.isfinite(x), axis=-1) | (np.abs(x[:, i_angle]) > _SINGULAR_ANGLE)
-            if np.any(bad):
-                bad_window[bad & (bad_window < 0)] = w
-                x[bad] = 0.0  # frozen at straight rolling; the verdict is kept in `bad_window`
-            angle = x[:, i_angle]
-            np.minimum(lo, angle, out=lo)
-            np.maximum(hi, angle, out=hi)
-            if w == windows - 1:
-                np.minimum(rlo, x[:, i_rate], out=rlo)
-                np.maximum(rhi, x[:, i_rate], out=rhi)
-            if w >= count_from:  # frequency from the upward zero crossings of the second half
-                up = (previous < 0) & (angle >= 0)
-                t = (w * per_window + s + 1) * dt
-                first_up = np.where(up & (first_up < 0), t, first_up)
-                last_up = np.where(up, t, last_up)
-                ups += up
-            previous = angle.copy()
-        amp[:, w] = 0.5 * (hi - lo)
-        if keep_states:
-            states[:, w] = x
-        if w == windows - 1:
-            rate_amp = 0.5 * (rhi - rlo)
-    return _verdicts(amp, rate_amp, bad_window, ups, first_up, last_up, x, states)
-
-
-def _verdicts(amp, rate_amp, bad_window, ups, first_up, last_up, x, states):
-    windows = amp.shape[1]
-    verdict = np.where(
-        bad_window >= 0,
-        np.where(bad_window == 0, _INVALID, _DIVERGENT),
-        np.where((amp[:, -1] >= 0.85 * amp[:, windows // 2]) & (amp[:, -1] > 0), _SUSTAINED, _DECAYED),
-    )
-    with np.errstate(divide="ignore", invalid="ignore"):
-        freq = np.where(ups >= 2, (ups - 1) / (last_up - first_up), np.nan)
-    return {
-        "verdict": verdict,
-        "amp": amp,
-        "rate_amp": rate_amp,
-        "frequency_hz": freq,
-        "x": x,
-        "states": states,
-    }
-
-
-def _probe(model: Model, start, size_max: float, settings: MapSettings, duration: float, window: float):
+def _probe(model: Model, start, size_max: float, settings: MapSettings, timing: Timing):
     """Bracket the smallest disturbance that does not die out, for every member at once.
 
     ``start(model, sizes)`` gives the disturbed start states (a caster-rate kick, an initial caster
@@ -276,8 +221,8 @@ def _probe(model: Model, start, size_max: float, settings: MapSettings, duration
     k = model.ensemble_shape[0]
     sizes = size_max * np.geomspace(1.0 / 256.0, 1.0, settings.first_kicks)
     many = _repeat(model, sizes.size)
-    runs = _runs(many, start(many, np.tile(sizes, k)), duration, window)
-    verdict = runs["verdict"].reshape(k, -1)
+    first_runs = runs(many, start(many, np.tile(sizes, k)), timing.repeat(sizes.size))
+    verdict = first_runs["verdict"].reshape(k, -1)
     grows = (verdict == _SUSTAINED) | (verdict == _DIVERGENT)
     any_grows = grows.any(axis=1)
     first = np.where(any_grows, np.argmax(grows, axis=1), sizes.size)
@@ -294,10 +239,10 @@ def _probe(model: Model, start, size_max: float, settings: MapSettings, duration
         "smallest_diverges": verdict[:, 0] == _DIVERGENT,
         "any_diverges": (verdict == _DIVERGENT).any(axis=1),
         "any_cycle": sustained.any(axis=1),
-        "cycle_amp": runs["amp"][flat, -1],
-        "cycle_rate_amp": runs["rate_amp"][flat],
-        "cycle_frequency_hz": runs["frequency_hz"][flat],
-        "cycle_state": runs["x"][flat],
+        "cycle_amp": first_runs["amp_last"][flat],
+        "cycle_rate_amp": first_runs["rate_amp"][flat],
+        "cycle_frequency_hz": first_runs["frequency_hz"][flat],
+        "cycle_state": first_runs["x"][flat],
     }
     active = any_grows & (lo > 0)
     while True:
@@ -308,7 +253,7 @@ def _probe(model: Model, start, size_max: float, settings: MapSettings, duration
         fractions = np.arange(1, settings.refine_kicks + 1) / (settings.refine_kicks + 1)
         trial = lo[idx, None] * (hi[idx, None] / lo[idx, None]) ** fractions[None, :]
         sub = _repeat(_subset(model, idx), fractions.size)
-        r = _runs(sub, start(sub, trial.ravel()), duration, window)
+        r = runs(sub, start(sub, trial.ravel()), timing.take(idx).repeat(fractions.size))
         verdicts = r["verdict"].reshape(idx.size, -1)
         v = (verdicts == _SUSTAINED) | (verdicts == _DIVERGENT)
         below = np.where(v.any(axis=1), np.argmax(v, axis=1), fractions.size)
@@ -323,35 +268,30 @@ def _probe(model: Model, start, size_max: float, settings: MapSettings, duration
     return out
 
 
-def _settle(model: Model, x: np.ndarray, window: float, settings: MapSettings):
+def _settle(model: Model, x: np.ndarray, timing: Timing, settings: MapSettings):
     """Run sustained motions on until their amplitude stops changing (slowly attracting cycles).
 
-    Rounds of four ``window`` lengths until the amplitudes of two successive rounds differ by less than
-    ``settle_tolerance`` (relative), at most ``max_duration``; a motion that dies out meanwhile (the
+    Rounds of four windows (each member's own) until the amplitudes of two successive rounds differ by
+    less than ``settle_tolerance`` (relative), at most ``max_duration``; a motion that dies out meanwhile (the
     slow passage by the ghost of a fold looks sustained over one run) ends with amplitude 0. Returns
     amplitude [rad], rate amplitude [rad/s], frequency [Hz] and the final state, per member (amplitude
     NaN where the motion left validity).
     """
     dt = float(model.default_time_step)
-    per_window = max(2, int(round(window / dt)))
-    windows = max(3, int(settings.max_duration // (4 * per_window * dt)))
-    i_angle, i_rate = model.state_index("caster_angle"), model.state_index("caster_rate")
+    rounds = np.maximum(3, settings.max_duration // (4 * timing.per_window * dt)).astype(int)
     n = x.shape[0]
     previous = np.full(n, np.nan)
     amp, rate_amp, freq = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     done = np.zeros(n, dtype=bool)
     shrinking = np.zeros(n, dtype=bool)
     final = x.copy()
-    for _ in range(windows):
-        todo = np.flatnonzero(~done)
+    for round_ in range(int(rounds.max(initial=0))):
+        todo = np.flatnonzero(~done & (round_ < rounds))
         if todo.size == 0:
             break
         # Four windows a round, frequency counted over all of them: a large cycle can be slower than
         # the linear mode the window is sized by.
-        with np.errstate(over="ignore", invalid="ignore"):
-            r = _march(
-                _subset(model, todo), final[todo], todo.size, 4, per_window, dt, i_angle, i_rate, count_from=0
-            )
+        r = runs(_subset(model, todo), final[todo], timing.take(todo).with_windows(4), count_from=0)
         final[todo] = r["x"]
         a = r["amp"][:, 2:].max(axis=1)
         amp[todo], rate_amp[todo], freq[todo] = a, r["rate_amp"], r["frequency_hz"]
@@ -400,7 +340,7 @@ def _polish(model: Model, idx: np.ndarray, guesses: np.ndarray, periods: np.ndar
     return out
 
 
-def _unstable_guesses(model, idx, probe, start, duration, window):
+def _unstable_guesses(model, idx, probe, start, timing):
     """Estimate the unstable cycle from the runs just below and above the threshold; states near it.
 
     Both runs start close to the cycle's stable manifold and linger near it; the estimate is their mean
@@ -410,24 +350,22 @@ def _unstable_guesses(model, idx, probe, start, duration, window):
     """
     sub = _repeat(_subset(model, idx), 2)
     sizes = np.column_stack([probe["lo"][idx], probe["hi"][idx]]).ravel()
-    r = _runs(sub, start(sub, sizes), duration, window, keep_states=True)
+    own = timing.take(idx)
+    r = runs(sub, start(sub, sizes), own.repeat(2), keep_states=True)
     amp = r["amp"].reshape(idx.size, 2, -1)
     states = r["states"].reshape((idx.size, 2) + r["states"].shape[1:])
-    windows = amp.shape[2]
-    agree = np.abs(amp[:, 1] - amp[:, 0]) < 0.1 * np.maximum(amp[:, 0], 1e-300)
-    last = np.where(agree.any(axis=1), windows - 1 - np.argmax(agree[:, ::-1], axis=1), 0)
+    longest = amp.shape[2]
+    with np.errstate(invalid="ignore"):  # NaN past a member's own windows: no agreement there
+        agree = np.abs(amp[:, 1] - amp[:, 0]) < 0.1 * np.maximum(amp[:, 0], 1e-300)
+    last = np.where(agree.any(axis=1), longest - 1 - np.argmax(agree[:, ::-1], axis=1), 0)
     rows = np.arange(idx.size)
     estimate = 0.5 * (amp[rows, 0, last] + amp[rows, 1, last])
-    picks = [(run, np.clip(last + shift, 0, windows - 1)) for shift in (0, -1, 1) for run in (0, 1)]
+    picks = [(run, np.clip(last + shift, 0, own.windows - 1)) for shift in (0, -1, 1) for run in (0, 1)]
     guesses = np.stack([states[rows, run, at] for run, at in picks], axis=1)
     flat = guesses.reshape((-1,) + guesses.shape[2:])
-    dt = float(model.default_time_step)
-    i_angle, i_rate = model.state_index("caster_angle"), model.state_index("caster_rate")
-    with np.errstate(over="ignore", invalid="ignore"):
-        near = _march(
-            _repeat(_subset(model, idx), len(picks)), flat, flat.shape[0], 2,
-            max(2, int(round(window / dt))), dt, i_angle, i_rate, count_from=0,
-        )  # fmt: skip
+    near = runs(
+        _repeat(_subset(model, idx), len(picks)), flat, own.repeat(len(picks)).with_windows(2), count_from=0
+    )
     return estimate, guesses, (1.0 / near["frequency_hz"]).reshape(idx.size, len(picks))
 
 
@@ -450,15 +388,11 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     if len(model.ensemble_shape) != 1:
         raise ParameterError("risk_fields needs a flat ensemble of parameter points, shape (k,)")
     k = model.ensemble_shape[0]
-    max_real, omega = _rightmost(model)
-    period = 2 * math.pi / np.where(omega > 1e-9, omega, np.nan)
-    slowest = np.nanmax(period) if np.any(np.isfinite(period)) else settings.min_duration / settings.periods
-    duration = float(np.clip(settings.periods * slowest, settings.min_duration, settings.max_duration))
-    window = float(2 * (np.nanmax(period) if np.any(np.isfinite(period)) else duration / 10))
+    max_real, omega, timing = _roots_and_timing(model, settings)
     stable = max_real < 0
 
-    kick = _probe(model, _kicked, settings.kick_max, settings, duration, window)
-    angle = _probe(model, _tilted, settings.angle_max, settings, duration, window)
+    kick = _probe(model, _kicked, settings.kick_max, settings, timing)
+    angle = _probe(model, _tilted, settings.angle_max, settings, timing)
     # stable: nothing up to kick_max or angle_max starts shimmy; bistable: something does (to a cycle or past
     # validity); divergent: even the smallest kick leaves the model's validity. Whether
     # straight rolling shimmies from the smallest kick is decided by the model's own runs, not by the
@@ -474,7 +408,7 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     idx = np.flatnonzero(has_cycle)
     if idx.size:
         start = np.where(from_kick[idx, None], kick["cycle_state"][idx], angle["cycle_state"][idx])
-        a, r, f, final = _settle(_subset(model, idx), start, window, settings)
+        a, r, f, final = _settle(_subset(model, idx), start, timing.take(idx), settings)
         exact = _polish(model, idx, final[:, None], (1.0 / f)[:, None], want_stable=True)
         cyc_amp[idx] = np.where(np.isfinite(exact[0]), exact[0], a)
         cyc_rate[idx] = np.where(np.isfinite(exact[0]), exact[1], r)
@@ -489,7 +423,7 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     for probe, start_fn in ((kick, _kicked), (angle, _tilted)):
         idx = np.flatnonzero(bistable & np.isnan(linger) & probe["any_grows"] & (probe["lo"] > 0))
         if idx.size:
-            estimate, guess, guess_period = _unstable_guesses(model, idx, probe, start_fn, duration, window)
+            estimate, guess, guess_period = _unstable_guesses(model, idx, probe, start_fn, timing)
             exact = _polish(model, idx, guess, guess_period, want_stable=False)
             linger[idx] = np.where(np.isfinite(exact[0]), exact[0], estimate)
     region = np.zeros(k, dtype=int)
@@ -497,7 +431,7 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     region[unstable] = REGIONS.index("shimmy")
     region[unstable & (cyc_amp < settings.micro_amplitude)] = REGIONS.index("micro_shimmy")
     region[unstable & kick["smallest_diverges"]] = REGIONS.index("divergent")
-    linear_need, global_need = _required_damping(model, settings, stable, kick["any_grows"], duration, window)
+    linear_need, global_need = _required_damping(model, settings, stable, kick["any_grows"], timing)
     return {
         "required_damping_linear": linear_need,
         "required_damping": global_need,

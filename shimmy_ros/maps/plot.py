@@ -87,7 +87,8 @@ def draw_map(
 ) -> tuple[MapSlice, list]:
     """Draw the regions of ``risk_map`` over axes ``x``, ``y`` (see :func:`map_slice`) onto ``ax``.
 
-    Regions shaded, the stable cycle's amplitude as black contours [rad] and the kick threshold as
+    Regions shaded on the grid, the points a refinement added as small squares of their region's
+    colour (grey edges), the stable cycle's amplitude as black contours [rad] and the kick threshold as
     dashed blue contours [rad/s]; with one axis, the cycle amplitudes over it. Returns the slice
     drawn and the legend handles of the regions.
     """
@@ -118,10 +119,31 @@ def draw_map(
             ks = ax.contour(xv, yv, kick, colors="tab:blue", linewidths=0.7, linestyles="--")
             ks.set_gid("kick_threshold")
             ax.clabel(ks, fontsize=6, fmt="%.2g rad/s")
+        _draw_refined(risk_map, ax, part, cmap)
         ax.set_ylabel(f"{part.y_name} [{risk_map.units.get(part.y_name, '')}]")
     ax.set_xlabel(f"{part.x_name} [{risk_map.units.get(part.x_name, '')}]")
     handles = [Patch(facecolor=REGION_COLORS[r], edgecolor="0.5", label=r) for r in REGIONS]
     return part, handles
+
+
+def _draw_refined(risk_map: RiskMap, ax, part: MapSlice, cmap) -> None:
+    """Mark the points the refinement added in the slice, coloured by region (the grid is shaded)."""
+    refined = risk_map.refinement
+    if refined.size == 0:
+        return
+    from shimmy_ros.maps.refine import lattice_values
+
+    values = lattice_values(risk_map.axes, refined.index, refined.depth)
+    keep = np.ones(refined.size, dtype=bool)
+    for name, value in part.fixed.items():
+        keep &= np.isclose(values[name], value, rtol=1e-9, atol=1e-12)
+    if not keep.any():
+        return
+    ax.scatter(
+        values[part.x_name][keep], values[part.y_name][keep], c=refined.fields["region"][keep].astype(float),
+        cmap=cmap, vmin=-0.5, vmax=len(REGIONS) - 0.5, s=6, marker="s", edgecolors="0.35", linewidths=0.3,
+        gid="refined_points",
+    )  # fmt: skip
 
 
 def plot_map(risk_map: RiskMap, path: str | os.PathLike[str], dpi: int = 120) -> Path:

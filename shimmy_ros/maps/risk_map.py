@@ -7,7 +7,16 @@ ncdump and MATLAB read it without this package. One dimension and coordinate var
 ``model``, ``parameter_set``, ``parameters`` (JSON: every parameter value off the axes), ``options``
 (JSON), ``parameter_hash`` (SHA-256 of model, options and parameters), ``settings`` (JSON of
 :class:`~shimmy_ros.maps.compute.MapSettings`), ``package_version``, ``command``, ``created`` (UTC,
-ISO 8601), ``format`` = ``shimmy_ros risk map 2``.
+ISO 8601), ``format`` = ``shimmy_ros risk map 3``.
+
+The points a refinement added (:mod:`shimmy_ros.maps.refine`) form a second table along the dimension
+``refined_point``: ``refined_<axis>`` (the axis parameter, ``units``) and ``refined_<axis>_lattice``
+(its integer index on the finest lattice) for every axis, and ``refined_<field>`` for every field (CF
+``coordinates`` name the axis variables, so xarray shows them as coordinates); global attributes
+``refine_depth`` and ``refine_tolerance``. Cells holding a linear-stability pocket
+(:mod:`shimmy_ros.maps.pockets`) are the dimension ``pocket_cell``: ``pocket_<axis>_lattice`` (lowest
+corner) and ``pocket_size``; attribute ``pocket_samples``. A map without refined points has no such
+dimension. Files of format 2 (before refinement) are read as unrefined maps.
 """
 
 from __future__ import annotations
@@ -24,10 +33,12 @@ import numpy as np
 from shimmy_ros.analysis.sweep import GridAxis
 from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.maps.compute import REGIONS, MapSettings
+from shimmy_ros.maps.refine import Refinement
 
 __all__ = ["FIELDS", "MapFileError", "RiskMap", "parameter_hash", "read_map", "write_map"]
 
-FORMAT = "shimmy_ros risk map 2"  # 2: angle_threshold, settings angle_max and settle_tolerance
+FORMAT = "shimmy_ros risk map 3"  # 3: refined points; 2: angle_threshold, angle_max, settle_tolerance
+_READABLE = ("shimmy_ros risk map 2", FORMAT)
 
 # Field name -> (unit, description), in file order.
 FIELDS = {
@@ -78,6 +89,7 @@ class RiskMap:
     package_version: str = ""
     command: str = ""
     created: str = ""
+    refinement: Refinement = field(default_factory=Refinement)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -138,6 +150,7 @@ def write_map(risk_map: RiskMap, path: str | os.PathLike[str]) -> Path:
             var[:] = data.astype(np.int8 if kind == "b" else float)
             var.units = unit
             var.long_name = description
+        _write_refinement(nc, risk_map)
     tmp.replace(path)
     return path
 
@@ -152,9 +165,9 @@ def read_map(path: str | os.PathLike[str]) -> RiskMap:
     try:
         with netcdf_file(path, "r", mmap=False) as nc:
             attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in nc._attributes.items()}
-            if attrs.get("format") != FORMAT:
+            if attrs.get("format") not in _READABLE:
                 raise MapFileError(f"{path} is not a shimmy_ros risk map (format {attrs.get('format')!r})")
-            axis_names = list(nc.dimensions)
+            axis_names = [d for d in nc.dimensions if d not in (_REFINED, _POCKETS)]
             axes, units = [], {}
             for name in axis_names:
                 values = np.array(nc.variables[name][:], dtype=float)
@@ -180,6 +193,7 @@ def read_map(path: str | os.PathLike[str]) -> RiskMap:
                 package_version=attrs.get("package_version", ""),
                 command=attrs.get("command", ""),
                 created=attrs.get("created", ""),
+                refinement=_read_refinement(nc, attrs, axis_names),
             )
     except MapFileError:
         raise
@@ -199,3 +213,65 @@ def read_map(path: str | os.PathLike[str]) -> RiskMap:
         if data.shape != risk_map.shape:
             raise MapFileError(f"{path}: field {name} has shape {data.shape}, the grid {risk_map.shape}")
     return risk_map
+
+
+_REFINED = "refined_point"
+_POCKETS = "pocket_cell"
+
+
+def _write_refinement(nc, risk_map: RiskMap) -> None:
+    refined = risk_map.refinement
+    nc.refine_depth = np.array([refined.depth], dtype=">i4")
+    nc.refine_tolerance = np.array([refined.tolerance], dtype=">f8")  # a plain float is stored as float32
+    nc.pocket_samples = np.array([refined.pocket_samples], dtype=">i4")
+    if refined.pockets.shape[0]:
+        nc.createDimension(_POCKETS, refined.pockets.shape[0])
+        for a, axis in enumerate(risk_map.axes):
+            var = nc.createVariable(f"pocket_{axis.name}_lattice", "i", (_POCKETS,))
+            var[:] = refined.pockets[:, a].astype(np.int32)
+            var.long_name = f"lattice index of {axis.name} of the lowest corner of a cell with a pocket"
+        var = nc.createVariable("pocket_size", "i", (_POCKETS,))
+        var[:] = refined.pockets[:, -1].astype(np.int32)
+        var.long_name = "size of that cell in lattice units"
+    if refined.size == 0:
+        return
+    from shimmy_ros.maps.refine import lattice_values
+
+    nc.createDimension(_REFINED, refined.size)
+    values = lattice_values(risk_map.axes, refined.index, refined.depth)
+    coordinates = " ".join(f"refined_{a.name}" for a in risk_map.axes)
+    for a, axis in enumerate(risk_map.axes):
+        var = nc.createVariable(f"refined_{axis.name}", "d", (_REFINED,))
+        var[:] = values[axis.name]
+        var.units = risk_map.units.get(axis.name, "")
+        var.long_name = f"{axis.name} of the point the refinement added"
+        lattice = nc.createVariable(f"refined_{axis.name}_lattice", "i", (_REFINED,))
+        lattice[:] = refined.index[:, a].astype(np.int32)
+        lattice.long_name = f"grid index of {axis.name} times 2**refine_depth (plus the offset of the point)"
+    for name, (unit, description) in FIELDS.items():
+        kind = "b" if name in ("region", "linearly_stable") else "d"
+        var = nc.createVariable(f"refined_{name}", kind, (_REFINED,))
+        var[:] = refined.fields[name].astype(np.int8 if kind == "b" else float)
+        var.units = unit
+        var.long_name = description
+        var.coordinates = coordinates
+
+
+def _read_refinement(nc, attrs: dict, axis_names: list[str]) -> Refinement:
+    depth = int(np.asarray(attrs.get("refine_depth", 0)).ravel()[0])
+    tolerance = float(np.asarray(attrs.get("refine_tolerance", Refinement().tolerance)).ravel()[0])
+    samples = int(np.asarray(attrs.get("pocket_samples", 0)).ravel()[0])
+    pockets = np.zeros((0, len(axis_names) + 1), dtype=np.int64)
+    if _POCKETS in nc.dimensions:
+        columns = [nc.variables[f"pocket_{n}_lattice"][:] for n in axis_names]
+        columns.append(nc.variables["pocket_size"][:])
+        pockets = np.stack([np.array(c, dtype=np.int64) for c in columns], axis=1)
+    out = Refinement(depth=depth, tolerance=tolerance, pockets=pockets, pocket_samples=samples)
+    if _REFINED not in nc.dimensions:
+        out.index = np.zeros((0, len(axis_names)), dtype=np.int64)
+        return out
+    out.index = np.stack(
+        [np.array(nc.variables[f"refined_{n}_lattice"][:], dtype=np.int64) for n in axis_names], axis=1
+    )
+    out.fields = {name: np.array(nc.variables[f"refined_{name}"][:]) for name in FIELDS}
+    return out

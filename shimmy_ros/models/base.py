@@ -306,6 +306,14 @@ class Model:
             x = self.step(x, dt, yaw_torque)
         return x
 
+    def member_substeps(self, dt: float) -> np.ndarray:
+        """Return how many sub-steps each member's step of ``dt`` [s] takes alone, shape E.
+
+        An ensemble of a model whose stepping splits steps (the delay models) advances in lock-step
+        with its most demanding member; members that share the count step as they would alone.
+        """
+        return np.ones(self.ensemble_shape, dtype=np.int64)
+
     def compiled_march(self):
         """Return (march, parameters per member) for compiled ensemble runs, or None.
 

@@ -280,6 +280,7 @@ class DelayedTyre(Model):
             + (p["yaw_damping"] + p["tyre_damping"] * g0) / ja
         )
         self._dt_stable = float(RK4_STABLE / np.max(rate))
+        self._member_dt_stable = RK4_STABLE / np.broadcast_to(rate, self.ensemble_shape)
 
     # ----------------------------------------------------------------- dynamics
     def _rates(self, psi, om, q, yaw):
@@ -381,6 +382,10 @@ class DelayedTyre(Model):
     def substeps(self, dt: float) -> int:
         """Return how many equal RK4 sub-steps one step of ``dt`` [s] is split into for stability."""
         return max(1, math.ceil(dt / self._dt_stable - 1e-9))
+
+    def member_substeps(self, dt: float) -> np.ndarray:
+        """Return each member's :meth:`substeps` alone (the ensemble steps with the largest), shape E."""
+        return np.maximum(1, np.ceil(dt / self._member_dt_stable - 1e-9)).astype(np.int64)
 
     def _project(self, q):
         """Map the deformation back onto its admissible set after a step (identity here)."""
