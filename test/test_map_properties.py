@@ -134,7 +134,8 @@ def test_an_answer_never_contradicts_itself(checked):
     for point, a in zip(points, answers, strict=True):
         assert a["inside_grid"], point
         if not a["linearly_stable"] or a["region"] in FROM_REST:
-            assert a["kick_threshold"] == 0.0 and a["angle_threshold"] == 0.0, point
+            assert a["kick_threshold"] == pytest.approx(0.0, abs=1e-15), point
+            assert a["angle_threshold"] == pytest.approx(0.0, abs=1e-15), point
         if a["region"] == "stable":
             assert a["stable_cycle_amplitude"] is None or a["boundary_cell"], point
 

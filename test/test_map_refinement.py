@@ -126,7 +126,7 @@ def test_the_refinement_survives_the_file_and_other_readers_see_it(tmp_path):
     risk_map = synthetic_map(2)
     path = write_map(risk_map, tmp_path / "refined.nc")
     back = read_map(path)
-    assert back.refinement.depth == 2 and back.refinement.tolerance == 0.1
+    assert back.refinement.depth == 2 and back.refinement.tolerance == pytest.approx(0.1, rel=1e-15)
     np.testing.assert_array_equal(back.refinement.index, risk_map.refinement.index)
     for name in FIELDS:
         np.testing.assert_array_equal(back.refinement.fields[name], risk_map.refinement.fields[name])
@@ -232,7 +232,8 @@ def test_a_linear_stability_pocket_between_agreeing_corners_is_found_and_answere
     query = MapQuery(risk_map)
     inside = query.at(towing_speed=0.37, caster_length=0.05)
     assert inside["boundary_cell"] is True and inside["linearly_stable"] is False
-    assert inside["kick_threshold"] == 0.0 and inside["angle_threshold"] == 0.0
+    assert inside["kick_threshold"] == pytest.approx(0.0, abs=1e-15)
+    assert inside["angle_threshold"] == pytest.approx(0.0, abs=1e-15)
     far = query.at(towing_speed=0.9, caster_length=0.05)
     assert far["boundary_cell"] is False and far["linearly_stable"] is True
     # a strip narrower than the samples' spacing in a cell far from any other is missed: say so

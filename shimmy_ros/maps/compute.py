@@ -36,7 +36,7 @@ import numpy as np
 
 from shimmy_ros.analysis.charts import rightmost_root
 from shimmy_ros.errors import ParameterError, ShimmyError
-from shimmy_ros.maps.runs import DECAYED, DIVERGENT, INVALID, SINGULAR_ANGLE, SUSTAINED, Timing, runs
+from shimmy_ros.maps.runs import DECAYED, DIVERGENT, INVALID, SINGULAR_ANGLE, SUSTAINED, Timing, runs, subset
 from shimmy_ros.models import Model
 
 __all__ = ["REGIONS", "MapSettings", "risk_fields"]
@@ -105,11 +105,7 @@ def _rightmost(model: Model) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(roots["max_real"], dtype=float).ravel(), np.asarray(
             roots["omega"], dtype=float
         ).ravel()
-    members = [
-        model.with_params(**{n: np.asarray(v)[i] for n, v in model.p.items()})
-        for i in range(len(model.p[next(iter(model.p))]))
-    ]
-    first = [complex(np.asarray(m.characteristic_roots())[0]) for m in members]
+    first = [complex(np.asarray(m.characteristic_roots())[0]) for m in _members(model)]
     return np.array([r.real for r in first]), np.array([abs(r.imag) for r in first])
 
 
@@ -194,10 +190,6 @@ def _repeat(model: Model, times: int) -> Model:
     return model.with_params(**{k: np.repeat(np.asarray(v).ravel(), times) for k, v in model.p.items()})
 
 
-def _subset(model: Model, idx: np.ndarray) -> Model:
-    return model.with_params(**{n: np.asarray(v).ravel()[idx] for n, v in model.p.items()})
-
-
 def _kicked(model: Model, kicks: np.ndarray) -> np.ndarray:
     return model.apply_yaw_rate_kick(model.initial_state(), kicks)
 
@@ -252,7 +244,7 @@ def _probe(model: Model, start, size_max: float, settings: MapSettings, timing: 
             break
         fractions = np.arange(1, settings.refine_kicks + 1) / (settings.refine_kicks + 1)
         trial = lo[idx, None] * (hi[idx, None] / lo[idx, None]) ** fractions[None, :]
-        sub = _repeat(_subset(model, idx), fractions.size)
+        sub = _repeat(subset(model, idx), fractions.size)
         r = runs(sub, start(sub, trial.ravel()), timing.take(idx).repeat(fractions.size))
         verdicts = r["verdict"].reshape(idx.size, -1)
         v = (verdicts == _SUSTAINED) | (verdicts == _DIVERGENT)
@@ -291,7 +283,7 @@ def _settle(model: Model, x: np.ndarray, timing: Timing, settings: MapSettings):
             break
         # Four windows a round, frequency counted over all of them: a large cycle can be slower than
         # the linear mode the window is sized by.
-        r = runs(_subset(model, todo), final[todo], timing.take(todo).with_windows(4), count_from=0)
+        r = runs(subset(model, todo), final[todo], timing.take(todo).with_windows(4), count_from=0)
         final[todo] = r["x"]
         a = r["amp"][:, 2:].max(axis=1)
         amp[todo], rate_amp[todo], freq[todo] = a, r["rate_amp"], r["frequency_hz"]
@@ -348,7 +340,7 @@ def _unstable_guesses(model, idx, probe, start, timing):
     both runs at that window and the ones either side are the candidates for Newton, each with the
     period of a short run from it (a large cycle is slower than the linear mode).
     """
-    sub = _repeat(_subset(model, idx), 2)
+    sub = _repeat(subset(model, idx), 2)
     sizes = np.column_stack([probe["lo"][idx], probe["hi"][idx]]).ravel()
     own = timing.take(idx)
     r = runs(sub, start(sub, sizes), own.repeat(2), keep_states=True)
@@ -364,7 +356,7 @@ def _unstable_guesses(model, idx, probe, start, timing):
     guesses = np.stack([states[rows, run, at] for run, at in picks], axis=1)
     flat = guesses.reshape((-1,) + guesses.shape[2:])
     near = runs(
-        _repeat(_subset(model, idx), len(picks)), flat, own.repeat(len(picks)).with_windows(2), count_from=0
+        _repeat(subset(model, idx), len(picks)), flat, own.repeat(len(picks)).with_windows(2), count_from=0
     )
     return estimate, guesses, (1.0 / near["frequency_hz"]).reshape(idx.size, len(picks))
 
@@ -408,7 +400,7 @@ def risk_fields(model: Model, settings: MapSettings | None = None) -> dict[str, 
     idx = np.flatnonzero(has_cycle)
     if idx.size:
         start = np.where(from_kick[idx, None], kick["cycle_state"][idx], angle["cycle_state"][idx])
-        a, r, f, final = _settle(_subset(model, idx), start, timing.take(idx), settings)
+        a, r, f, final = _settle(subset(model, idx), start, timing.take(idx), settings)
         exact = _polish(model, idx, final[:, None], (1.0 / f)[:, None], want_stable=True)
         cyc_amp[idx] = np.where(np.isfinite(exact[0]), exact[0], a)
         cyc_rate[idx] = np.where(np.isfinite(exact[0]), exact[1], r)

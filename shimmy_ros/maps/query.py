@@ -115,15 +115,8 @@ class MapQuery:
         ]
         self._lo_tol = [lo - 1e-12 * max(1.0, abs(lo)) for lo in self._lo]
         self._hi_tol = [hi + 1e-12 * max(1.0, abs(hi)) for hi in self._hi]
-        self._outside = {
-            "inside_grid": False,
-            "region": None,
-            "linearly_stable": None,
-            "boundary_cell": None,
-            "corner_regions": None,
-            "speed_margin": None,
-        }
-        self._outside.update({k: None for k in _INTERPOLATED})
+        unknown = ("region", "linearly_stable", "boundary_cell", "corner_regions", "speed_margin")
+        self._outside = {"inside_grid": False, **dict.fromkeys(unknown + _INTERPOLATED)}
         self._max_real = column("max_real")
         self._kind = [r * 2 + s for r, s in zip(self._region, self._stable, strict=True)]
         self._unresolved_cells: dict[tuple[int, ...], bool] = {}
@@ -498,11 +491,9 @@ class MapQuery:
 
 def _smallest(values) -> float | None:
     """Return the smallest of ``values`` that is not NaN, or None."""
-    finite = [x for x in values if x == x]
-    return min(finite) if finite else None
+    return min((x for x in values if x == x), default=None)
 
 
 def _largest(values) -> float | None:
     """Return the largest of ``values`` that is not NaN, or None."""
-    finite = [x for x in values if x == x]
-    return max(finite) if finite else None
+    return max((x for x in values if x == x), default=None)

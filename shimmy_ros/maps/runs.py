@@ -17,7 +17,17 @@ import numpy as np
 
 from shimmy_ros.models import Model
 
-__all__ = ["DECAYED", "DIVERGENT", "INVALID", "SINGULAR_ANGLE", "SUSTAINED", "Timing", "march", "runs"]
+__all__ = [
+    "DECAYED",
+    "DIVERGENT",
+    "INVALID",
+    "SINGULAR_ANGLE",
+    "SUSTAINED",
+    "Timing",
+    "march",
+    "runs",
+    "subset",
+]
 
 SUSTAINED, DECAYED, DIVERGENT, INVALID = 1, 0, 2, 3
 SINGULAR_ANGLE = 0.98 * 0.5 * math.pi
@@ -57,7 +67,8 @@ class Timing:
         )
 
 
-def _subset(model: Model, idx: np.ndarray) -> Model:
+def subset(model: Model, idx: np.ndarray) -> Model:
+    """Return the members ``idx`` of a flat ensemble."""
     return model.with_params(**{n: np.asarray(v).ravel()[idx] for n, v in model.p.items()})
 
 
@@ -91,7 +102,7 @@ def runs(
         members = np.flatnonzero(
             (timing.per_window == per_window) & (timing.windows == windows) & (substeps == count)
         )
-        group = model if members.size == n else _subset(model, members)
+        group = model if members.size == n else subset(model, members)
         with np.errstate(over="ignore", invalid="ignore"):  # runs that blow up are flagged divergent
             r = march(
                 group, x[members], members.size, int(windows), int(per_window), dt, i_angle, i_rate,

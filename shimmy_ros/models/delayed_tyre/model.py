@@ -55,15 +55,18 @@ import numpy as np
 
 from shimmy_ros.integrate.compiled import linear_steps
 from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal
-from shimmy_ros.models.delayed_tyre.characteristic import characteristic_function, collocation_matrix
+from shimmy_ros.models.delayed_tyre.linear_analysis import LinearAnalysis
 from shimmy_ros.models.delayed_tyre.patch import RK4_STABLE, contact_patch
 from shimmy_ros.models.delayed_tyre.stepping import rk4_linear_propagator, rk4_substeps, ssprk3_substeps
-from shimmy_ros.numerics.delay_roots import rightmost_roots
 
 __all__ = ["DelayedTyre"]
 
 
-class DelayedTyre(Model):
+_SINGULAR = "caster angle reached 90 degrees: the wheel would roll backwards (model singular)"
+_STOPPED = "tyre material no longer moves rearwards through the patch (V cos psi <= q dpsi/dt)"
+
+
+class DelayedTyre(LinearAnalysis, Model):
     """Caster with an elastic tyre whose contact-line deformation has memory (delay 2a/V)."""
 
     name: ClassVar[str] = "delayed_tyre"
@@ -279,8 +282,8 @@ class DelayedTyre(Model):
             + np.sqrt(p["tyre_stiffness"] * g0 / ja)
             + (p["yaw_damping"] + p["tyre_damping"] * g0) / ja
         )
-        self._dt_stable = float(RK4_STABLE / np.max(rate))
         self._member_dt_stable = RK4_STABLE / np.broadcast_to(rate, self.ensemble_shape)
+        self._dt_stable = float(np.min(self._member_dt_stable))  # the ensemble steps with its smallest
 
     # ----------------------------------------------------------------- dynamics
     def _rates(self, psi, om, q, yaw):
@@ -446,36 +449,6 @@ class DelayedTyre(Model):
         )
         return self._join(*stepped)
 
-    def mode_state(
-        self, amplitude: float | np.ndarray, root: complex | np.ndarray | None = None
-    ) -> np.ndarray:
-        """Return a state on the linear mode of ``root`` (default: the rightmost) with caster amplitude [rad].
-
-        psi = A cos(0), dpsi/dt = Re(A lambda), q(x) = A Re(Q(x)) with the eigenfunction
-        Q(x) = l - x + C exp(-lambda (a - x)/V) of the linearised patch PDE
-        (:mod:`~shimmy_ros.models.delayed_tyre.characteristic`), so a simulation started here
-        excites that mode only (up to the discretisation error).
-        """
-        if root is None:
-            roots = self.characteristic_roots(2)
-            root = np.where(roots[..., 0].imag >= 0, roots[..., 0], roots[..., 1])
-        lam = np.asarray(root, dtype=complex)
-        p = self.p
-        e = (...,) + (None,)
-        a, l, v = p["contact_half_length"], p["caster_length"], p["towing_speed"]
-        sigma = self._sigma()
-        c = v * (sigma - l + a) / (sigma * lam + v)
-        x_nodes = a[e] * self.patch.xi
-        shape_q = l[e] - x_nodes + c[e] * np.exp(-lam[e] * (a[e] - x_nodes) / v[e])
-        amp = np.asarray(amplitude, dtype=float)
-        state = np.zeros(np.broadcast_shapes(self.ensemble_shape, amp.shape) + (self.state_size,))
-        state[..., 0] = amp
-        state[..., 1] = amp * lam.real
-        state[..., 2:] = amp[e] * shape_q.real
-        if sigma.ndim == 0 and float(sigma) == 0.0 or np.all(sigma == 0):
-            state[..., 2] = 0.0
-        return self._project_state(state)
-
     def _project_state(self, state: np.ndarray) -> np.ndarray:
         return state
 
@@ -508,87 +481,16 @@ class DelayedTyre(Model):
         if self._single:
             psi, om = float(psi), float(om)
             if abs(psi) >= 0.5 * math.pi:
-                return (
-                    False,
-                    "caster angle reached 90 degrees: the wheel would roll backwards (model singular)",
-                )
+                return False, _SINGULAR
             qom = float(q.max() if om >= 0 else q.min()) * om  # largest q dpsi/dt over the patch
             if self._nk_mode != "linear" and self._v * math.cos(psi) - self._nk * qom <= 0:
-                return (
-                    False,
-                    "tyre material no longer moves rearwards through the patch (V cos psi <= q dpsi/dt)",
-                )
+                return False, _STOPPED
             return True, ""
         if np.max(np.abs(psi)) >= 0.5 * math.pi:
-            return False, "caster angle reached 90 degrees: the wheel would roll backwards (model singular)"
+            return False, _SINGULAR
         if self._nk_mode != "linear":
             # Slowest rearward speed of the material in the patch, V cos psi - q dpsi/dt.
             qom = np.max(q * (om if self._single else om[..., None]), axis=-1)
             if np.any(self.p["towing_speed"] * np.cos(psi) - self.p["nonlinear_kinematics"] * qom <= 0):
-                return (
-                    False,
-                    "tyre material no longer moves rearwards through the patch (V cos psi <= q dpsi/dt)",
-                )
+                return False, _STOPPED
         return True, ""
-
-    # ----------------------------------------------------------------- linear analysis
-    def characteristic_function(self, lam: np.ndarray) -> np.ndarray:
-        """Return D(lambda) for this model's parameters; ``lam`` has shape ensemble + (k,) or ()."""
-        lam = np.asarray(lam, dtype=complex)
-        extra = lam.ndim - len(self.ensemble_shape)
-        idx = (...,) + (None,) * max(extra, 0)
-        p = self.p
-        return characteristic_function(
-            lam,
-            caster_length=p["caster_length"][idx],
-            contact_half_length=p["contact_half_length"][idx],
-            tyre_stiffness=p["tyre_stiffness"][idx],
-            yaw_inertia=self._ja[idx],
-            towing_speed=p["towing_speed"][idx],
-            yaw_damping=p["yaw_damping"][idx],
-            tyre_damping=p["tyre_damping"][idx],
-            relaxation_length=self._sigma()[idx],
-        )
-
-    def collocation_matrix(self, n: int) -> np.ndarray:
-        """Return the linearised system matrix with an n-interval Chebyshev patch, shape E + (n+3, n+3).
-
-        States [psi, omega, q_0..q_n]. For a brush leading edge (sigma = 0) q_0 is pinned to 0 by a
-        far-left decoupled eigenvalue so that it cannot enter the rightmost roots (see
-        :func:`~shimmy_ros.models.delayed_tyre.characteristic.collocation_matrix`).
-        """
-        p = self.p
-        return collocation_matrix(
-            n,
-            caster_length=p["caster_length"],
-            contact_half_length=p["contact_half_length"],
-            tyre_stiffness=p["tyre_stiffness"],
-            yaw_inertia=self._ja,
-            towing_speed=p["towing_speed"],
-            yaw_damping=p["yaw_damping"],
-            tyre_damping=p["tyre_damping"],
-            relaxation_length=self._sigma(),
-        )
-
-    def characteristic_roots(self, count: int = 8) -> np.ndarray:
-        """Return the ``count`` rightmost roots of D(lambda) [1/s], rightmost first, shape E + (count,).
-
-        Chebyshev collocation of the linearised patch PDE, resolution doubled until the roots
-        agree, each refined by Newton on the exact D(lambda) (see :mod:`shimmy_ros.numerics.delay_roots`).
-        NaN marks roots that do not exist (e.g. l = a, where D has only two roots).
-        """
-        roots, used = self.characteristic_roots_with_resolution(count)
-        return roots
-
-    def characteristic_roots_with_resolution(self, count: int = 8) -> tuple[np.ndarray, np.ndarray]:
-        """Return (roots, resolution used); a negative resolution marks points that did not converge."""
-        p = self.p
-        a = p["contact_half_length"]
-        g0 = 2 * a**3 / 3 + 2 * a * p["caster_length"] ** 2
-        omega_n = np.sqrt(p["tyre_stiffness"] * g0 / self._ja)
-        phase = 2 * a * omega_n / p["towing_speed"]  # radians of the natural-frequency wave on the patch
-        n_start = np.maximum(12, 0.6 * phase).astype(int)
-        delay = 2 * a / p["towing_speed"]
-        return rightmost_roots(
-            self.collocation_matrix, self.characteristic_function, delay, count, n_start, n_max=1024
-        )
