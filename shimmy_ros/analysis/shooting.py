@@ -280,11 +280,16 @@ class _PeriodMap:
         x = np.tile(x0, (len(members), 1))
         x[1 : n + 1] += np.diag(h)
         dt = period / steps
-        profile = np.empty((steps + 1, self.npub))
-        profile[0] = x[0, : self.npub]
-        for i in range(steps):
-            x = ens.step(x, dt)
-            profile[i + 1] = x[0, : self.npub]
+        fast = ens.compiled_march(profile=True)
+        if fast is not None:  # the same RK4 in compiled code: numpy's per-step cost is most of a build
+            march, rows = fast
+            x, profile = march(np.ascontiguousarray(x), rows, dt, steps, self.npub)
+        else:
+            profile = np.empty((steps + 1, self.npub))
+            profile[0] = x[0, : self.npub]
+            for i in range(steps):
+                x = ens.step(x, dt)
+                profile[i + 1] = x[0, : self.npub]
         if not np.all(np.isfinite(x)):
             raise ConvergenceError(
                 f"the period map is not finite at T = {period:.6g} s, {self.param_name} = {param:.6g} "
@@ -532,7 +537,7 @@ def _to_phase_zero(model: Model, x0: np.ndarray, period: float) -> np.ndarray:
     dt = model.default_time_step
     x = x0
     for _ in range(int(2 * period / dt) + 2):
-        y = model.step(x, dt)
+        y = model.advance(x, dt, 1)  # one system: compiled where the model has it, the same numbers
         if x[k] < 0 <= y[k]:
             return y if -x[k] > y[k] else x
         x = y

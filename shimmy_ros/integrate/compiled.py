@@ -96,6 +96,32 @@ def rk4_combine(x, dt, k1, k2, k3, k4):
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
+@jitable(inline=True)
+def rk4_row_step(f, row, p, u, dt, k, tmp):
+    """Advance the state ``row`` in place by one classical RK4 step of ``dt`` of the kernel ``f``.
+
+    Compiled code only (inlined into each caller, so the kernel passed is compiled as if written
+    there): ``p`` the system's kernel parameters, ``u`` its input, ``k`` (3, n) and ``tmp`` (n)
+    scratch. The stages and sums of :func:`rk4_stage` and :func:`rk4_combine`, in their order.
+    """
+    n_states = row.size
+    r = f(row, p, u)
+    for i in range(n_states):
+        k[0, i] = r[i]
+        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
+    r = f(tmp, p, u)
+    for i in range(n_states):
+        k[1, i] = r[i]
+        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
+    r = f(tmp, p, u)
+    for i in range(n_states):
+        k[2, i] = r[i]
+        tmp[i] = rk4_stage(row[i], dt, r[i])
+    r = f(tmp, p, u)
+    for i in range(n_states):
+        row[i] = rk4_combine(row[i], dt, k[0, i], k[1, i], k[2, i], r[i])
+
+
 def select(cond, a, b):
     """Return ``a`` where ``cond`` holds, else ``b``, elementwise: np.where on arrays, a branch on scalars.
 
@@ -233,24 +259,61 @@ def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
         k = np.empty((3, n_states))
         tmp = np.empty(n_states)
         for _ in range(n):
-            r = f(y, p, u)
-            for i in range(n_states):
-                k[0, i] = r[i]
-                tmp[i] = rk4_stage(y[i], 0.5 * dt, r[i])
-            r = f(tmp, p, u)
-            for i in range(n_states):
-                k[1, i] = r[i]
-                tmp[i] = rk4_stage(y[i], 0.5 * dt, r[i])
-            r = f(tmp, p, u)
-            for i in range(n_states):
-                k[2, i] = r[i]
-                tmp[i] = rk4_stage(y[i], dt, r[i])
-            r = f(tmp, p, u)
-            for i in range(n_states):
-                y[i] = rk4_combine(y[i], dt, k[0, i], k[1, i], k[2, i], r[i])
+            rk4_row_step(f, y, p, u, dt, k, tmp)
         return y
 
     return steps
+
+
+@jitable
+def window_outputs(n, windows, keep, n_states):
+    """Return the per-window statistics a window march fills, for ``n`` members (see :func:`record_step`).
+
+    ``(lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad_window, states)``.
+    """
+    return (
+        np.full((n, windows), np.inf),
+        np.full((n, windows), -np.inf),
+        np.full(n, np.inf),
+        np.full(n, -np.inf),
+        np.zeros(n),
+        np.full(n, -1.0),
+        np.full(n, -1.0),
+        np.full(n, -1, dtype=np.int64),
+        np.zeros((n, windows if keep else 0, n_states)),
+    )
+
+
+@jitable
+def record_step(out, row, m, w, s, previous, per_window, windows, dt, i_a, i_b, bound, count_from):
+    """Fold member ``m``'s state ``row`` after step ``s`` of window ``w`` into ``out``; return its angle.
+
+    A state that is not finite or past ``|row[i_a]| <= bound`` marks the window (``bad_window``) and
+    is frozen at the zero state (straight rolling, a fixed point). ``previous`` is state ``i_a``
+    before the step: an upward zero crossing from window ``count_from`` on is counted with its time.
+    """
+    lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad_window, states = out
+    finite = True
+    for i in range(row.size):
+        finite = finite and np.isfinite(row[i])
+    if not finite or abs(row[i_a]) > bound:
+        if bad_window[m] < 0:
+            bad_window[m] = w
+        for i in range(row.size):
+            row[i] = 0.0
+    a = row[i_a]
+    lo_a[m, w] = min(lo_a[m, w], a)
+    hi_a[m, w] = max(hi_a[m, w], a)
+    if w == windows - 1:
+        lo_b[m] = min(lo_b[m], row[i_b])
+        hi_b[m] = max(hi_b[m], row[i_b])
+    if w >= count_from and previous < 0.0 and a >= 0.0:
+        t = (w * per_window + s + 1) * dt
+        if first_up[m] < 0.0:
+            first_up[m] = t
+        last_up[m] = t
+        ups[m] += 1.0
+    return a
 
 
 @cache
@@ -276,15 +339,8 @@ def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
     def march(x, pm, dt, per_window, windows, i_a, i_b, bound, count_from, keep):  # pragma: no cover
         n = x.shape[0]
         y = x.copy()
-        lo_a = np.full((n, windows), np.inf)
-        hi_a = np.full((n, windows), -np.inf)
-        lo_b = np.full(n, np.inf)
-        hi_b = np.full(n, -np.inf)
-        ups = np.zeros(n)
-        first_up = np.full(n, -1.0)
-        last_up = np.full(n, -1.0)
-        bad_window = np.full(n, -1, dtype=np.int64)
-        states = np.zeros((n, windows if keep else 0, n_states))
+        out = window_outputs(n, windows, keep, n_states)
+        states = out[8]
         k = np.empty((3, n_states))
         tmp = np.empty(n_states)
         row = np.empty(n_states)
@@ -295,47 +351,58 @@ def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
             for w in range(windows):
                 previous = row[i_a]
                 for s in range(per_window):
-                    r = f(row, p, 0.0)
-                    for i in range(n_states):
-                        k[0, i] = r[i]
-                        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
-                    r = f(tmp, p, 0.0)
-                    for i in range(n_states):
-                        k[1, i] = r[i]
-                        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
-                    r = f(tmp, p, 0.0)
-                    for i in range(n_states):
-                        k[2, i] = r[i]
-                        tmp[i] = rk4_stage(row[i], dt, r[i])
-                    r = f(tmp, p, 0.0)
-                    finite = True
-                    for i in range(n_states):
-                        row[i] = rk4_combine(row[i], dt, k[0, i], k[1, i], k[2, i], r[i])
-                        finite = finite and np.isfinite(row[i])
-                    if not finite or abs(row[i_a]) > bound:
-                        if bad_window[m] < 0:
-                            bad_window[m] = w
-                        for i in range(n_states):
-                            row[i] = 0.0
-                    a = row[i_a]
-                    lo_a[m, w] = min(lo_a[m, w], a)
-                    hi_a[m, w] = max(hi_a[m, w], a)
-                    if w == windows - 1:
-                        lo_b[m] = min(lo_b[m], row[i_b])
-                        hi_b[m] = max(hi_b[m], row[i_b])
-                    if w >= count_from and previous < 0.0 and a >= 0.0:
-                        t = (w * per_window + s + 1) * dt
-                        if first_up[m] < 0.0:
-                            first_up[m] = t
-                        last_up[m] = t
-                        ups[m] += 1.0
-                    previous = a
+                    rk4_row_step(f, row, p, 0.0, dt, k, tmp)
+                    previous = record_step(
+                        out, row, m, w, s, previous, per_window, windows, dt, i_a, i_b, bound, count_from
+                    )
                 if keep:
                     for i in range(n_states):
                         states[m, w, i] = row[i]
             for i in range(n_states):
                 y[m, i] = row[i]
-        return lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad_window, y, states
+        return out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], y, states
+
+    return march
+
+
+@cache
+def compiled_profile_march(kernel: Callable, n_states: int) -> Callable | None:
+    """Return a compiled march of an ensemble through ``steps`` RK4 steps, recording member 0's profile.
+
+    ``march(x, p_members, dt, steps, n_public) -> (x, profile)`` steps every member (row of ``x``,
+    parameters ``p_members[m]``, no input) ``steps`` times and returns the final states and member 0's
+    first ``n_public`` states at every step, shape (steps + 1, n_public): the period map of shooting
+    (a state and its finite-difference columns). The same arithmetic as the numpy loop over
+    :func:`rk4_stage`/:func:`rk4_combine`, with numpy's error model (a division by zero gives inf, as
+    on arrays). None without numba.
+    """
+    if numba is None:
+        return None
+    f = numba.njit(kernel, error_model="numpy")
+
+    @numba.njit(error_model="numpy")
+    def march(x, pm, dt, steps, n_public):  # pragma: no cover - runs as machine code
+        n = x.shape[0]
+        y = x.copy()
+        profile = np.empty((steps + 1, n_public))
+        k = np.empty((3, n_states))
+        tmp = np.empty(n_states)
+        row = np.empty(n_states)
+        for m in range(n):
+            p = pm[m]
+            for i in range(n_states):
+                row[i] = y[m, i]
+            if m == 0:
+                for i in range(n_public):
+                    profile[0, i] = row[i]
+            for s in range(steps):
+                rk4_row_step(f, row, p, 0.0, dt, k, tmp)
+                if m == 0:
+                    for i in range(n_public):
+                        profile[s + 1, i] = row[i]
+            for i in range(n_states):
+                y[m, i] = row[i]
+        return y, profile
 
     return march
 

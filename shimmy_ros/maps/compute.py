@@ -175,12 +175,28 @@ def _required_damping(model, settings, stable, any_grows, timing):
         out[idx] = np.where(ok_top, hi, np.nan)
         return out
 
+    known: dict[tuple[int, float], bool] = {}
+
     def linear_safe(damping, idx):
-        return _rightmost(at(damping, idx))[0] < 0
+        # Both bisections start from the same bracket (and share it while their answers agree): each
+        # (point, damping) pair's roots are computed once.
+        keys = list(zip(idx.tolist(), damping.tolist(), strict=True))
+        todo = np.array([j for j, key in enumerate(keys) if key not in known], dtype=np.int64)
+        if todo.size:
+            decays = _rightmost(at(damping[todo], idx[todo]))[0] < 0
+            known.update(zip((keys[j] for j in todo), decays.tolist(), strict=True))
+        return np.array([known[key] for key in keys], dtype=bool)
 
     def globally_safe(damping, idx):
-        r = _kick_runs(at(damping, idx), np.full(idx.size, settings.kick_max), timing.take(idx))
-        return linear_safe(damping, idx) & ((r["verdict"] == _DECAYED) | (r["verdict"] == _INVALID))
+        # Only linearly safe candidates are run: a run cannot make the others safe (each run is its
+        # own member, so the ones run give the numbers they would among all).
+        safe = linear_safe(damping, idx)
+        run = np.flatnonzero(safe)
+        if run.size:
+            kicks = np.full(run.size, settings.kick_max)
+            r = _kick_runs(at(damping[run], idx[run]), kicks, timing.take(idx[run]))
+            safe[run] = (r["verdict"] == _DECAYED) | (r["verdict"] == _INVALID)
+        return safe
 
     return bisect(~stable, linear_safe), bisect(~stable | any_grows, globally_safe)
 

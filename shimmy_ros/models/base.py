@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from shimmy_ros.errors import ModelValidityError, ParameterError
-from shimmy_ros.integrate.compiled import compiled_rk4, compiled_window_march
+from shimmy_ros.integrate.compiled import compiled_profile_march, compiled_rk4, compiled_window_march
 from shimmy_ros.integrate.fixed_step import Trajectory, rk4_step, simulate
 
 
@@ -314,16 +314,18 @@ class Model:
         """
         return np.ones(self.ensemble_shape, dtype=np.int64)
 
-    def compiled_march(self):
+    def compiled_march(self, profile: bool = False):
         """Return (march, parameters per member) for compiled ensemble runs, or None.
 
         ``march`` is :func:`~shimmy_ros.integrate.compiled.compiled_window_march` of the model's
-        kernel, for a flat ensemble of a model that steps by the default RK4 of its kernel; None for
-        any other model (own stepping, no kernel) or without numba.
+        kernel (``profile``: :func:`~shimmy_ros.integrate.compiled.compiled_profile_march`, shooting's
+        period map), for a flat ensemble of a model that steps by the default RK4 of its kernel; None
+        for any other model (own stepping, no kernel) or without numba.
         """
         if self.kernel is None or type(self).step is not Model.step or len(self.ensemble_shape) != 1:
             return None
-        march = compiled_window_march(type(self).kernel, self.state_size)
+        build = compiled_profile_march if profile else compiled_window_march
+        march = build(type(self).kernel, self.state_size)
         if march is None:
             return None
         rows = self._kernel_rows()

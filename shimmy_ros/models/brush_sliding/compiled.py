@@ -32,7 +32,7 @@ from shimmy_ros.models.brush_sliding.rear_zone import limit_weight, rear_zone_te
 from shimmy_ros.models.delayed_tyre import stepping
 from shimmy_ros.models.delayed_tyre.stepping import ssprk3_final, ssprk3_first, ssprk3_second
 
-__all__ = ["advance_members", "operands"]
+__all__ = ["advance_members", "compiled_march", "operands"]
 
 # Columns of the per-member scalar rows P.
 _V, _INV_A, _A, _L, _KA, _CDA, _BT, _INV_JA, _K, _NB, _H, _RELAX, _NK = range(13)
@@ -200,43 +200,137 @@ def _project(value, bound):
 
 
 @jitable
+def _advance_member(psi, om, q, q1, q2, k, at, Pi, Ni, u, start, weights, wq, h, n_sub_steps):
+    """Return (psi, omega) after ``n_sub_steps`` SSP-RK3 sub-steps of ``h`` [s]; ``q`` is advanced in place.
+
+    ``q1``, ``q2``, ``k``, ``at`` are scratch rows of the patch's length.
+    """
+    bound = Ni[_BOUND]
+    n1 = q.size
+    for _ in range(n_sub_steps):
+        d1p, d1o = _rates(psi, om, q, u, Pi, Ni, start, weights, wq, at, k)
+        p1, o1 = ssprk3_first(psi, h, d1p), ssprk3_first(om, h, d1o)
+        for j in range(n1):
+            q1[j] = _project(ssprk3_first(q[j], h, k[j]), bound[j])
+        d2p, d2o = _rates(p1, o1, q1, u, Pi, Ni, start, weights, wq, at, k)
+        p2, o2 = ssprk3_second(psi, p1, h, d2p), ssprk3_second(om, o1, h, d2o)
+        for j in range(n1):
+            q2[j] = _project(ssprk3_second(q[j], q1[j], h, k[j]), bound[j])
+        d3p, d3o = _rates(p2, o2, q2, u, Pi, Ni, start, weights, wq, at, k)
+        psi, om = ssprk3_final(psi, p2, h, d3p), ssprk3_final(om, o2, h, d3o)
+        for j in range(n1):
+            q[j] = _project(ssprk3_final(q[j], q2[j], h, k[j]), bound[j])
+    return psi, om
+
+
+@jitable
+def _load_member(x, i, q, bound):
+    """Return (psi, omega) of member ``i`` of ``x`` and its deformation in ``q``, projected.
+
+    A state off the admissible set (a shooting iterate, a perturbed edge node) is projected onto it
+    first, so the map does not depend on values the model can never hold.
+    """
+    for j in range(q.size):
+        q[j] = _project(x[i, 2 + j], bound[j])
+    return x[i, 0], x[i, 1]
+
+
+@jitable
 def _advance_members(x, P, N, start, weights, wq, yaw, dt, nsub, n_steps):
     """Return the states (m, size) after ``n_steps`` steps of ``dt`` [s], each ``nsub`` SSP-RK3 sub-steps."""
     m, size = x.shape
     n1 = size - 2
     out = np.empty((m, size))
-    q = np.empty(n1)
-    q1 = np.empty(n1)
-    q2 = np.empty(n1)
-    k = np.empty(n1)
-    at = np.empty(n1)
-    h = dt / nsub
+    q, q1, q2, k, at = np.empty(n1), np.empty(n1), np.empty(n1), np.empty(n1), np.empty(n1)
     for i in range(m):
-        Pi, Ni, u = P[i], N[i], yaw[i]
-        bound = Ni[_BOUND]
-        psi, om = x[i, 0], x[i, 1]
-        # A state off the admissible set (a shooting iterate, a perturbed edge node) is projected onto
-        # it first, so the map does not depend on values the model can never hold.
-        for j in range(n1):
-            q[j] = _project(x[i, 2 + j], bound[j])
-        for _ in range(n_steps * nsub):
-            d1p, d1o = _rates(psi, om, q, u, Pi, Ni, start, weights, wq, at, k)
-            p1, o1 = ssprk3_first(psi, h, d1p), ssprk3_first(om, h, d1o)
-            for j in range(n1):
-                q1[j] = _project(ssprk3_first(q[j], h, k[j]), bound[j])
-            d2p, d2o = _rates(p1, o1, q1, u, Pi, Ni, start, weights, wq, at, k)
-            p2, o2 = ssprk3_second(psi, p1, h, d2p), ssprk3_second(om, o1, h, d2o)
-            for j in range(n1):
-                q2[j] = _project(ssprk3_second(q[j], q1[j], h, k[j]), bound[j])
-            d3p, d3o = _rates(p2, o2, q2, u, Pi, Ni, start, weights, wq, at, k)
-            psi, om = ssprk3_final(psi, p2, h, d3p), ssprk3_final(om, o2, h, d3o)
-            for j in range(n1):
-                q[j] = _project(ssprk3_final(q[j], q2[j], h, k[j]), bound[j])
+        psi, om = _load_member(x, i, q, N[i][_BOUND])
+        psi, om = _advance_member(
+            psi, om, q, q1, q2, k, at, P[i], N[i], yaw[i], start, weights, wq, dt / nsub, n_steps * nsub
+        )
         out[i, 0] = psi
         out[i, 1] = om
         for j in range(n1):
             out[i, 2 + j] = q[j]
     return out
+
+
+@jitable
+def _window_march(
+    x, P, N, start, weights, wq, dt, nsub, per_window, windows, i_a, i_b, bound, count_from, keep
+):
+    """March every member (no input) through windows of steps, with the statistics of a kernel model's march.
+
+    Returns what :func:`~shimmy_ros.integrate.compiled.compiled_window_march`'s march does, from the
+    member stepping of :func:`_advance_members` (one step at a time, as the numpy loop over ``step``).
+    """
+    m, size = x.shape
+    n1 = size - 2
+    y = x.copy()
+    out = integrate_compiled.window_outputs(m, windows, keep, size)
+    states = out[8]
+    q, q1, q2, k, at = np.empty(n1), np.empty(n1), np.empty(n1), np.empty(n1), np.empty(n1)
+    row = np.empty(size)
+    h = dt / nsub
+    for i in range(m):
+        psi, om = _load_member(x, i, q, N[i][_BOUND])
+        row[0], row[1] = psi, om
+        for j in range(n1):
+            row[2 + j] = q[j]
+        for w in range(windows):
+            previous = row[i_a]
+            for s in range(per_window):
+                psi, om = _advance_member(
+                    psi, om, q, q1, q2, k, at, P[i], N[i], 0.0, start, weights, wq, h, nsub
+                )
+                row[0], row[1] = psi, om
+                for j in range(n1):
+                    row[2 + j] = q[j]
+                previous = integrate_compiled.record_step(
+                    out, row, i, w, s, previous, per_window, windows, dt, i_a, i_b, bound, count_from
+                )
+                psi, om = row[0], row[1]  # zero where the step left validity (frozen at straight rolling)
+                for j in range(n1):
+                    q[j] = row[2 + j]
+            if keep:
+                for j in range(size):
+                    states[i, w, j] = row[j]
+        for j in range(size):
+            y[i, j] = row[j]
+    return out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], y, states
+
+
+@jitable
+def _profile_march(x, P, N, start, weights, wq, dt, nsub, steps, n_public):
+    """Return (states, member 0's first ``n_public`` states at every step): shooting's period map.
+
+    The member stepping of :func:`_advance_members`, one step at a time (as the numpy loop over ``step``).
+    """
+    m, size = x.shape
+    n1 = size - 2
+    y = np.empty((m, size))
+    profile = np.empty((steps + 1, n_public))
+    q, q1, q2, k, at = np.empty(n1), np.empty(n1), np.empty(n1), np.empty(n1), np.empty(n1)
+    row = np.empty(size)
+    for i in range(m):
+        psi, om = x[i, 0], x[i, 1]
+        for j in range(n1):
+            q[j] = x[i, 2 + j]
+        for s in range(steps + 1):
+            row[0], row[1] = psi, om
+            for j in range(n1):
+                row[2 + j] = q[j]
+            if i == 0:
+                for j in range(n_public):
+                    profile[s, j] = row[j]
+            if s == steps:
+                break
+            psi, om = _load_member(row.reshape(1, size), 0, q, N[i][_BOUND])
+            psi, om = _advance_member(
+                psi, om, q, q1, q2, k, at, P[i], N[i], 0.0, start, weights, wq, dt / nsub, nsub
+            )
+        for j in range(size):
+            y[i, j] = row[j]
+    return y, profile
 
 
 # Numba's disk cache (cache=True) checks only the file of the cached function itself, but the stepper
@@ -262,12 +356,69 @@ def _keyed(source_key: str):
     return run
 
 
+def _keyed_march(source_key: str):
+    """Return _window_march wrapped in a closure over ``source_key`` (the cache key, see above)."""
+
+    def march(x, P, N, start, weights, wq, dt, nsub, per_window, windows, i_a, i_b, bound, count_from, keep):  # noqa: E501  # pragma: no cover - compiled
+        source_key  # noqa: B018 - a closure cell, part of numba's cache key
+        return _window_march(
+            x, P, N, start, weights, wq, dt, nsub, per_window, windows, i_a, i_b, bound, count_from, keep
+        )
+
+    return march
+
+
+def _keyed_profile(source_key: str):
+    """Return _profile_march wrapped in a closure over ``source_key`` (the cache key, see above)."""
+
+    def march(x, P, N, start, weights, wq, dt, nsub, steps, n_public):  # pragma: no cover - compiled
+        source_key  # noqa: B018 - a closure cell, part of numba's cache key
+        return _profile_march(x, P, N, start, weights, wq, dt, nsub, steps, n_public)
+
+    return march
+
+
 @cache
 def _compiled_advance():
     """Return :func:`_advance_members` compiled (from numba's disk cache if fresh); None without numba."""
     return integrate_compiled.njit_with_source_cache(
         _advance_members, _keyed, _source_key(), error_model="numpy"
     )
+
+
+@cache
+def _compiled_march(profile: bool):
+    """Return :func:`_profile_march` or :func:`_window_march` compiled (disk cache if fresh), or None."""
+    plain, keyed = (_profile_march, _keyed_profile) if profile else (_window_march, _keyed_march)
+    return integrate_compiled.njit_with_source_cache(plain, keyed, _source_key(), error_model="numpy")
+
+
+def compiled_march(model, ops: tuple[np.ndarray, ...], profile: bool):
+    """Return (march, ops) for a flat BrushSliding ensemble with operands ``ops``; None without numba.
+
+    ``profile`` false: ``march(x, ops, dt, per_window, windows, i_a, i_b, bound, count_from, keep)``,
+    a map build's window march with the signature and results of
+    :func:`~shimmy_ros.integrate.compiled.compiled_window_march`'s; true: ``march(x, ops, dt, steps,
+    n_public)``, shooting's period map as
+    :func:`~shimmy_ros.integrate.compiled.compiled_profile_march`'s. Both with the model's sub-step
+    count for ``dt``.
+    """
+    run = _compiled_march(profile)
+    if run is None:
+        return None
+
+    def window(x, ops, dt, per_window, windows, i_a, i_b, bound, count_from, keep):
+        P, N, start, weights, wq = ops
+        return run(
+            x, P, N, start, weights, wq, float(dt), int(model.substeps(dt)), int(per_window), int(windows),
+            int(i_a), int(i_b), float(bound), int(count_from), bool(keep),
+        )  # fmt: skip
+
+    def period(x, ops, dt, steps, n_public):
+        P, N, start, weights, wq = ops
+        return run(x, P, N, start, weights, wq, float(dt), int(model.substeps(dt)), int(steps), int(n_public))
+
+    return (period if profile else window), ops
 
 
 def advance_members(

@@ -77,6 +77,7 @@ import numpy as np
 
 from shimmy_ros.integrate import compiled as integrate_compiled
 from shimmy_ros.models.base import Parameter, Signal
+from shimmy_ros.models.brush_sliding import compiled as brush_compiled
 from shimmy_ros.models.brush_sliding.compiled import advance_members, operands
 from shimmy_ros.models.brush_sliding.rear_zone import limit_band, limit_weight, rear_zone_terms
 from shimmy_ros.models.delayed_tyre import DelayedTyre, contact_patch
@@ -305,6 +306,18 @@ class BrushSliding(DelayedTyre):
         for _ in range(n_steps):
             x = self.numpy_step(x, dt, yaw_torque)
         return x
+
+    def compiled_march(self, profile: bool = False):
+        """Return (march, operands) for compiled map-build runs or shooting of a flat ensemble, or None.
+
+        The marches of :func:`~shimmy_ros.models.brush_sliding.compiled.compiled_march`: the member
+        stepping of :meth:`step`, a whole window or period in one call.
+        """
+        if len(self.ensemble_shape) != 1:
+            return None
+        if self._compiled_ops is None:
+            self._compiled_ops = operands(self)
+        return brush_compiled.compiled_march(self, self._compiled_ops, profile)
 
     def numpy_step(self, x: np.ndarray, dt: float, yaw_torque: np.ndarray | float = 0.0) -> np.ndarray:
         """Advance by ``dt`` [s] through numpy: the compiled path's reference, and the path without numba."""
