@@ -7,7 +7,8 @@ module only combines.
 The numeric estimate (topic ``monitor/estimate``, CSV columns, JSON keys) is the tuple
 :data:`ESTIMATE_FIELDS`, in that order, SI units in the names; NaN where a value does not exist (no
 valid estimate, no map, no cycle there). ``amplitude_rad`` is half the peak-to-peak caster angle over
-the last estimated period, as the maps and the papers' bifurcation diagrams measure a cycle;
+the last estimated period, as the maps and the papers' bifurcation diagrams measure a cycle, of the
+band-limited fit of the samples (fundamental and the harmonics that stand out of the noise);
 ``fundamental_amplitude_rad`` the estimator's amplitude of the dominant sinusoid. They agree for a
 harmonic motion; a large trolley cycle near 90 degrees is nearly a square wave, whose fundamental is
 4/pi times larger.
@@ -21,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shimmy_ros.estimation.cycle_shape import band_limited_half_range
 from shimmy_ros.estimation.estimator import Estimate, EstimatorSettings, OscillationEstimator
 from shimmy_ros.estimation.ring import RingBuffer
 from shimmy_ros.estimation.rules import AlarmRules, Level, RuleSettings, Verdict
@@ -165,7 +167,11 @@ class JointMonitor:
         )
 
     def _peaks(self, angle: Estimate) -> tuple[float, float]:
-        """Half the peak-to-peak angle over the last estimated period and the one before (NaN: none)."""
+        """Half the peak-to-peak angle over the last estimated period and the one before (NaN: none).
+
+        Each from the band-limited fit of the period's raw samples
+        (:mod:`~shimmy_ros.estimation.cycle_shape`), so noise peaks do not add to it.
+        """
         if not (angle.frequency_valid and angle.frequency_hz > 0) or not self._recent.count:
             return math.nan, math.nan
         stamps = self._recent_ns.last(self._recent_ns.size)
@@ -174,10 +180,15 @@ class JointMonitor:
         ok = np.isfinite(values)
         last = ok & (stamps >= stamps[-1] - period)
         before = ok & (stamps < stamps[-1] - period) & (stamps >= stamps[-1] - 2 * period)
-        peak = 0.5 * float(np.ptp(values[last])) if last.any() else math.nan
+        t_s = (stamps - stamps[-1]) * 1e-9
+        f = angle.frequency_hz
+        peak = band_limited_half_range(t_s[last], values[last], f) if last.any() else math.nan
         # the period before only when the buffer reaches back that far
         full = stamps[0] <= stamps[-1] - 2 * period + period // 20
-        return peak, (0.5 * float(np.ptp(values[before])) if before.any() and full else math.nan)
+        earlier = (
+            band_limited_half_range(t_s[before], values[before], f) if before.any() and full else math.nan
+        )
+        return peak, earlier
 
     @staticmethod
     def level_name(level: Level | int) -> str:
