@@ -164,6 +164,18 @@ def _from_checkpoint(stderr: str) -> tuple[int, int]:
     return int(match[1]), int(match[2])
 
 
+def _resume_and_terminate(
+    shimmy, command: list[str], log: Path, name: str, checkpoint: Path, kept: int, total: int
+) -> int:
+    """Rerun a stopped build (it says what it resumes), SIGTERM after a chunk more; return the chunks kept."""
+    again = shimmy(command, log)
+    again.wait_for(lambda: "to compute" in again.stderr, "checkpoint line")
+    assert _from_checkpoint(again.stderr) == (kept, total)
+    again.wait_for(lambda: _chunks(checkpoint) > kept, "one more chunk")
+    again.stop(signal.SIGTERM)
+    return _assert_stopped(again, signal.SIGTERM, name, checkpoint, total)
+
+
 def _assert_stopped(command: Command, sig: int, name: str, checkpoint: Path, total: int) -> int:
     """Check the stop's exit status and its one line; return the chunks the checkpoint keeps."""
     assert command.proc.returncode == 128 + sig, command.stderr
@@ -212,12 +224,10 @@ def test_a_stopped_or_broken_map_build_keeps_its_chunks_and_the_same_command_res
     assert kept < MAP_POINTS, "the build finished before it could be stopped"
 
     # In this process (1 worker): the signal may arrive while compiled code runs.
-    again = shimmy(_map_command(out, 1), tmp_path / "again.log")
-    again.wait_for(lambda: "to compute" in again.stderr, "checkpoint line")
-    assert _from_checkpoint(again.stderr) == (kept, MAP_POINTS)
-    again.wait_for(lambda: _chunks(checkpoint) > kept, "one more chunk")
-    again.stop(signal.SIGTERM)
-    kept = _assert_stopped(again, signal.SIGTERM, "maps build", checkpoint, MAP_POINTS)
+    again = _map_command(out, 1)
+    kept = _resume_and_terminate(
+        shimmy, again, tmp_path / "again.log", "maps build", checkpoint, kept, MAP_POINTS
+    )
     assert kept < MAP_POINTS, "the build finished before it could be stopped"
 
     broken = shimmy(_map_command(out, 2), tmp_path / "broken.log")
@@ -265,12 +275,10 @@ def test_a_stopped_chart_keeps_its_chunks_and_the_same_command_resumes(tmp_path,
     kept = _assert_stopped(first, signal.SIGINT, "chart", checkpoint, CHART_CHUNKS)
     assert kept < CHART_CHUNKS, "the chart's grid was done before it could be stopped"
 
-    again = shimmy(_chart_command(out, 1), tmp_path / "again.log")
-    again.wait_for(lambda: "to compute" in again.stderr, "checkpoint line")
-    assert _from_checkpoint(again.stderr) == (kept, CHART_CHUNKS)
-    again.wait_for(lambda: _chunks(checkpoint) > kept, "one more chunk")
-    again.stop(signal.SIGTERM)
-    kept = _assert_stopped(again, signal.SIGTERM, "chart", checkpoint, CHART_CHUNKS)
+    again = _chart_command(out, 1)
+    kept = _resume_and_terminate(
+        shimmy, again, tmp_path / "again.log", "chart", checkpoint, kept, CHART_CHUNKS
+    )
 
     done = shimmy(_chart_command(out, 2), tmp_path / "done.log")
     assert done.finish() == 0, done.stderr

@@ -101,3 +101,20 @@ def test_shimmy_monitor_on_a_noisy_bag_of_another_writer_publishes_the_denoised_
     tail = [a for a, t in zip(estimates["amplitude_rad"], estimates["t"], strict=True) if t > 10.0]
     print(f"\namplitude_rad after 10 s: {min(tail):.5f} to {max(tail):.5f} rad ({len(tail)} estimates)")
     assert tail and all(a == pytest.approx(amplitude, rel=0.03) for a in tail)
+
+
+def test_the_amplitude_moves_smoothly_with_its_inputs(trolley_cycle):
+    """Inputs moved by 1e-12 (another CPU's roundoff) move the answer by as little, harmonics kept alike."""
+    t, angle, period, _truth = trolley_cycle
+    last = t >= t[-1] - period
+    rng = np.random.default_rng(5)
+    noisy = 0.05 * np.sin(2 * math.pi * 2.7 * t[last]) + rng.normal(0, 0.05 / math.sqrt(2) / 10, last.sum())
+    for x, f in ((angle[last], 1.0 / period), (noisy, 2.7)):
+        base = band_limited_half_range(t[last], x, f)
+        for _ in range(5):
+            moved = band_limited_half_range(
+                t[last] + rng.normal(0, 1e-12, x.size),
+                x * (1 + rng.normal(0, 1e-12, x.size)),
+                f * (1 + 1e-12),
+            )
+            assert moved == pytest.approx(base, rel=1e-8)
