@@ -269,13 +269,17 @@ def test_topics_filter_replays_only_the_chosen_topics(bags, make_node, executor)
     # generated: the recorded clock never reads a log time (its values are sample times)
     assert clocks == sorted(clocks) and clocks[-1] == last_selected
 
-    # --clock-rate 0: nothing at all on /clock.
+    # --clock-rate 0: nothing at all on /clock. --subscribers 2 with only the probe listening: the
+    # replay waits the whole --wait-for-subscribers, then replays to the one it has.
     before = probe.counts()
+    wait_s = 6.0
     proc = _start_replay(
-        bag_dir, "--rate", "8", "--topics", WRENCH, "--clock-rate", "0", "--wait-for-subscribers", "10"
-    )
+        bag_dir, "--rate", "8", "--topics", WRENCH, "--clock-rate", "0",
+        "--wait-for-subscribers", str(wait_s), "--subscribers", "2",
+    )  # fmt: skip
     summary = _finish(executor, proc, lambda: probe.counts()[WRENCH] == before[WRENCH] + want[WRENCH])
     assert summary["clock"] == "off" and summary["topics"] == {WRENCH: want[WRENCH]}
+    assert summary["waited_for_subscribers_s"] >= wait_s
     assert probe.counts() == {**before, WRENCH: before[WRENCH] + want[WRENCH]}
 
 
@@ -320,6 +324,8 @@ def test_replay_waits_for_acknowledgements_and_names_a_subscriber_that_never_giv
             str(ack_timeout_s),
             "--wait-for-subscribers",
             "10",
+            "--subscribers",
+            "2",  # both are discovered by the test, but the replay may find one first
         )
         assert frozen.stdout.readline().strip() == "got"
         frozen.send_signal(signal.SIGSTOP)
@@ -340,6 +346,7 @@ def test_replay_waits_for_acknowledgements_and_names_a_subscriber_that_never_giv
         (["--topics", "/caster/stat"], "/caster/stat not in bag"),
         (["--rate", "0"], "rate must be > 0"),
         (["--clock-rate", "-1"], "clock rate must be >= 0"),
+        (["--subscribers", "0"], "subscribers must be an integer >= 1"),
     ],
 )
 def test_bad_replay_options_are_one_line_errors(bags, args, message):

@@ -18,7 +18,7 @@ def _run(args: argparse.Namespace) -> int:
     from shimmy_ros.nodes.replay_node import ReplayNode, check_options, select_topics
     from shimmy_ros.nodes.runner import run_nodes
 
-    check_options(args.rate, args.clock_rate, args.wait_for_subscribers, args.start_offset)
+    check_options(args.rate, args.clock_rate, args.wait_for_subscribers, args.start_offset, args.subscribers)
     bag = read_bag(args.bag)
     select_topics(bag, args.topics)  # an unknown topic fails here, before ROS starts
     nodes: list[ReplayNode] = []
@@ -31,6 +31,7 @@ def _run(args: argparse.Namespace) -> int:
                 topics=args.topics,
                 clock_rate_hz=args.clock_rate,
                 wait_for_subscribers_s=args.wait_for_subscribers,
+                min_subscribers=args.subscribers,
                 start_offset_s=args.start_offset,
                 ack_timeout_s=args.ack_timeout,
                 context=context,
@@ -96,8 +97,15 @@ def add_parser(subparsers) -> None:
         type=float,
         default=DEFAULT_WAIT_FOR_SUBSCRIBERS_S,
         metavar="S",
-        help="wait up to S [s] for a subscriber on every replayed topic before the first message "
-        f"(default {DEFAULT_WAIT_FOR_SUBSCRIBERS_S:g})",
+        help="wait up to S [s] for --subscribers subscribers on every replayed topic before the first "
+        f"message (default {DEFAULT_WAIT_FOR_SUBSCRIBERS_S:g})",
+    )
+    parser.add_argument(
+        "--subscribers",
+        type=int,
+        default=1,
+        metavar="N",
+        help="wait for at least N subscribers on every replayed topic (default 1)",
     )
     parser.add_argument(
         "--ack-timeout",

@@ -13,12 +13,13 @@ publishes rosgraph_msgs/Clock itself at ``clock_rate_hz`` (0 = off): the playbac
 ``origin + elapsed wall time * rate``, capped at the bag's last log time, and at the end that last
 replayed log time, so ``use_sim_time`` nodes follow the replay.
 
-Before the first message the node waits until every replay publisher has a subscription or
-``wait_for_subscribers_s`` passes. :attr:`ReplayNode.done` becomes true once every matched reliable
-subscriber has acknowledged every replayed message (at least ``drain_s`` and at most
-``ack_timeout_s`` after the last one was published), so nothing is still in flight when the caller
-stops spinning and the process exits: a reliable writer destroyed with unacknowledged samples loses
-them, which on a loaded machine a fixed short drain did.
+Before the first message the node waits until every replay publisher has ``min_subscribers``
+subscriptions or ``wait_for_subscribers_s`` passes (with two listeners, starting on the first one
+discovered would lose the other's first messages: the topics are volatile). :attr:`ReplayNode.done`
+becomes true once every matched reliable subscriber has acknowledged every replayed message (at
+least ``drain_s`` and at most ``ack_timeout_s`` after the last one was published), so nothing is
+still in flight when the caller stops spinning and the process exits: a reliable writer destroyed
+with unacknowledged samples loses them, which on a loaded machine a fixed short drain did.
 """
 
 from __future__ import annotations
@@ -49,9 +50,15 @@ DEFAULT_ACK_TIMEOUT_S = 10.0
 
 
 def check_options(
-    rate: float, clock_rate_hz: float, wait_for_subscribers_s: float, start_offset_s: float
+    rate: float,
+    clock_rate_hz: float,
+    wait_for_subscribers_s: float,
+    start_offset_s: float,
+    min_subscribers: int = 1,
 ) -> None:
-    """Raise ValueError for a replay option out of range (rate > 0, the others >= 0)."""
+    """Raise ValueError for a replay option out of range (rate > 0, min_subscribers >= 1, the others >= 0)."""
+    if not (isinstance(min_subscribers, int) and min_subscribers >= 1):
+        raise ValueError(f"subscribers must be an integer >= 1, not {min_subscribers}")
     if not rate > 0:
         raise ValueError(f"rate must be > 0, not {rate}")
     if not clock_rate_hz >= 0:
@@ -95,13 +102,14 @@ class ReplayNode(UnmanagedShimmyNode):
         topics: Iterable[str] | None = None,
         clock_rate_hz: float = DEFAULT_CLOCK_RATE_HZ,
         wait_for_subscribers_s: float = DEFAULT_WAIT_FOR_SUBSCRIBERS_S,
+        min_subscribers: int = 1,
         start_offset_s: float = 0.0,
         drain_s: float = DEFAULT_DRAIN_S,
         ack_timeout_s: float = DEFAULT_ACK_TIMEOUT_S,
         context: Context | None = None,
         **kwargs,
     ):
-        check_options(rate, clock_rate_hz, wait_for_subscribers_s, start_offset_s)
+        check_options(rate, clock_rate_hz, wait_for_subscribers_s, start_offset_s, min_subscribers)
         self.bag = bag if isinstance(bag, Bag) else read_bag(bag)
         self.topics = select_topics(self.bag, topics)
         classes = {}
@@ -117,6 +125,7 @@ class ReplayNode(UnmanagedShimmyNode):
         self._done = False
         self.unacknowledged_at_exit: list[str] = []
         self.wait_for_subscribers_s = float(wait_for_subscribers_s)
+        self.min_subscribers = min_subscribers
         self._replay_pubs = {
             topic: self.create_publisher(
                 classes[topic],
@@ -201,14 +210,18 @@ class ReplayNode(UnmanagedShimmyNode):
 
     def _subscribers_ready(self, now_ns: int) -> bool:
         if now_ns - self._created_ns >= self.wait_for_subscribers_s * 1e9:
-            missing = [t for t, p in self._replay_pubs.items() if p.get_subscription_count() == 0]
+            missing = [
+                f"{t} ({p.get_subscription_count()})"
+                for t, p in self._replay_pubs.items()
+                if p.get_subscription_count() < self.min_subscribers
+            ]
             if missing:
                 self.get_logger().warning(
-                    f"no subscriber after {self.wait_for_subscribers_s:g} s on {', '.join(missing)}; "
-                    "replaying anyway"
+                    f"fewer than {self.min_subscribers} subscriber(s) after "
+                    f"{self.wait_for_subscribers_s:g} s on {', '.join(missing)}; replaying anyway"
                 )
             return True
-        return all(p.get_subscription_count() > 0 for p in self._replay_pubs.values())
+        return all(p.get_subscription_count() >= self.min_subscribers for p in self._replay_pubs.values())
 
     def _advance(self) -> BagMessage | None:
         if self._next is None and self._messages is not None:
