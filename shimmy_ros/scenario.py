@@ -48,6 +48,7 @@ from shimmy_ros.estimation.estimator import EstimatorSettings
 from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor
 from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.integrate import RealTimeStepper, SimSettings
+from shimmy_ros.kick_timing import kick_timing
 from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.models import create_model
 
@@ -332,7 +333,8 @@ def phase_summary(
     the highest level and the level at the phase's end (:func:`phase_levels`); ``damper`` (simulated
     times [s], mode names) the time [s] in each damper mode and the mode at the phase's end
     (:func:`phase_modes`); ``rules`` (simulated times [s], the monitor's raised rule names at each) the
-    rules raised at any time in the phase, ``monitor_rules``.
+    rules raised at any time in the phase, ``monitor_rules``. A phase that starts at a kick has its
+    response's timing (:func:`shimmy_ros.kick_timing.kick_timing`).
     """
     bounds = scenario.phase_bounds()
     levels = phase_levels(bounds, *monitor) if monitor is not None else None
@@ -364,6 +366,9 @@ def phase_summary(
             phase.update(modes[i])
         if raised is not None:
             phase["monitor_rules"] = raised[i]
+        kicks = [size for at, size in scenario.impulses if at == start]
+        if kicks:
+            phase.update(kick_timing(sum(kicks), start, end, t, angle, monitor, damper))
         phases.append(phase)
     return phases
 

@@ -4,9 +4,10 @@ The brush tyre (beregi_table1, l = 0.02 m) at 0.13 m/s: the shipped map says bis
 linearly stable, a large shimmy cycle beyond a kick threshold). ``play_offline`` runs the sim's
 stepping, the damper's laws as damper_node builds them and the monitor judging at its estimate rate,
 no ROS. Off, a kick above the threshold ends on the cycle; the map's ``required_damping`` (x 1.5)
-keeps every kick up to the map's kick size from it; ``auto`` lets the shimmy start, the monitor sees
-it (ERROR), the active law suppresses it and the damper steps back, having spent less energy than the
-constant scheduled damping on the same run. Everything is simulated time, so no bound is a timing.
+keeps every kick up to the map's kick size from it; ``auto``: the kick's swing passes the map's
+unstable cycle, the monitor says committed shimmy (ERROR) within half a period, the active law
+suppresses it and the damper steps back, having spent less energy than the constant scheduled
+damping on the same run. Everything is simulated time, so no bound is a timing.
 
 Not checked here: that a graph (``shimmy run``) of the same scenario gives the same levels and modes
 per phase; a graph run takes the scenario's duration in wall time (test_main_job plays the main job).
@@ -17,6 +18,7 @@ import pytest
 
 from shimmy_ros.control.laws import NoMapYet, damper_laws
 from shimmy_ros.errors import ParameterError
+from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.models import create_model
 from shimmy_ros.scenario import Scenario, phase_summary, play_offline
@@ -100,7 +102,18 @@ def test_scheduled_from_the_map_keeps_kicks_up_to_the_maps_kick_size_from_shimmy
         print(f"scheduled, kick {kick:g} rad/s: amplitude {before:.2e} then {last:.2e} rad")
         assert last < 0.01 * cycle and last < 0.5 * before, kick  # dies out
         assert set(played.damper_mode) == {"scheduled"}
-        assert ERROR not in played.monitor_level  # never a shimmy to see
+        # The monitor cannot know the damper's damping: the kick's swing past the map's unstable cycle
+        # is committed shimmy for the undamped wheel, a conservative ERROR from the fast path alone,
+        # cleared once a period shows the swing shrinking (then held hold_s).
+        errors = played.monitor_level == ERROR
+        raised = {rule for i in np.nonzero(errors)[0] for rule in played.monitor_rules[i]}
+        assert raised <= {"committed_shimmy", "bistable", "near_boundary"}, (kick, raised)
+        if errors.any():
+            error_t = played.monitor_t_s[errors]
+            assert (
+                error_t[-1] - error_t[0] <= RuleSettings().hold_s + 2.0 / answer["shimmy_frequency_hz"] + 0.1
+            )
+            assert played.monitor_level[-1] == WARN
 
 
 def test_auto_detects_the_shimmy_suppresses_it_and_steps_back(plays, answer):
@@ -121,7 +134,11 @@ def test_auto_detects_the_shimmy_suppresses_it_and_steps_back(plays, answer):
         f"auto: ERROR at {error_s:.2f} s, active at {active_s:.3f} s, released at {auto.t[active[-1]]:.2f} s"
     )
     assert KICK_AT_S < error_s <= active_s < error_s + 1.5 / auto.publish_rate_hz
-    assert amplitude(auto, active_s - 1.0, active_s) > 0.5 * cycle  # it was on the cycle
+    # committed: the swing had passed the fast path's margin on the map's unstable cycle, and the
+    # damper went active within half a period of that crossing
+    committed = RuleSettings().committed_margin * answer["unstable_cycle_amplitude"]
+    crossing_s = auto.t[np.argmax(np.abs(auto.position) >= committed)]
+    assert KICK_AT_S < crossing_s <= active_s <= crossing_s + 0.5 / answer["shimmy_frequency_hz"]
     # suppressed: below 1 % of the cycle within the stated time, and it stays there
     small = np.abs(auto.position) < 0.01 * cycle
     settled = auto.t[np.nonzero(~small)[0][-1] + 1]
@@ -154,7 +171,7 @@ def test_phase_summary_of_an_offline_auto_play(plays):
     assert after["monitor_highest_level"] == "ERROR" and after["monitor_level_at_end"] == "WARN"
     assert list(after["damper_time_in_mode_s"]) == ["scheduled", "active"]
     assert after["damper_mode_at_end"] == "scheduled"
-    assert "past_unstable_cycle" in after["monitor_rules"] and "bistable" in before["monitor_rules"]
+    assert "committed_shimmy" in after["monitor_rules"] and "bistable" in before["monitor_rules"]
 
 
 def test_damper_laws_are_built_from_parameter_values():

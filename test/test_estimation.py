@@ -556,7 +556,7 @@ def test_bad_rule_settings_are_refused():
 
 def test_the_rules_table_lists_every_rule_and_setting_with_its_default():
     table = rules_table()
-    assert table.startswith("| rule | level | condition | settings (default) |")
+    assert table.startswith("| rule | level | condition | settings (default) | needs, and how fast |")
     for rule in RULES:
         assert f"| `{rule.name}` | {rule.level.name} |" in table
     for f in dataclasses.fields(RuleSettings):

@@ -6,12 +6,16 @@ period can hold counts as valid (``change_detection.amplitudes_held``). Tones wi
 noise switched off in three ways check the restart; steady, decaying, square and two-mode motions
 that go on check that nothing restarts them; the main job's scenario, played offline and judged as
 ``shimmy monitor BAG`` judges a bag, checks both on the run that showed the fault (a fundamental of
-0.03 rad for an angle of 1e-4 rad, seconds after the active damper had stopped the shimmy).
+0.03 rad for an angle of 1e-4 rad, seconds after the active damper had stopped the shimmy). Since the
+monitor's committed-shimmy rule makes the main job's damper act within 0.1 s of the kick, the play
+here keeps the damper off until the shimmy is on its cycle and switches it to the active law at
+8.2 s, when the monitor's estimator alone used to call the ERROR.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -156,6 +160,10 @@ def main_job():
     of stamps.
     """
     scenario = load_scenario("brush_bistable_kick")  # `shimmy run`'s default
+    gains = scenario.damper[0][1]["gains_file"]
+    scenario = replace(
+        scenario, damper=((0.0, {"mode": "off"}), (8.2, {"mode": "active", "gains_file": gains}))
+    )
     played = play_offline(scenario)
     assert not played.stopped_reason
     monitor = JointMonitor()

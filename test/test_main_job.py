@@ -141,7 +141,12 @@ def assert_the_story(
     # 3. The large kick starts shimmy (the linear schedule leaves a bistable point unprotected), the
     # monitor says ERROR, the active law suppresses it, the level and the damper step back.
     assert shimmy["peak_abs_caster_angle_rad"] > shimmy_peak_rad and spent[2]["ERROR"] > 1.0
-    assert "past_unstable_cycle" in rules[2] and in_mode[2].get("active", 0.0) > 1.0
+    assert "committed_shimmy" in rules[2] and in_mode[2].get("active", 0.0) > 1.0
+    # the fast path: ERROR within half a period of the swing passing the unstable cycle, the damper
+    # active within 1 s of the kick, the angle below 0.02 rad within 2.5 s of it (measured by the run)
+    assert shimmy["kick_to_error_s"] <= shimmy["kick_to_damper_active_s"] <= 1.0
+    assert shimmy["settled_below_rad"] == 0.02 and shimmy["kick_to_settled_s"] <= 2.5
+    assert small_kick["kick_to_error_s"] is None and small_kick["kick_to_damper_active_s"] is None
     assert shimmy["final_amplitude_rad"] < 0.01 and at_end[2] == "WARN" and modes[2] == "scheduled"
     kick_s = shimmy["start_s"]
     error_s = next(t for t, level in summary["timeline"]["monitor_levels"] if level == "ERROR")
@@ -155,9 +160,9 @@ def assert_the_story(
         f"TIMING {label} kick -> ERROR {error_s - kick_s:.2f} s, ERROR -> active "
         f"{active_s - error_s:.2f} s, active -> below 0.02 rad {suppressed_s:.2f} s"
     )
-    # measured: brush 3.9 and 4.2 s (two periods of the 0.68 Hz cycle after the kick), 0.0 s, 0.6-0.7 s;
-    # trolley isola 0.6 s, 0.0 s, under 1 s
-    assert error_s - kick_s < 8.0 and active_s - error_s < 0.5 and suppressed_s < 3.0
+    assert error_s - kick_s == pytest.approx(shimmy["kick_to_error_s"], abs=1e-3)
+    assert active_s - kick_s == pytest.approx(shimmy["kick_to_damper_active_s"], abs=1e-3)
+    assert active_s - error_s < 0.5 and suppressed_s < 2.5
     # 4. The speed ramp towards a region boundary: the monitor warns of the map's margin before
     # anything grows. Where the ramp enters the map's cell that holds the boundary, the map cannot say
     # on which side the point is and answers for the cell's worst corner (linearly unstable): ERROR,

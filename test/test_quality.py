@@ -101,7 +101,7 @@ LAYERS = (
     ("(top)", "errors", "config_paths", "numerics"),
     ("integrate",),
     ("models",),
-    ("analysis", "maps", "estimation", "control", "bag", "report", "scenario"),
+    ("analysis", "maps", "estimation", "control", "bag", "report", "scenario", "kick_timing"),
     ("nodes", "cli", "testing"),
 )
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shimmy_ros.estimation.cycle_shape import band_limited_half_range
+from shimmy_ros.estimation.deviation import smoothed_deviation
 from shimmy_ros.estimation.estimator import Estimate, EstimatorSettings, OscillationEstimator
 from shimmy_ros.estimation.ring import RingBuffer
 from shimmy_ros.estimation.rules import AlarmRules, Level, RuleSettings, Verdict
@@ -134,6 +135,7 @@ class JointMonitor:
         keep = int(2 * self.estimator_settings.sample_rate_hz / self.estimator_settings.band_low_hz) + 1
         self._recent_ns = RingBuffer(keep, dtype=np.int64)
         self._recent = RingBuffer(keep)
+        self._judged_ns: int | None = None  # the last sample's stamp at the previous judgement
 
     def feed(self, stamps_ns: Sequence[int], angles: Sequence[float], rates: Sequence[float]) -> None:
         """Add samples (any number, in arrival order)."""
@@ -155,12 +157,16 @@ class JointMonitor:
         angle, rate = self.angle.estimate, self.rate.estimate
         peak, before = self._peaks(angle)
         ratio = peak / before if before > 0 else math.nan
+        deviation, recent = self._deviations(angle, map_answer)
+        self._judged_ns = self.last_stamp_ns
         verdict = self.rules.evaluate(
             self.last_stamp_ns,
             angle,
             map_answer,
             map_reason,
             cycle_ratio=ratio if math.isfinite(ratio) else None,
+            deviation=deviation,
+            recent_deviation=recent,
         )
         return MonitorState(
             self.last_stamp_ns, angle, rate, verdict, map_answer, map_reason, towing_speed, peak
@@ -189,6 +195,42 @@ class JointMonitor:
             band_limited_half_range(t_s[before], values[before], f) if before.any() and full else math.nan
         )
         return peak, earlier
+
+    def _deviations(self, angle: Estimate, map_answer: Mapping | None) -> tuple[float | None, float | None]:
+        """Return the largest de-noised deviation [rad] since the last judgement and over the last period.
+
+        :mod:`~shimmy_ros.estimation.deviation`, about the median of the buffer (two periods of the
+        band's slowest frequency; of at most 512 of its samples, evenly spaced). The reference
+        frequency is the fastest known of the map's shimmy cycle and the estimate (the least
+        smoothing: never a peak read low), else the band's top; "the last period" is the slowest
+        known, else the band's bottom. None without samples.
+        """
+        if not self._recent.count:
+            return None, None
+        known = [
+            f
+            for f in (
+                _value(map_answer, "shimmy_frequency_hz"),
+                angle.frequency_hz if angle.frequency_valid else math.nan,
+            )
+            if math.isfinite(f) and f > 0
+        ]
+        st = self.estimator_settings
+        fastest = max(known, default=st.band_high_hz)
+        slowest = min(known, default=st.band_low_hz)
+        stamps = self._recent_ns.last(self._recent_ns.size)
+        values = self._recent.last(self._recent.size)
+        finite = values[np.isfinite(values)]
+        if not finite.size:
+            return None, None
+        centre = float(np.median(finite[:: max(1, finite.size // 512)]))  # as good as all, 10x cheaper
+        since = stamps[-1] - int(1e9 / slowest)
+        recent = smoothed_deviation(stamps, values, fastest, centre, since)
+        tail = stamps[stamps.size - recent.size :]
+        new = recent[tail > self._judged_ns] if self._judged_ns is not None else recent
+        peak_new = float(np.nanmax(new)) if new.size and np.isfinite(new).any() else None
+        peak_recent = float(np.nanmax(recent)) if recent.size and np.isfinite(recent).any() else None
+        return peak_new, peak_recent
 
     @staticmethod
     def level_name(level: Level | int) -> str:

@@ -23,179 +23,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from enum import IntEnum
+from dataclasses import dataclass
 
-from shimmy_ros.errors import ParameterError
+from shimmy_ros.estimation.rule_catalogue import RULES, Level, RuleInfo, RuleSettings, rules_table
 
 __all__ = ["RULES", "AlarmRules", "Level", "Reason", "RuleInfo", "RuleSettings", "Verdict", "rules_table"]
 
 _NS = 1_000_000_000
-
-
-class Level(IntEnum):
-    """Alarm level, numbered as ``diagnostic_msgs/DiagnosticStatus`` (OK 0, WARN 1, ERROR 2)."""
-
-    OK = 0
-    WARN = 1
-    ERROR = 2
-
-
-# unit of each setting, for the table and the error messages
-_UNITS = {
-    "shimmy_amplitude": "rad",
-    "shimmy_cycles": "cycles",
-    "rms_limit": "rad",
-    "growth_rate_limit_1_s": "1/s",
-    "growth_significance": "standard deviations",
-    "growth_cycles": "cycles",
-    "micro_cycles": "cycles",
-    "speed_margin_m_s": "m/s",
-    "clear_ratio": "",
-    "hold_s": "s",
-}
-
-
-@dataclass(frozen=True)
-class RuleSettings:
-    """Thresholds of :class:`AlarmRules` (SI units; amplitudes are caster angle, zero to peak).
-
-    - ``shimmy_amplitude`` [rad]: sustained shimmy at or above it is an ERROR; a sustained
-      oscillation below it is micro-shimmy (5e-3 rad after beregi2019brush, as in the maps).
-    - ``shimmy_cycles``: consecutive cycles above ``shimmy_amplitude`` for ERROR (on-board
-      detectors use about 6).
-    - ``rms_limit`` [rad]: band-limited sliding RMS limit (the EN 14363 / UIC 518 criterion); the
-      default is the RMS of a ``shimmy_amplitude`` sinusoid.
-    - ``growth_rate_limit_1_s`` [1/s]: least envelope growth rate for a growing oscillation, which
-      must also exceed ``growth_significance`` standard deviations of its estimate for
-      ``growth_cycles`` consecutive cycles. Mirrored, it says when an oscillation is *decaying*
-      (a rate below minus that limit): a kick's response dying out raises none of the shimmy rules.
-    - ``micro_cycles``: consecutive cycles of a valid oscillation below ``shimmy_amplitude`` for the
-      micro-shimmy WARN.
-    - ``speed_margin_m_s`` [m/s]: an operating point closer than this to a region boundary (along the
-      towing speed) is a WARN.
-    - ``clear_ratio``: hysteresis; a raised rule clears only below ``clear_ratio`` times its limit
-      (a speed margin above its limit divided by ``clear_ratio``).
-    - ``hold_s`` [s]: a rule stays raised at least this long after its condition cleared.
-    """
-
-    shimmy_amplitude: float = 5e-3
-    shimmy_cycles: float = 6.0
-    rms_limit: float = 5e-3 / math.sqrt(2.0)
-    growth_rate_limit_1_s: float = 0.05
-    growth_significance: float = 3.0
-    growth_cycles: float = 1.0
-    micro_cycles: float = 6.0
-    speed_margin_m_s: float = 0.5
-    clear_ratio: float = 0.8
-    hold_s: float = 3.0
-
-    def __post_init__(self) -> None:
-        """Refuse settings that cannot work, naming the setting and its unit."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ParameterError(f"rule setting {f.name} must be a finite number, got {value!r}")
-            if value < 0:
-                raise ParameterError(f"rule setting {f.name} must be >= 0 {_UNITS[f.name]}, got {value}")
-        if not 0 < self.clear_ratio <= 1:
-            raise ParameterError(f"rule setting clear_ratio must be in (0, 1], got {self.clear_ratio}")
-        if self.shimmy_amplitude <= 0 or self.rms_limit <= 0:
-            raise ParameterError("rule settings shimmy_amplitude and rms_limit must be > 0 rad")
-
-
-@dataclass(frozen=True)
-class RuleInfo:
-    """One rule for the documentation: its name, level, condition and the settings it uses."""
-
-    name: str
-    level: Level
-    condition: str
-    settings: tuple[str, ...]
-
-
-RULES = (
-    RuleInfo(
-        "sustained_shimmy",
-        Level.ERROR,
-        "amplitude valid and >= shimmy_amplitude for shimmy_cycles consecutive cycles, not decaying",
-        ("shimmy_amplitude", "shimmy_cycles"),
-    ),
-    RuleInfo(
-        "rms",
-        Level.ERROR,
-        "band-limited sliding RMS valid and >= rms_limit for shimmy_cycles consecutive cycles of a valid "
-        "oscillation, not decaying",
-        ("rms_limit", "shimmy_cycles"),
-    ),
-    RuleInfo(
-        "growing",
-        Level.ERROR,
-        "growth rate valid (amplitude above the noise floor), >= growth_rate_limit_1_s and >= "
-        "growth_significance standard deviations, for growth_cycles consecutive cycles",
-        ("growth_rate_limit_1_s", "growth_significance", "growth_cycles"),
-    ),
-    RuleInfo(
-        "past_unstable_cycle",
-        Level.ERROR,
-        "at a bistable point, amplitude valid and >= the map's unstable-cycle amplitude (beyond it the "
-        "motion grows to the shimmy cycle), unless decaying below the stable cycle (damping the map lacks)",
-        (),
-    ),
-    RuleInfo(
-        "linearly_unstable",
-        Level.ERROR,
-        "the map says straight rolling is linearly unstable here",
-        (),
-    ),
-    RuleInfo(
-        "bistable",
-        Level.WARN,
-        "the map's region is bistable: stable straight rolling, but a large enough kick starts shimmy",
-        (),
-    ),
-    RuleInfo(
-        "near_boundary",
-        Level.WARN,
-        "the map's speed margin to another region is <= speed_margin_m_s",
-        ("speed_margin_m_s",),
-    ),
-    RuleInfo(
-        "micro_shimmy",
-        Level.WARN,
-        "amplitude valid (above the noise floor) and < shimmy_amplitude for micro_cycles consecutive cycles, "
-        "not decaying",
-        ("shimmy_amplitude", "micro_cycles"),
-    ),
-    RuleInfo(
-        "no_map",
-        Level.WARN,
-        "no valid map, or the operating point is outside the map's grid",
-        (),
-    ),
-)
-
-
-def rules_table(settings: RuleSettings | None = None) -> str:
-    """Return the rules as a Markdown table (rule, level, condition, settings with defaults and units)."""
-    settings = settings or RuleSettings()
-    common = ", ".join(
-        f"`{n}` = {_format(getattr(settings, n))} {_UNITS[n]}" for n in ("clear_ratio", "hold_s")
-    )
-    rows = [
-        "| rule | level | condition | settings (default) |",
-        "|---|---|---|---|",
-    ]
-    for rule in RULES:
-        used = ", ".join(f"`{n}` = {_format(getattr(settings, n))} {_UNITS[n]}" for n in rule.settings) or "-"
-        rows.append(f"| `{rule.name}` | {rule.level.name} | {rule.condition} | {used} |")
-    rows.append("")
-    rows.append(f"Every rule: hysteresis and hold time {common}.")
-    return "\n".join(rows) + "\n"
-
-
-def _format(value: float) -> str:
-    return f"{value:.3g}"
 
 
 @dataclass(frozen=True)
@@ -278,9 +112,17 @@ class AlarmRules:
         self._rules = {rule.name: _Rule() for rule in RULES}
         self._last_ns: int | None = None
         self._damped_floor: float | None = None  # [rad] least amplitude since seen damped below the cycle
+        self._committed_peak = 0.0  # [rad] largest swing since committed_shimmy was raised
 
     def evaluate(
-        self, stamp_ns: int, estimate, map_answer=None, map_reason: str = "", cycle_ratio: float | None = None
+        self,
+        stamp_ns: int,
+        estimate,
+        map_answer=None,
+        map_reason: str = "",
+        cycle_ratio: float | None = None,
+        deviation: float | None = None,
+        recent_deviation: float | None = None,
     ) -> Verdict:
         """Return the verdict at ``stamp_ns`` [ns] for the caster-angle ``estimate`` and ``map_answer``.
 
@@ -289,8 +131,11 @@ class AlarmRules:
         operating point, or None with ``map_reason`` saying why there is no valid map.
         ``cycle_ratio`` is the last period's peak-to-peak amplitude over the one before's, when
         known: a drop below ``clear_ratio`` in one period is decaying whatever the growth estimate
-        (which a non-smooth decay, no exponential, leaves insignificant). Call it at every new
-        estimate: cycles are counted over the time between calls.
+        (which a non-smooth decay, no exponential, leaves insignificant). ``deviation`` [rad] is the
+        largest de-noised caster angle's deviation from its median since the previous call and
+        ``recent_deviation`` [rad] that over the last period (:mod:`.deviation`), None when not
+        known: they raise and keep ``committed_shimmy``. Call it at every new estimate: cycles are
+        counted over the time between calls.
         """
         st = self.settings
         stamp_ns = int(stamp_ns)
@@ -308,7 +153,12 @@ class AlarmRules:
         g_limit = max(st.growth_rate_limit_1_s, st.growth_significance * g_std) if growth_ok else math.inf
         # A kick's response above the limits that dies out is no shimmy: significantly decaying
         # is the mirror of significantly growing.
-        decaying = (growth_ok and g <= -g_limit) or (valid and cycle_ratio is not None and cycle_ratio < r)
+        shrank = valid and cycle_ratio is not None and cycle_ratio < r
+        decaying = (growth_ok and g <= -g_limit) or shrank
+        # A fitted growth the samples contradict (the last period clearly smaller than the one
+        # before) is the fit's: an amplitude-dependent frequency sweeping through a decaying window
+        # reads as growth (the creep tyre at 0.6 m/s, its frequency rising from 0.9 to 1.5 Hz as a
+        # 0.3 rad swing dies out, read +0.3 +- 0.05 1/s).
 
         # oscillation rules, counted over consecutive cycles
         self._count(
@@ -326,8 +176,8 @@ class AlarmRules:
         self._count(
             "growing",
             stamp_ns,
-            on=growth_ok and g >= g_limit,
-            keep=growth_ok and g >= r * g_limit,
+            on=growth_ok and g >= g_limit and not shrank,
+            keep=growth_ok and g >= r * g_limit and not shrank,
             cycles=dt * f,
             needed=st.growth_cycles,
             message=lambda: (
@@ -411,6 +261,31 @@ class AlarmRules:
                 f"unstable cycle, beyond which it grows to the {_amount(cycle, 'rad')} shimmy cycle"
             ),
         )
+        committed = math.inf if separatrix is None else st.committed_margin * separatrix
+        # Kept while the swing stays large and has not shrunk below clear_ratio of its largest since
+        # raised, and raised again while held only by a swing back to that: a damped kick response
+        # (damping the map lacks) clears after a period, before the estimator can say it decays.
+        rule = self._rules["committed_shimmy"]
+        if not rule.raised:
+            self._committed_peak = 0.0
+        self._level_rule(
+            "committed_shimmy",
+            stamp_ns,
+            on=deviation is not None
+            and deviation >= max(committed, r * self._committed_peak)
+            and not damped_below,
+            keep=recent_deviation is not None
+            and recent_deviation >= r * max(committed, self._committed_peak)
+            and not damped_below,
+            message=lambda: (
+                f"shimmy committed: the caster angle swings "
+                f"{max(recent_deviation or 0.0, deviation or 0.0):.2g} rad, past "
+                f"{st.committed_margin:.3g} x the map's {separatrix:.2g} rad unstable cycle; it grows to the "
+                f"{_amount(cycle, 'rad')} shimmy cycle"
+            ),
+        )
+        if rule.raised and rule.cleared_ns is None:
+            self._committed_peak = max(self._committed_peak, recent_deviation or 0.0, deviation or 0.0)
         self._level_rule(
             "bistable",
             stamp_ns,
