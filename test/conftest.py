@@ -156,6 +156,7 @@ ROS_MODULES = {
     "test_groups",
     "test_lifecycle",
     "test_main_job",
+    "test_monitor_input",
     "test_monitor_node",
     "test_monitor_processes",
     "test_nodes_start",

@@ -10,7 +10,7 @@ from shimmy_ros.control.schedules import GainTable, MapDampingSchedule
 from shimmy_ros.errors import ParameterError
 from shimmy_ros.maps.lookup import MapLookup
 
-OK, WARN, ERROR = 0, 1, 2
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
 NS = 1_000_000_000
 SETTINGS = AutoSettings(floor_damping=0.01, release_amplitude=2e-3, release_hold=1.0, monitor_timeout=0.5)
 
@@ -142,7 +142,28 @@ def test_unknown_levels_count_as_warn():
     feed = Feed(AutoEscalation(SETTINGS))
     feed.run(1.5, OK)
     assert feed.run(0.05, math.nan) == "scheduled"
-    assert feed.run(1.5, 3) == "scheduled"  # STALE
+    assert feed.run(1.5, 7) == "scheduled" and not feed.machine.silent
+
+
+def test_a_stale_monitor_is_a_silent_one_from_floor_and_from_active():
+    """STALE (3, no caster state): the scheduled law at once, as after monitor_timeout of silence."""
+    for level, amplitude, law in ((OK, math.nan, "floor"), (ERROR, 0.3, "active")):
+        machine = AutoEscalation(SETTINGS)
+        feed = Feed(machine)
+        feed.run(1.5, level, amplitude)
+        assert machine.law == law
+        feed.run(0.05, STALE)
+        assert machine.law == "scheduled" and machine.silent and machine.level is None
+        (event,) = feed.events[-1:]
+        assert (event.from_law, event.to_law, event.level) == (law, "scheduled", WARN)
+        assert "monitor STALE" in event.reason and "safe scheduled damping" in event.reason
+        n = len(feed.events)
+        feed.run(2.0, STALE)  # one event per silence, and the timeout adds none
+        assert machine.tick(feed.now + 5.0) is None and len(feed.events) == n
+        # states back: the monitor's levels again, as after silence
+        feed.run(0.05, level, amplitude)
+        assert machine.law == ("active" if level == ERROR else "scheduled")
+        assert "monitor heard again" in machine.reason
 
 
 @pytest.mark.parametrize("name", ["floor_damping", "release_amplitude", "release_hold", "monitor_timeout"])

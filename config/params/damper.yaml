@@ -29,3 +29,4 @@
     joint_name: caster                 # JointState joint of the caster
     state_qos: reliable                # caster/state subscription: reliable | sensor_data (best effort)
     speed_msg_type: TwistStamped       # type on towing/velocity: TwistStamped | Twist | Odometry
+    stamp_source: header               # caster/state stamps (a rate differenced from positions): header | receive

@@ -13,6 +13,8 @@
     sim_node: shimmy_sim               # node whose model, set and params.* are followed
     estimate_rate: 20.0                # Hz, judging and monitor/estimate rate
     startup_wait: 3.0                  # s, after the first state, for the sim's answer and the speed
+    input_timeout: 0.0                 # s, no caster state this long: STALE; 0 = max(3 / estimate_rate, 0.5 s)
+    stamp_source: header               # caster/state stamps: header | receive (the node clock at reception)
     estimator:                         # shimmy_ros.estimation.EstimatorSettings
       sample_rate_hz: 1000.0           # Hz, the estimator's grid: set the state rate (the sim's publish_rate)
       band_low_hz: 0.2                 # Hz, band of interest ...

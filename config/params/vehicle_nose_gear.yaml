@@ -26,6 +26,7 @@
     state_qos: sensor_data             # matches a best-effort and a reliable joint_states alike
     speed_msg_type: Odometry
     model: rigid_caster                # the map's model and set: no sim on a vehicle to ask
+    # stamp_source: receive          # a driver that leaves header.stamp 0: stamp at reception
     parameter_set: takacs2005_trolley
     estimator:
       sample_rate_hz: 100.0            # Hz, the joint_states rate

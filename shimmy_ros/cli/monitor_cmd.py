@@ -120,6 +120,8 @@ def _run(args: argparse.Namespace) -> int:
         f"map: {summary['map']}; time at level: {spent}",
         file=sys.stderr,
     )
+    counts = ", ".join(f"{k} {v}" for k, v in result.input_counts.items())
+    print(f"input: {counts}", file=sys.stderr)
     return 0
 
 

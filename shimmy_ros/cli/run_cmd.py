@@ -92,9 +92,16 @@ def _run(args: argparse.Namespace) -> int:
     return result.status
 
 
+def _level_name(level: float) -> str:
+    """Return the name of a monitor level: the rules' OK, WARN, ERROR, or STALE (3: no caster state)."""
+    from shimmy_ros.scenario import LEVEL_NAMES
+
+    return ([*LEVEL_NAMES, "STALE"])[int(level)] if 0 <= level <= len(LEVEL_NAMES) else str(level)
+
+
 def _played(scenario, driver, sim) -> tuple[dict, tuple[np.ndarray, np.ndarray]]:
     """Return one caster's part of the summary (phases, timeline, events) and its (t, angle) samples."""
-    from shimmy_ros.scenario import LEVEL_NAMES, phase_summary
+    from shimmy_ros.scenario import phase_summary
 
     t, angle = driver.recorded()
     part = {
@@ -116,7 +123,7 @@ def _played(scenario, driver, sim) -> tuple[dict, tuple[np.ndarray, np.ndarray]]
     mode_t, modes = driver.damper_modes()
     # simulated time [s] of each change: when the driver saw the level or mode
     part["timeline"] = {
-        "monitor_levels": [[round(float(level_t[i]), 4), LEVEL_NAMES[int(levels[i])]] for i in changed],
+        "monitor_levels": [[round(float(level_t[i]), 4), _level_name(levels[i])] for i in changed],
         "damper_modes": [[round(float(t_), 4), m] for t_, m in zip(mode_t, modes, strict=True)],
     }
     return part, (t, angle)

@@ -9,6 +9,7 @@ The monitor (``monitor/estimate``, :mod:`shimmy_ros.estimation.monitor`) says ho
 | WARN | ``scheduled`` | the schedule's (the map's required damping at the operating point) |
 | ERROR | ``active`` | PD gains (gain schedule, else the fixed gains) |
 | silent for ``monitor_timeout`` (or not heard yet) | ``scheduled`` | the safe value, never off |
+| STALE (no caster state: its estimates are invalid) | ``scheduled`` | as silent |
 
 Hysteresis: a step *up* happens on the first estimate asking for it. A step *down* needs its reason to
 last ``release_hold`` [s] of estimate stamps: out of ``active`` when the amplitude stayed below
@@ -27,11 +28,13 @@ from dataclasses import dataclass
 
 from shimmy_ros.errors import ParameterError
 
-__all__ = ["AUTO_LAWS", "AutoEscalation", "AutoEvent", "AutoSettings", "MonitorEstimate"]
+__all__ = ["AUTO_LAWS", "STALE_LEVEL", "AutoEscalation", "AutoEvent", "AutoSettings", "MonitorEstimate"]
 
 AUTO_LAWS = ("floor", "scheduled", "active")  # in escalation order
 _LAW_OF_LEVEL = {0: "floor", 1: "scheduled", 2: "active"}
 _LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
+# The monitor's level without input (diagnostic_msgs STALE): it knows nothing, as if silent.
+STALE_LEVEL = 3
 _NS = 1_000_000_000
 
 
@@ -60,7 +63,7 @@ class MonitorEstimate:
     """What the machine needs of one monitor estimate; NaN amplitude where there is none."""
 
     stamp_ns: int  # when it was made (or received), integer ns of one monotonic clock
-    level: int  # 0 OK, 1 WARN, 2 ERROR (anything else counts as WARN)
+    level: int  # 0 OK, 1 WARN, 2 ERROR, 3 STALE (counts as silent; anything else counts as WARN)
     amplitude_rad: float = math.nan
     region: str = ""  # the map's region name, "" without a map
 
@@ -113,6 +116,8 @@ class AutoEscalation:
     def on_estimate(self, now_s: float, estimate: MonitorEstimate) -> AutoEvent | None:
         """Take one estimate received at ``now_s`` [s]; return the event if the law changed."""
         s = self.settings
+        if estimate.level == STALE_LEVEL:
+            return self._silence(now_s, "monitor STALE (no caster state)")
         level = _level_of(estimate.level)
         amplitude = float(estimate.amplitude_rad)
         was_silent = self.silent
@@ -160,7 +165,12 @@ class AutoEscalation:
         """Check for a silent monitor at ``now_s`` [s]; return the event if the law changed."""
         if self.silent or now_s - self._last_heard_s <= self.settings.monitor_timeout:
             return None
+        return self._silence(now_s, f"monitor silent for {self.settings.monitor_timeout:g} s")
+
+    def _silence(self, now_s: float, why: str) -> AutoEvent | None:
+        """Go to the safe scheduled law at once: the monitor knows nothing now (``why``)."""
+        if self.silent:
+            return None
         self.silent = True
         self.level = None
-        reason = f"monitor silent for {self.settings.monitor_timeout:g} s: safe scheduled damping"
-        return self._switch(now_s, "scheduled", reason, 1)
+        return self._switch(now_s, "scheduled", f"{why}: safe scheduled damping", 1)

@@ -6,7 +6,9 @@ module only combines.
 
 The numeric estimate (topic ``monitor/estimate``, CSV columns, JSON keys) is the tuple
 :data:`ESTIMATE_FIELDS`, in that order, SI units in the names; NaN where a value does not exist (no
-valid estimate, no map, no cycle there). ``amplitude_rad`` is half the peak-to-peak caster angle over
+valid estimate, no map, no cycle there). ``level`` is the rules' (0 OK, 1 WARN, 2 ERROR) or
+:data:`STALE` when the input stopped (the node's input check, with
+:meth:`MonitorState.without_estimates`). ``amplitude_rad`` is half the peak-to-peak caster angle over
 the last estimated period, as the maps and the papers' bifurcation diagrams measure a cycle, of the
 band-limited fit of the samples (fundamental and the harmonics that stand out of the noise);
 ``fundamental_amplitude_rad`` the estimator's amplitude of the dominant sinusoid. They agree for a
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -27,7 +29,7 @@ from shimmy_ros.estimation.estimator import Estimate, EstimatorSettings, Oscilla
 from shimmy_ros.estimation.ring import RingBuffer
 from shimmy_ros.estimation.rules import AlarmRules, Level, RuleSettings, Verdict
 
-__all__ = ["ESTIMATE_FIELDS", "REGION_CODES", "JointMonitor", "MonitorState", "towing_speed_of"]
+__all__ = ["ESTIMATE_FIELDS", "REGION_CODES", "STALE", "JointMonitor", "MonitorState", "towing_speed_of"]
 
 ESTIMATE_FIELDS = (
     "level",
@@ -49,6 +51,8 @@ ESTIMATE_FIELDS = (
 )
 # region_code: index into this tuple (as in the map files), -1 without a valid map
 REGION_CODES = ("stable", "bistable", "shimmy", "micro_shimmy", "divergent")
+# The level without input (diagnostic_msgs/DiagnosticStatus.STALE), beside the rules' OK, WARN, ERROR.
+STALE = 3
 
 
 def towing_speed_of(msg) -> float:
@@ -105,6 +109,10 @@ class MonitorState:
             _value(self.map_answer, "speed_margin"),
             self.towing_speed,
         )
+
+    def without_estimates(self) -> MonitorState:
+        """Return this state with every estimate invalid (NaN, ``estimate_valid`` 0), the map answer kept."""
+        return replace(self, angle=Estimate(), rate=Estimate(), peak_amplitude=math.nan)
 
     def key_values(self) -> dict[str, str]:
         """Return the diagnostic key-values (numbers formatted, 'nan' where none)."""

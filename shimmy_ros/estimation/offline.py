@@ -5,7 +5,9 @@ record``, the rosbags library) is decoded without ROS. The caster joint is picke
 sensor_msgs/JointState messages (a vehicle's ``joint_states`` holds many joints); the towing speed
 comes from geometry_msgs/TwistStamped, geometry_msgs/Twist or nav_msgs/Odometry. The samples are fed
 and judged in blocks of ``1 / rate_hz`` of header stamps, as the node does at its estimate rate, so
-both give the same estimates on the same messages.
+both give the same estimates on the same messages: the joint read and a missing velocity differenced
+as the node does (:mod:`~shimmy_ros.estimation.joint_input`), the dropped samples counted by the same
+reasons.
 """
 
 from __future__ import annotations
@@ -15,12 +17,11 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from shimmy_ros.bag.metadata import group_run_config
 from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
 from shimmy_ros.errors import ParameterError, ShimmyError
-from shimmy_ros.estimation.estimator import EstimatorSettings
+from shimmy_ros.estimation.estimator import EstimatorSettings, EstimatorStats
+from shimmy_ros.estimation.joint_input import OTHER_JOINT, BackwardDifference, input_counts, read_joint
 from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, towing_speed_of
 from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.maps.lookup import MapLookup
@@ -44,7 +45,8 @@ class BagMonitorResult:
     times: list[float] = field(default_factory=list)
     rows: list[tuple[float, ...]] = field(default_factory=list)
     samples: int = 0
-    messages_without_joint: int = 0
+    # the input's counters by reason (joint_input.INPUT_COUNT_KEYS), as the node's diagnostics
+    input_counts: dict[str, int] = field(default_factory=lambda: input_counts(EstimatorStats(), 0, 0))
 
     def estimates(self) -> dict[str, list]:
         """Return the estimates as columns: ``t`` [s] and every field of ``ESTIMATE_FIELDS``."""
@@ -65,7 +67,7 @@ class BagMonitorResult:
             "state_topic": self.state_topic,
             "speed_topic": self.speed_topic,
             "samples": self.samples,
-            "messages_without_joint": self.messages_without_joint,
+            **self.input_counts,
             "map": self.map_reason or "valid",
             "level_changes": len(self.levels),
             "time_at_level_s": spent,
@@ -122,6 +124,8 @@ def monitor_bag(
     topics = [state_topic] + ([speed_topic] if speed_topic else [])
     types = {t: bag.topics[t].type_name for t in topics}
     monitor = JointMonitor(estimator, rules)
+    differences = BackwardDifference(monitor.estimator_settings.max_gap_s)
+    other_joint = malformed = 0
     block_ns = int(round(1e9 / rate_hz))
     speed = parameters.get("towing_speed", math.nan)
     stamps: list[int] = []
@@ -159,11 +163,11 @@ def monitor_bag(
             if math.isfinite(value):
                 speed = value
             continue
-        names = list(decoded.name)
-        if joint not in names:
-            result.messages_without_joint += 1
+        problem, angle, rate = read_joint(decoded.name, decoded.position, decoded.velocity, joint)
+        if problem:
+            other_joint += problem == OTHER_JOINT
+            malformed += problem != OTHER_JOINT
             continue
-        i = names.index(joint)
         stamp = int(decoded.header.stamp.sec) * 1_000_000_000 + int(decoded.header.stamp.nanosec)
         if origin is None:
             origin, block_end = stamp, stamp + block_ns
@@ -171,9 +175,11 @@ def monitor_bag(
             judge()
             block_end += block_ns
         result.samples += 1
+        differenced = differences.rate(stamp, angle)
         stamps.append(stamp)
-        angles.append(float(decoded.position[i]) if len(decoded.position) > i else np.nan)
-        rates.append(float(decoded.velocity[i]) if len(decoded.velocity) > i else np.nan)
+        angles.append(angle)
+        rates.append(differenced if rate is None else rate)
     if stamps:
         judge()
+    result.input_counts = input_counts(monitor.angle.stats, other_joint, malformed)
     return result

@@ -2,7 +2,9 @@
 
 Topics (relative; SI units):
 - sub ``caster/state`` (sensor_msgs/JointState, the joint ``joint_name``: angle [rad], rate [rad/s];
-  other joints ignored), QoS ``state_qos``: reliable or sensor_data (best effort).
+  other joints ignored), QoS ``state_qos``: reliable or sensor_data (best effort). Without a velocity
+  (an empty array) the rate is the backward difference of the positions over the stamps (the
+  header's, or with ``stamp_source`` ``receive`` the node clock's at reception), as in the monitor.
 - sub ``towing/velocity`` (``speed_msg_type``: TwistStamped, Twist or Odometry; linear.x [m/s]) for
   the schedule.
 - sub ``monitor/estimate`` (std_msgs/Float64MultiArray of the monitor, names in ``layout.dim[0].label``):
@@ -50,6 +52,7 @@ from shimmy_ros.control.laws import (
     mode_name,
 )
 from shimmy_ros.errors import ShimmyError
+from shimmy_ros.estimation.joint_input import BackwardDifference, read_joint
 from shimmy_ros.estimation.monitor import REGION_CODES
 from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.nodes import vehicle_io
@@ -81,6 +84,7 @@ class DamperNode(ShimmyNode):
         self.declare("joint_name", "caster", "JointState joint of the caster")
         vehicle_io.declare_state_qos(self)
         vehicle_io.declare_speed_msg_type(self)
+        vehicle_io.declare_stamp_source(self)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.start()
 
@@ -93,6 +97,7 @@ class DamperNode(ShimmyNode):
         self.joint = self.value("joint_name")
         state_qos = vehicle_io.state_subscription_qos(vehicle_io.state_qos(self), 10)
         speed_type = vehicle_io.speed_msg_type(self)
+        self.stamp_source = vehicle_io.stamp_source(self)
         self._speed_from_topic = False
         self._no_model = f"waiting for the model of {self.resolve_topic_name(self.sim_node)}"
         try:
@@ -113,6 +118,9 @@ class DamperNode(ShimmyNode):
             raise NodeConfigError(f"damper settings rejected: {exc}") from exc
         self.commands_sent = 0
         self.rejected_states = 0
+        self.states_without_rate = 0  # no velocity and no rate differenced yet (first after a gap)
+        # A difference over more than the watchdog's timeout is no rate: the state is stale by then.
+        self._rate = BackwardDifference(self.controller.settings.watchdog_timeout)
         self.estimates_received = 0
         self.malformed_estimates = 0
         self.auto_events: list[AutoEvent] = []
@@ -254,12 +262,16 @@ class DamperNode(ShimmyNode):
     def _on_state(self, msg: JointState) -> None:
         if not self.active:  # an inactive damper commands nothing
             return
-        try:
-            i = vehicle_io.joint_index(msg.name, self.joint)
-            angle, rate = msg.position[i], msg.velocity[i]
-        except (TypeError, IndexError):  # not this joint (index None), or arrays shorter than the names
+        problem, angle, rate = read_joint(msg.name, msg.position, msg.velocity, self.joint)
+        if problem:  # not this joint, or positions not one per name
             self.rejected_states += 1
             return
+        differenced = self._rate.rate(vehicle_io.state_stamp_ns(self, msg, self.stamp_source), angle)
+        if rate is None:
+            if math.isfinite(angle) and not math.isfinite(differenced):
+                self.states_without_rate += 1
+                return
+            rate = differenced
         torque = self.controller.on_state(time.monotonic(), angle, rate, self.speed)
         if torque is None:
             self.rejected_states += 1
@@ -315,6 +327,8 @@ class DamperNode(ShimmyNode):
             "saturated": str(c.saturated),
             "commands_sent": str(self.commands_sent),
             "rejected_states": str(self.rejected_states),
+            "states_without_rate": str(self.states_without_rate),
+            "stamp_source": self.stamp_source,
             "towing_speed_mps": f"{self.speed:g}",
             "schedule_source": self.schedule_source,
             "estimates_received": str(self.estimates_received),

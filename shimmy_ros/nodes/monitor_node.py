@@ -2,9 +2,12 @@
 
 Topics (relative; SI units):
 - sub ``caster/state`` (sensor_msgs/JointState): the joint named by ``joint_name`` (position = angle
-  [rad], velocity = rate [rad/s]); other joints are ignored, so it works on a vehicle's
-  ``joint_states`` (remap ``caster/state:=/joint_states``). Stamps are the header's (integer ns).
-  QoS ``state_qos``: reliable, or sensor_data (best effort: matches a best-effort publisher too).
+  [rad], velocity = rate [rad/s]; without a velocity the rate is the backward difference of the
+  positions, :class:`~shimmy_ros.estimation.joint_input.BackwardDifference`); other joints are
+  ignored (counted as ``other_joint``), so it works on a vehicle's ``joint_states`` (remap
+  ``caster/state:=/joint_states``). Stamps are the header's (integer ns), or with ``stamp_source``
+  ``receive`` the node clock's at reception. QoS ``state_qos``: reliable, or sensor_data (best
+  effort: matches a best-effort publisher too).
 - sub ``towing/velocity``: the towing speed [m/s], type by ``speed_msg_type``: ``TwistStamped``
   (twist.linear.x), ``Twist`` (linear.x) or ``Odometry`` (twist.twist.linear.x).
 - sub ``/parameter_events``: changes of the sim's ``params.*`` (the map's operating point and the
@@ -17,6 +20,12 @@ Topics (relative; SI units):
   Foxglove plot array elements.
 - pub ``/diagnostics``: one status per joint, ``<node>: shimmy <joint>``, with the rules' level and
   message and the estimate as key-values, once a second and at once when the level changes.
+
+The input is checked: no usable caster state (the joint with a finite position) for ``input_timeout``
+makes the level STALE ("no caster state for N s") and every published estimate invalid until states
+return; header stamps that are mostly zero or repeating raise the level to WARN, naming the fix
+(``stamp_source`` ``receive``). Dropped samples are counted by reason
+(:func:`~shimmy_ros.estimation.joint_input.input_counts`).
 
 The estimator and rules are :mod:`shimmy_ros.estimation` (parameters ``estimator.<name>`` and
 ``rules.<name>`` for every field of their settings); the map is :class:`shimmy_ros.maps.lookup.MapLookup`
@@ -34,6 +43,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
@@ -41,7 +51,16 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.estimation.estimator import EstimatorSettings
-from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, JointMonitor, MonitorState
+from shimmy_ros.estimation.joint_input import (
+    OTHER_JOINT,
+    BackwardDifference,
+    InputWatch,
+    StampCheck,
+    default_input_timeout,
+    input_counts,
+    read_joint,
+)
+from shimmy_ros.estimation.monitor import ESTIMATE_FIELDS, STALE, JointMonitor, MonitorState
 from shimmy_ros.estimation.rules import RuleSettings
 from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.nodes import vehicle_io
@@ -82,6 +101,10 @@ class MonitorNode(ShimmyNode):
         self.declare(
             "startup_wait", 3.0, "wall time [s] after the first state for the sim's answer and the speed"
         )
+        self.declare(
+            "input_timeout", 0.0, "no caster state this long [s]: STALE; 0: max(3 / estimate_rate, 0.5 s)"
+        )
+        vehicle_io.declare_stamp_source(self)
         _declare_settings(self, "estimator", EstimatorSettings)
         _declare_settings(self, "rules", RuleSettings)
         self.start()
@@ -100,6 +123,11 @@ class MonitorNode(ShimmyNode):
         self.startup_wait = self.value("startup_wait")
         if not (math.isfinite(self.startup_wait) and self.startup_wait >= 0):
             raise NodeConfigError(f"startup_wait must be >= 0 s, not {self.startup_wait}")
+        input_timeout = self.value("input_timeout")
+        if not (math.isfinite(input_timeout) and input_timeout >= 0):
+            raise NodeConfigError(f"input_timeout must be >= 0 s (0: the default), not {input_timeout}")
+        self.input_timeout = input_timeout or default_input_timeout(estimate_rate)
+        self.stamp_source = vehicle_io.stamp_source(self)
         estimator = _settings(self, "estimator", EstimatorSettings)
         rules = _settings(self, "rules", RuleSettings)
         try:
@@ -124,9 +152,19 @@ class MonitorNode(ShimmyNode):
         self._speed_from_topic = False
         self._pending: tuple[list[int], list[float], list[float]] = ([], [], [])
         self.states_received = 0
-        self.malformed = 0
+        self.other_joint = 0  # messages without the joint (a shared joint_states): no error
+        self.malformed = 0  # messages naming the joint whose position cannot be read
+        self._rate = BackwardDifference(estimator.max_gap_s)  # the estimator's restart rule
+        # The timeout runs on steady time, not the node clock: what stops the input (a driver or a
+        # sim that died, a paused sim) often stops /clock too, and on the node clock the timeout
+        # would stop with it, hiding the failure when it matters. On a replayed bag a recorded
+        # dropout shows only if it lasts input_timeout of wall time at the replay's rate.
+        self.watch = InputWatch(self.input_timeout)
+        self.stamp_check = StampCheck()
+        self.stale = False  # no usable caster state for input_timeout
         self.state: MonitorState | None = None
         self._published_level: int | None = None
+        self._last_check_s: float | None = None
 
         qos = QoSProfile(depth=10)
         self.estimate_pub = self.managed_publisher(Float64MultiArray, "monitor/estimate", qos)
@@ -145,7 +183,11 @@ class MonitorNode(ShimmyNode):
 
     def _activate(self) -> None:
         self.activation_timer(1.0 / self.estimate_rate, self._on_tick)
-        self.activation_timer(1.0, self._publish_diagnostics)
+        # Steady time like the input timeout, so a stopped /clock still gets its STALE said.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._check_period_s = min(0.1, self.input_timeout / 4)
+        self.activation_timer(self._check_period_s, self._check_input, clock=steady)
+        self.activation_timer(1.0, self._publish_diagnostics, clock=steady)
 
     @property
     def lookup(self) -> MapLookup | None:
@@ -168,19 +210,27 @@ class MonitorNode(ShimmyNode):
         if not self.active:  # an inactive monitor judges nothing: no stale window on activate
             return
         self.states_received += 1
+        now = time.monotonic()
         if self._first_state_wall is None:
-            self._first_state_wall = time.monotonic()
-        try:
-            i = list(msg.name).index(self.joint)
-            angle = float(msg.position[i])
-            rate = float(msg.velocity[i]) if len(msg.velocity) > i else math.nan
-        except (ValueError, IndexError, TypeError):
-            self.malformed += 1  # not this joint, or arrays shorter than the names
+            self._first_state_wall = now
+        problem, angle, rate = read_joint(msg.name, msg.position, msg.velocity, self.joint)
+        if problem:
+            if problem == OTHER_JOINT:
+                self.other_joint += 1
+            else:
+                self.malformed += 1
             return
+        stamp = vehicle_io.state_stamp_ns(self, msg, self.stamp_source)
+        if self.stamp_source == "header":
+            self.stamp_check.add(stamp)
+        differenced = self._rate.rate(stamp, angle)
+        if math.isfinite(angle):
+            self.watch.heard(now)
+            self.stale = False
         stamps, angles, rates = self._pending
-        stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        stamps.append(stamp)
         angles.append(angle)
-        rates.append(rate)
+        rates.append(differenced if rate is None else rate)
 
     def _on_speed(self, speed: float) -> None:
         if math.isfinite(speed):
@@ -219,14 +269,42 @@ class MonitorNode(ShimmyNode):
             reason = self.lookup.reason or unknown
         if self._waiting():
             return  # a verdict without the operating point would flash a WARN at every start
-        state = self.monitor.judge(answer, reason, self.speed)
-        if state is None:
-            return
-        self.state = state
-        self._estimate_msg.data = [float(v) for v in state.row()]
+        if not self.stale:
+            state = self.monitor.judge(answer, reason, self.speed)
+            if state is None:
+                return
+            self.state = state
+        self._publish_estimate()
+
+    def _level(self) -> int:
+        """Return the published level: STALE without input, at least WARN with unusable stamps."""
+        if self.stale:
+            return STALE
+        level = int(self.state.verdict.level)
+        return max(level, 1) if self.stamp_check.problem() else level
+
+    def _publish_estimate(self) -> None:
+        state, level = self.state, self._level()
+        row = (state.without_estimates() if self.stale else state).row()
+        self._estimate_msg.data = [float(level), *(float(v) for v in row[1:])]
         self.estimate_pub.publish(self._estimate_msg)
-        if int(state.verdict.level) != self._published_level:
+        if level != self._published_level:
             self._publish_diagnostics()
+
+    def _check_input(self) -> None:
+        """Say STALE at once when the input stopped (steady time, between the estimate ticks)."""
+        if not self.active:
+            return
+        now = time.monotonic()
+        late = self._last_check_s is not None and now - self._last_check_s > 3 * self._check_period_s + 0.1
+        self._last_check_s = now
+        # A check that ran late found the process stalled: states that came meanwhile may still wait
+        # in the queue, so give them a turn before calling the input gone.
+        if late or self.stale or self.state is None or not self.watch.stopped(now):
+            return
+        self.stale = True
+        self.get_logger().warning(f"no caster state for {self.watch.silent_s(now):.1f} s: estimates invalid")
+        self._publish_estimate()
 
     def _waiting(self) -> bool:
         """Tell whether the model or the speed may still come (``startup_wait`` after the first state)."""
@@ -241,21 +319,28 @@ class MonitorNode(ShimmyNode):
             level, message, values = 3, "starting: waiting for the sim's model and towing speed", {}
         elif state is None:
             level, message, values = 1, "no caster state received", {}
+        elif self.stale:
+            silent = self.watch.silent_s(time.monotonic())
+            level, message = STALE, f"no caster state for {silent:.1f} s"
+            values = {**state.without_estimates().key_values(), "rules": "none"}
         else:
-            level, message, values = int(state.verdict.level), state.verdict.message, state.key_values()
-        stats = self.monitor.angle.stats
+            level, message, values = self._level(), state.verdict.message, state.key_values()
+            stamps = self.stamp_check.problem()
+            message = "; ".join([stamps, message]) if stamps else message
+        counts = input_counts(self.monitor.angle.stats, self.other_joint, self.malformed)
         values = {
             **values,
             "states_received": str(self.states_received),
-            "malformed_or_other_joint": str(self.malformed),
-            "samples_dropped": str(stats.dropped),
+            **{k: str(v) for k, v in counts.items()},
+            "stamp_source": self.stamp_source,
+            "input_timeout_s": f"{self.input_timeout:g}",
             "map_file": str(self.lookup.path) if self.lookup is not None else "",
         }
         if warnings:
             level, message = max(level, 1), "; ".join([message, *warnings])
         status = node_status(self, f"shimmy {self.joint}", bytes([level]), message, values)
         publish_status(self.diag_pub, status, self.get_clock().now().to_msg())
-        self._published_level = level if state is not None else None
+        self._published_level = self._level() if state is not None else None
 
 
 def main() -> None:

@@ -4,7 +4,9 @@ One place for what the sim, the damper and the monitor share when they run on a 
 on each other: the towing speed arrives as ``geometry_msgs/TwistStamped`` (default), ``Twist`` (a
 ``cmd_vel``) or ``nav_msgs/Odometry``, chosen by the parameter ``speed_msg_type``; the caster is one
 joint among many in a ``sensor_msgs/JointState`` (``joint_name``, other joints ``joint_prefix``-ed,
-``frame_id``); the state topics are published ``reliable`` (default) or ``sensor_data`` (best effort).
+``frame_id``); the state topics are published ``reliable`` (default) or ``sensor_data`` (best effort);
+a state's stamp is its header's (``stamp_source`` ``header``) or, for a driver that leaves the header
+unstamped, the node clock's at reception (``receive``).
 
 ROS 2 matches a best-effort subscription with both kinds of publisher, but a reliable subscription
 with a best-effort publisher never: it receives nothing (rclpy reports an incompatible-QoS event).
@@ -26,16 +28,20 @@ from shimmy_ros.nodes.runner import NodeConfigError
 __all__ = [
     "CASTER_JOINT",
     "SPEED_MSG_TYPES",
+    "STAMP_SOURCES",
     "STATE_QOS",
     "JointNaming",
     "declare_joint_naming",
     "declare_speed_msg_type",
+    "declare_stamp_source",
     "declare_state_qos",
     "joint_index",
     "joint_naming",
     "speed_message",
     "speed_msg_type",
+    "stamp_source",
     "state_qos",
+    "state_stamp_ns",
     "state_publisher_qos",
     "state_subscription_qos",
     "subscribe_towing_speed",
@@ -46,6 +52,7 @@ CASTER_JOINT = "caster"
 # speed_msg_type -> message class; towing_speed_of reads linear.x [m/s] of each
 SPEED_MSG_TYPES = {"TwistStamped": TwistStamped, "Twist": Twist, "Odometry": Odometry}
 STATE_QOS = ("reliable", "sensor_data")
+STAMP_SOURCES = ("header", "receive")
 
 
 def _choice(parameter: str, value: str, allowed: Sequence[str]) -> str:
@@ -130,6 +137,25 @@ def state_subscription_qos(kind: str, depth: int) -> QoSProfile:
         reliability=reliability,
         durability=DurabilityPolicy.VOLATILE,
     )
+
+
+def declare_stamp_source(node) -> None:
+    """Declare ``stamp_source`` (header | receive) on ``node`` (in its constructor)."""
+    node.declare(
+        "stamp_source", "header", "caster/state stamps: header | receive (the node clock at reception)"
+    )
+
+
+def stamp_source(node) -> str:
+    """Return ``node``'s ``stamp_source``; an unknown one raises NodeConfigError (configure fails)."""
+    return _choice("stamp_source", node.value("stamp_source"), STAMP_SOURCES)
+
+
+def state_stamp_ns(node, msg, source: str) -> int:
+    """Return the stamp [integer ns] of the state ``msg``: its header's, or ``node``'s clock now (receive)."""
+    if source == "receive":
+        return node.get_clock().now().nanoseconds
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 @dataclass(frozen=True)
