@@ -246,6 +246,23 @@ def test_out_of_range_parameter_is_refused_and_the_node_keeps_running(make_node,
     assert spin_until(executor, lambda: sim.published > before + 50)
 
 
+def test_every_command_of_a_burst_reaches_the_sim_and_the_newest_is_applied(make_node, executor):
+    """Commands published faster than the sim takes them are all taken, in order (none overwritten)."""
+    sim = make_node(SimNode, parameter_overrides=params(publish_clock=False))
+    probe = make_node("probe")
+    cmd = probe.create_publisher(WrenchStamped, "damper/torque_command", 10)
+    assert spin_until(executor, lambda: cmd.get_subscription_count() > 0)
+    before = sim.commands_received
+    for torque in (1e-4, 2e-4, 3e-4, 4e-4, 5e-4):  # no spin in between: all five wait for the sim
+        msg = WrenchStamped()
+        msg.wrench.torque.z = torque
+        cmd.publish(msg)
+    assert spin_until(executor, lambda: sim.commands_received == before + 5)
+    assert sim._command_torque == 5e-4  # the newest, as published (a transported double, not computed)
+    values = {kv.key: kv.value for kv in sim.health_status().values}
+    assert values["commands_received"] == str(before + 5)
+
+
 def test_non_finite_inputs_are_ignored_and_reported(make_node, executor):
     sim = make_node(SimNode, parameter_overrides=params(publish_clock=False))
     probe = make_node("probe")

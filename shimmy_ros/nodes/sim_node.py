@@ -126,6 +126,7 @@ class SimNode(ShimmyNode):
         self.get_logger().info(f"preparing {model_name} ({pset or 'defaults'}): compiling the model")
         self.model.advance(self.stepper.state, self.stepper.time_step, 1)
         self.rejected_commands = 0
+        self.commands_received = 0  # every torque command taken, finite or not
         self.rejected_speeds = 0
         self.rejected_kicks = 0
         self.published = 0
@@ -140,7 +141,10 @@ class SimNode(ShimmyNode):
         self.clock_pub = self.managed_publisher(ClockMsg, "/clock", qos) if settings.publish_clock else None
         self.diag_pub = self.managed_publisher(DiagnosticArray, "/diagnostics", 10)
         # Depth 1: only the newest command matters; a queue of old ones would add latency to the loop.
-        self.managed_subscription(WrenchStamped, "damper/torque_command", self._on_command, 1)
+        # Depth 10, not 1: the newest command is applied either way, but with depth 1 a command that
+        # arrived while the executor was busy was overwritten unseen by the next (at 1 kHz with the
+        # monitor in the process, 30-40 % of the damper's answers never reached this callback).
+        self.managed_subscription(WrenchStamped, "damper/torque_command", self._on_command, 10)
         vehicle_io.subscribe_towing_speed(self, speed_type, self._on_speed)
         self.managed_subscription(Float64, "caster/kick", self._on_kick, 10)
         self.managed_service(Trigger, "~/reset", self._on_reset)
@@ -289,6 +293,7 @@ class SimNode(ShimmyNode):
 
     # ----------------------------------------------------------------- inputs
     def _on_command(self, msg: WrenchStamped) -> None:
+        self.commands_received += 1
         torque = msg.wrench.torque.z
         if not math.isfinite(torque):
             self.rejected_commands += 1
@@ -404,6 +409,7 @@ class SimNode(ShimmyNode):
             "late_callbacks": str(h.late_calls),
             "caught_up_periods": str(h.caught_up_periods),
             "max_burst_periods": str(h.max_burst),
+            "commands_received": str(self.commands_received),
             "rejected_commands": str(self.rejected_commands),
             "rejected_speeds": str(self.rejected_speeds),
             "rejected_kicks": str(self.rejected_kicks),
