@@ -665,9 +665,9 @@ def play_offline(
             verdicts.append((now, row[level_of], row[amplitude_of]))
             raised.append(tuple(sorted(r.rule for r in state.verdict.reasons)))
             region = (state.map_answer or {}).get("region") or ""
-            estimate = MonitorEstimate(
-                int(state.stamp_ns), int(row[level_of]), float(row[amplitude_of]), region
-            )
+            level = int(row[level_of])
+            rules = tuple(r.rule for r in state.verdict.reasons if int(r.level) == level)
+            estimate = MonitorEstimate(int(state.stamp_ns), level, float(row[amplitude_of]), region, rules)
             controller.on_estimate(now, estimate)
         controller.check_monitor(now)
         command = controller.on_state(now, float(x[pos]), rate_now, speed)

@@ -168,6 +168,7 @@ ROS_MODULES = {
     "test_sim_startup_parameters",
     "test_testing_harness",
     "test_vehicle_io",
+    "test_vehicle_processes",
 }
 
 

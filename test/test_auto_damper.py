@@ -23,11 +23,14 @@ class Feed:
         self.k = 0
         self.events = []
 
-    def run(self, seconds: float, level: int, amplitude: float = math.nan, region: str = "bistable"):
+    def run(
+        self, seconds: float, level: int, amplitude: float = math.nan, region: str = "bistable", rules=()
+    ):
         for _ in range(round(seconds * 20)):
             self.k += 1
             stamp = self.k * NS // 20
-            event = self.machine.on_estimate(stamp / NS, MonitorEstimate(stamp, level, amplitude, region))
+            estimate = MonitorEstimate(stamp, level, amplitude, region, rules)
+            event = self.machine.on_estimate(stamp / NS, estimate)
             if event is not None:
                 self.events.append(event)
         return self.machine.law
@@ -49,21 +52,34 @@ def test_ok_steps_down_to_floor_only_after_the_hold():
     assert feed.run(0.1, OK, region="stable") == "floor"
     (event,) = feed.events
     assert (event.from_law, event.to_law, event.level) == ("scheduled", "floor", OK)
-    assert "monitor OK (stable)" in event.reason and "1 s" in event.reason
+    assert event.reason == "monitor OK for 1 s"
     assert event.message().startswith("auto: scheduled -> floor: ")
 
 
 def test_warn_escalates_at_once_and_error_at_once():
     feed = Feed(AutoEscalation(SETTINGS))
     feed.run(1.5, OK)
-    assert feed.run(0.05, WARN) == "scheduled"  # the first WARN estimate
-    assert feed.run(0.05, ERROR, 0.2) == "active"
+    assert feed.run(0.05, WARN, rules=("bistable",)) == "scheduled"  # the first WARN estimate
+    assert feed.run(0.05, ERROR, 0.2, rules=("growing", "rms")) == "active"
     assert [(e.from_law, e.to_law, e.level) for e in feed.events] == [
         ("scheduled", "floor", OK),
         ("floor", "scheduled", WARN),
         ("scheduled", "active", ERROR),
     ]
-    assert feed.events[2].reason == "monitor ERROR (bistable)"
+    # the rules that fired, not the map's region
+    assert [e.reason for e in feed.events[1:]] == ["monitor WARN (bistable)", "monitor ERROR (growing, rms)"]
+
+
+def test_rules_arriving_after_the_estimate_are_named_in_its_reason():
+    machine = AutoEscalation(SETTINGS)
+    feed = Feed(machine)
+    feed.run(0.05, ERROR, 0.2, region="shimmy", rules=None)  # the monitor's status is still on its way
+    (event,) = feed.events
+    assert event.reason == "monitor ERROR (rules not heard; map region shimmy)" and not event.rules_known
+    assert machine.reason == event.reason
+    named = machine.name_rules(event, ("linearly_unstable",))
+    assert named.reason == "monitor ERROR (linearly_unstable)" and named.rules_known
+    assert machine.reason == named.reason and (named.from_law, named.to_law) == ("scheduled", "active")
 
 
 def test_ok_to_error_goes_straight_to_active():

@@ -158,8 +158,13 @@ def test_phase_summary_of_an_offline_auto_play(plays):
 
 
 def test_damper_laws_are_built_from_parameter_values():
-    laws = damper_laws({"mode": "auto", "schedule_source": "map"})
+    laws = damper_laws({"mode": "auto", "schedule_source": "map", "rate_gain": 0.01})
     assert isinstance(laws.schedule, NoMapYet) and laws.gain_schedule is None  # no model to follow yet
+    for mode in ("auto", "active"):  # no gain table and gains (0, 0): an ERROR would get 0 N m
+        with pytest.raises(ValueError, match=f"mode '{mode}' needs an active law"):
+            damper_laws({"mode": mode})
+    with pytest.raises(ValueError, match="needs an active law"):
+        damper_laws({"rate_gain": 0.0}, previous=laws)
     table = damper_laws({"mode": "scheduled", "schedule_file": "brush_sliding_beregi_table1_l0.02.yaml"})
     assert table.schedule.damping_at(SPEED) > 0
     again = damper_laws({"passive_damping": 0.5}, previous=table)

@@ -157,7 +157,7 @@ def test_trolley_warn_is_scheduled_a_kick_is_active_and_the_decay_steps_back(
     )
     assert to_active < LATENCY_S
     _, level, message = wire.event("scheduled -> active")
-    assert level == ERROR and "monitor ERROR" in message
+    assert level == ERROR and "monitor ERROR (" in message and "rules not heard" not in message, message
 
     # suppressed: the monitor steps back to WARN (its hold), the damper to scheduled (its own hold)
     went_active = wire.first_law("active", erred)
@@ -210,6 +210,7 @@ def test_creep_tyre_ok_is_floor_warn_is_the_fallback_and_a_silent_monitor_gives_
         parameter_overrides=params(
             mode="auto", schedule_source="map", torque_rate_limit=1e6, auto_floor_damping=floor,
             auto_fallback_damping=fallback, auto_release_hold=hold, auto_monitor_timeout=timeout,
+            rate_gain=0.01,  # an active law (never reached here): auto refuses an empty one
         ),
     )  # fmt: skip
     assert spin_until(package_executor, lambda: wire.first_level(OK) is not None, timeout=30.0)
@@ -220,7 +221,7 @@ def test_creep_tyre_ok_is_floor_warn_is_the_fallback_and_a_silent_monitor_gives_
     assert hold - 0.1 < to_floor < hold + LATENCY_S
     assert wire.first_law("scheduled", 0.0) is not None  # before: the safe scheduled law (0 here)
     _, level, message = wire.event("scheduled -> floor")
-    assert level == OK and "monitor OK (stable)" in message
+    assert level == OK and "monitor OK for" in message
 
     sim.set_parameters(params(**{"params.yaw_damping": 1e-3}))
     changed = time.monotonic()
@@ -255,7 +256,7 @@ def test_creep_tyre_ok_is_floor_warn_is_the_fallback_and_a_silent_monitor_gives_
 
 
 def test_an_estimate_without_the_needed_labels_is_counted_and_ignored(make_package_node, package_executor):
-    damper = make_package_node(DamperNode, parameter_overrides=params(mode="auto"))
+    damper = make_package_node(DamperNode, parameter_overrides=params(mode="auto", rate_gain=0.01))
     probe = make_package_node("probe")
     pub = probe.create_publisher(Float64MultiArray, "monitor/estimate", 10)
     assert spin_until(package_executor, lambda: pub.get_subscription_count() > 0, timeout=10.0)
@@ -266,5 +267,7 @@ def test_an_estimate_without_the_needed_labels_is_counted_and_ignored(make_packa
     for msg in (bad, Float64MultiArray(data=[2.0]), good):
         pub.publish(msg)
     assert spin_until(package_executor, lambda: damper.estimates_received == 3, timeout=10.0)
-    assert damper.malformed_estimates == 2
-    assert damper.effective_mode == "active" and damper.auto_events[-1].to_law == "active"
+    assert damper.malformed_estimates == 2 and damper.effective_mode == "active"
+    # no monitor's status names the rules: the change is reported without them once the wait is over
+    assert spin_until(package_executor, lambda: damper.auto_events, timeout=10.0)
+    assert damper.auto_events[0].to_law == "active" and "rules not heard" in damper.auto_events[0].reason

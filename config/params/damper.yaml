@@ -23,6 +23,9 @@
     gains_file: ""                     # active gains over speed, relative to config/damping/
     model: ""                          # map: model; "" = the sim's (asked from sim_node)
     parameter_set: ""                  # map: its parameter set
+    # With model given (no sim): the model's parameters as its operating point, as in vehicle_nose_gear.yaml:
+    # params:
+    #   caster_length: 0.05            # m (`shimmy models` lists every model's, with units and ranges)
     sim_node: shimmy_sim               # node whose model and params.* are followed
     towing_speed: 1.0                  # m/s, schedule speed until towing/velocity arrives
     # On a vehicle (see vehicle_nose_gear.yaml):

@@ -10,6 +10,9 @@
     model: ""                          # whose risk map; "" = the sim's (asked from sim_node)
     parameter_set: ""                  # its parameter set; with model "": the sim's
     map_file: ""                       # risk map (.nc); "" = config/maps/<model>_<set>.nc
+    # With model given (no sim): the model's parameters as its operating point, as in vehicle_nose_gear.yaml:
+    # params:
+    #   caster_length: 0.05            # m (`shimmy models` lists every model's, with units and ranges)
     sim_node: shimmy_sim               # node whose model, set and params.* are followed
     estimate_rate: 20.0                # Hz, judging and monitor/estimate rate
     startup_wait: 3.0                  # s, after the first state, for the sim's answer and the speed

@@ -8,6 +8,9 @@
 #       -r caster/state:=/joint_states -r towing/velocity:=/odom
 # and, to stand in for the vehicle (the trolley's parameter set as the gear), the sim with the same file
 # and remaps. Only the values differing from the defaults (config/params/<node>.yaml) are given.
+# The gear's own parameters (`params:`, SI, `shimmy models` lists them) are the map's operating point
+# for the monitor and the damper, which have no sim to ask: give each the gear's values (a -p after the
+# file overrides one, e.g. -p params.caster_length:=0.03). A misspelt or out-of-range one is refused.
 /**/shimmy_sim:
   ros__parameters:
     model: rigid_caster
@@ -20,6 +23,8 @@
     wrench_frame_id: nose_contact
     state_qos: sensor_data             # best effort: only best-effort subscribers receive it
     speed_msg_type: Odometry           # twist.twist.linear.x [m/s]
+    params:
+      caster_length: 0.05              # m, the gear's (the set's value)
 /**/shimmy_monitor:
   ros__parameters:
     joint_name: nose_caster
@@ -27,12 +32,22 @@
     speed_msg_type: Odometry
     model: rigid_caster                # the map's model and set: no sim on a vehicle to ask
     parameter_set: takacs2005_trolley
+    params:
+      caster_length: 0.05              # m, the gear's: the map's operating point
     estimator:
       sample_rate_hz: 100.0            # Hz, the joint_states rate
 /**/shimmy_damper:
   ros__parameters:
-    mode: passive
-    passive_damping: 0.05              # N m s/rad
+    mode: auto                         # the monitor picks the law (README: damper mode auto)
+    schedule_source: map               # WARN: the map's damping at the gear's operating point ...
+    model: rigid_caster                # ... of this model and set (no sim to ask)
+    parameter_set: takacs2005_trolley
+    params:
+      caster_length: 0.05              # m, the gear's, as the monitor's
+    # ERROR: PD gains over speed for the trolley at l = 0.05 m (config/damping/README.md); a gear of
+    # another caster length needs its own table (shimmy schedule ... --gains)
+    gains_file: rigid_caster_takacs2005_trolley_l0.05_gains.yaml
+    passive_damping: 0.05              # N m s/rad, the law of mode:=passive
     joint_name: nose_caster
     state_qos: sensor_data
     speed_msg_type: Odometry

@@ -18,12 +18,17 @@ down at once when it drops); out of ``scheduled`` to ``floor`` when the monitor 
 NaN amplitude (no valid oscillation above the estimator's noise floor) counts as below. So a level
 flickering between OK and WARN does not toggle the damping, and ``active`` is left only once the
 shimmy has died out and the monitor no longer sees it.
+
+A change's reason names the monitor's rules at its level that asked for it, "monitor ERROR
+(linearly_unstable)", when the estimate comes with them (the node reads them from the monitor's
+diagnostics, which may arrive just after the estimate: :meth:`AutoEscalation.name_rules` names them
+then); else the map region, "monitor ERROR (rules not heard; map region shimmy)".
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from shimmy_ros.errors import ParameterError
 
@@ -63,6 +68,7 @@ class MonitorEstimate:
     level: int  # 0 OK, 1 WARN, 2 ERROR (anything else counts as WARN)
     amplitude_rad: float = math.nan
     region: str = ""  # the map's region name, "" without a map
+    rules: tuple[str, ...] | None = None  # the monitor's raised rules at this level; None: not known
 
 
 @dataclass(frozen=True)
@@ -74,10 +80,22 @@ class AutoEvent:
     to_law: str
     reason: str
     level: int  # 0 OK, 1 WARN, 2 ERROR (a silent monitor: WARN)
+    heard: str = ""  # the part of the reason saying what the monitor said ("" for a silent monitor)
+    rules_known: bool = True  # False: the monitor's rules were not known when it happened
 
     def message(self) -> str:
         """Return 'auto: from -> to: reason'."""
         return f"auto: {self.from_law} -> {self.to_law}: {self.reason}"
+
+
+def heard_text(level: int, rules: tuple[str, ...] | None, region: str = "") -> str:
+    """Return what the monitor said: 'monitor ERROR (linearly_unstable)', or the region without rules."""
+    name = f"monitor {_LEVEL_NAMES[level]}"
+    if level == 0:  # no rule raises OK
+        return name
+    if rules is None:
+        return f"{name} (rules not heard" + (f"; map region {region})" if region else ")")
+    return f"{name} ({', '.join(rules)})" if rules else name
 
 
 def _level_of(value: float) -> int:
@@ -101,31 +119,44 @@ class AutoEscalation:
         self._last_heard_s = math.nan  # receive time [s] of the last estimate
         self._down_since_ns: int | None = None  # first stamp of the current step-down reason
 
-    def _switch(self, now_s: float, to_law: str, reason: str, level: int) -> AutoEvent | None:
+    def _switch(
+        self, now_s: float, to_law: str, reason: str, level: int, heard: str = "", known: bool = True
+    ) -> AutoEvent | None:
         self.reason = reason
         self._down_since_ns = None
         if to_law == self.law:
             return None
-        event = AutoEvent(now_s, self.law, to_law, reason, level)
+        event = AutoEvent(now_s, self.law, to_law, reason, level, heard, known)
         self.law = to_law
         return event
+
+    def name_rules(self, event: AutoEvent, rules: tuple[str, ...]) -> AutoEvent:
+        """Return ``event`` with the monitor's ``rules`` named in its reason (they arrived after it).
+
+        The current reason is renamed too while it still says the same.
+        """
+        if not event.heard:
+            return event
+        heard = heard_text(event.level, tuple(rules))
+        self.reason = self.reason.replace(event.heard, heard)
+        return replace(event, reason=event.reason.replace(event.heard, heard), heard=heard, rules_known=True)
 
     def on_estimate(self, now_s: float, estimate: MonitorEstimate) -> AutoEvent | None:
         """Take one estimate received at ``now_s`` [s]; return the event if the law changed."""
         s = self.settings
         level = _level_of(estimate.level)
         amplitude = float(estimate.amplitude_rad)
-        was_silent = self.silent
+        was_silent = self.silent and math.isfinite(self._last_heard_s)  # silent after being heard
         self.silent, self._last_heard_s = False, now_s
         self.level, self.amplitude_rad = level, amplitude
         wanted = _LAW_OF_LEVEL[level]
-        where = f" ({estimate.region})" if estimate.region else ""
-        heard = f"monitor {_LEVEL_NAMES[level]}{where}"
-        if was_silent:
-            heard += " (monitor heard again)"
+        rules = estimate.rules
+        heard = heard_text(level, None if rules is None else tuple(rules), estimate.region)
+        known = level == 0 or rules is not None
+        again = " (monitor heard again)" if was_silent else ""
         rank = AUTO_LAWS.index
         if rank(wanted) > rank(self.law):
-            return self._switch(now_s, wanted, heard, level)
+            return self._switch(now_s, wanted, heard + again, level, heard, known)
         if self.law == "active":
             below = not math.isfinite(amplitude) or amplitude < s.release_amplitude
             if not below:
@@ -143,17 +174,17 @@ class AutoEscalation:
                 else (f"amplitude {amplitude:.3g} rad")
             )
             reason = f"released: {shown}, below {s.release_amplitude:g} rad for {s.release_hold:g} s; {heard}"
-            return self._switch(now_s, wanted, reason, level)
+            return self._switch(now_s, wanted, reason + again, level, heard, known)
         if rank(wanted) == rank(self.law):
             self._down_since_ns = None
-            self.reason = heard
+            self.reason = heard + again
             return None
         # scheduled, monitor OK: floor once OK lasted the hold
-        self.reason = heard
+        self.reason = heard + again
         if self._down_since_ns is None:
             self._down_since_ns = estimate.stamp_ns
         if (estimate.stamp_ns - self._down_since_ns) / _NS >= s.release_hold:
-            return self._switch(now_s, wanted, f"{heard} for {s.release_hold:g} s", level)
+            return self._switch(now_s, wanted, f"{heard} for {s.release_hold:g} s", level, heard, known)
         return None
 
     def tick(self, now_s: float) -> AutoEvent | None:

@@ -170,7 +170,8 @@ def damper_laws(
     ``lookup`` is the :class:`~shimmy_ros.maps.lookup.MapLookup` of the followed model for
     ``schedule_source: map`` (None: not known yet, :class:`NoMapYet` with ``no_map_reason``).
     A schedule or gain table of ``previous`` whose inputs are unchanged is reused. Unknown names are
-    refused (ParameterError); so are bad values, and mode ``scheduled`` without a schedule (ValueError).
+    refused (ParameterError); so are bad values, mode ``scheduled`` without a schedule, and modes
+    ``active`` and ``auto`` without an active law (no gain table, both fixed gains 0: ValueError).
     """
     unknown = sorted(set(values) - PARAMETER_NAMES)
     if unknown:
@@ -215,4 +216,11 @@ def damper_laws(
         gain_schedule = load_gains(gains_file)
     if settings.mode == "scheduled" and schedule is None:
         raise ValueError("mode 'scheduled' needs a damping schedule (schedule_file, or schedule_source map)")
+    no_gains = gain_schedule is None and not (settings.angle_gain or settings.rate_gain)
+    if settings.mode in ("active", "auto") and no_gains:
+        # an active law of gains (0, 0) would command 0 N m exactly when shimmy is there
+        raise ValueError(
+            f"mode '{settings.mode}' needs an active law: gains_file (a gain table, config/damping/), or "
+            "angle_gain [N m/rad] and rate_gain [N m s/rad] not both 0"
+        )
     return DamperLaws(settings, schedule, gain_schedule, source, schedule_file, field, factor, gains_file)

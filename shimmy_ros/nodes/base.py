@@ -2,7 +2,8 @@
 
 A node of this package declares its parameters through :meth:`ShimmyNode.declare`, so a value of the
 wrong type given at start-up (``-p rate:=500`` for a double) ends the node with a reason instead of an
-rclpy traceback; it refuses undeclared parameters naming them (rclpy's own message lists none); and it
+rclpy traceback; it refuses undeclared parameters naming them (rclpy's own message lists none), when
+set at run time and when given at start-up (rclpy drops those without a word); and it
 reports in its diagnostics when another node in the graph has its fully qualified name, because two
 such nodes mix their topics, services and parameters without any error.
 
@@ -29,7 +30,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from shimmy_ros.errors import ShimmyError
-from shimmy_ros.nodes.runner import NodeConfigError
+from shimmy_ros.nodes.runner import ROS_PARAMETER_PREFIXES, NodeConfigError, did_you_mean, shares_arguments
 
 # What a failing configure reports as its reason; anything else is a bug and keeps its traceback.
 CONFIG_ERRORS = (ShimmyError, InvalidParameterTypeException, InvalidParameterValueException)
@@ -54,9 +55,38 @@ def fully_qualified(name: str, namespace: str) -> str:
 class _ShimmyParameters:
     """Parameter handling and graph warnings, shared by managed and unmanaged nodes (mixin on a Node)."""
 
+    # Prefixes of parameters the node checks itself at configure (the sim's params.*: their names
+    # depend on the model), left out of the start-up check of :meth:`refuse_unknown_overrides`.
+    CHECKED_AT_CONFIGURE: tuple[str, ...] = ()
+
     def _init_shimmy(self) -> None:
         self.add_pre_set_parameters_callback(self._refuse_undeclared)
         self._logged_graph_warnings: set[str] = set()
+        self.unknown_overrides: list[str] = []  # given at start-up, not taken (shared arguments only)
+
+    def refuse_unknown_overrides(self, names: list[str] | None = None, reason: str = "") -> None:
+        """Refuse start-up parameters the node does not take (NodeConfigError: one line, naming them).
+
+        ``names`` None: every override neither declared, nor ROS's own, nor checked at configure.
+        Where several nodes share the process's arguments (the in-process graph) the names are only
+        recorded in :attr:`unknown_overrides`: the runner refuses those no node of the process takes.
+        """
+        if names is None:
+            skipped = ROS_PARAMETER_PREFIXES + self.CHECKED_AT_CONFIGURE
+            given = self._parameter_overrides
+            names = sorted(n for n in given if not (self.has_parameter(n) or n.startswith(skipped)))
+        if not names:
+            return
+        if shares_arguments(self.context):
+            self.unknown_overrides += [n for n in names if n not in self.unknown_overrides]
+            return
+        declared = self.list_parameters([], 0).names
+        named = ", ".join(f"'{n}'{did_you_mean(n, declared)}" for n in names)
+        if reason:
+            raise NodeConfigError(f"{self.get_fully_qualified_name()}: {named}: {reason}")
+        close = any(did_you_mean(n, declared) for n in names)
+        listed = "" if close else "; it takes: " + ", ".join(sorted(declared))
+        raise NodeConfigError(f"{self.get_fully_qualified_name()} has no parameter {named}{listed}")
 
     def _refuse_undeclared(self, params: list[Parameter]) -> list[Parameter]:
         # Runs before rclpy's own check, whose exception lists no names (its generator is consumed).
@@ -115,6 +145,14 @@ class UnmanagedShimmyNode(_ShimmyParameters, Node):
         super().__init__(node_name, **kwargs)
         self._init_shimmy()
 
+    def start(self) -> None:
+        """End the subclass's constructor: refuse start-up parameters it does not take."""
+        try:
+            self.refuse_unknown_overrides()
+        except NodeConfigError:
+            self.destroy_node()
+            raise
+
 
 class ShimmyNode(_ShimmyParameters, LifecycleNode):
     """Managed node with the package's parameter handling; subclasses fill the ``_configure`` etc. hooks.
@@ -147,6 +185,11 @@ class ShimmyNode(_ShimmyParameters, LifecycleNode):
         it; any other exception is raised as it was (a bug keeps its traceback). The node is destroyed
         first.
         """
+        try:
+            self.refuse_unknown_overrides()
+        except NodeConfigError:
+            self.destroy_node()  # as for a failed configure: it must not stay in the graph
+            raise
         if not self.autostart:
             self.get_logger().info("unconfigured, waiting for a lifecycle manager (autostart false)")
             return

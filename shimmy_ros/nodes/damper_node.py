@@ -10,17 +10,23 @@ Topics (relative; SI units):
   counted (``malformed_estimates``) and ignored.
 - sub ``/parameter_events`` with ``schedule_source`` ``map``: the sim's ``params.*`` (the map's
   operating point; the towing speed too until a ``towing/velocity`` message arrives).
+- sub ``/diagnostics``: the raised rules of the monitor publishing ``monitor/estimate``, which an auto
+  change's reason names (:mod:`shimmy_ros.nodes.monitor_status`).
 - pub ``damper/torque_command`` (geometry_msgs/WrenchStamped, torque.z [N m], stamped with the state's
-  stamp so the loop latency can be measured); pub ``/diagnostics`` once a second and at once on every
-  change of the auto law (message ``auto: from -> to: reason``, level the monitor's that caused it).
+  stamp so the loop latency can be measured; the watchdog's commands with the last state's, so stamps
+  never run back after a pause of the states); pub ``/diagnostics`` once a second and on every change
+  of the auto law (message ``auto: from -> to: reason``, level the monitor's that caused it).
 Parameters: ``mode`` (off | passive | scheduled | active | auto), gains, limits, the watchdog and the
 auto settings (see :class:`shimmy_ros.control.damper.DamperSettings`); ``schedule_source`` ``table``
 (``schedule_file``: YAML from ``shimmy schedule``, relative paths under config/damping/) or ``map``
 (:class:`~shimmy_ros.control.schedules.MapDampingSchedule` of the sim's model and set, asked from
 ``sim_node`` unless ``model`` is given; ``map_field``, ``safety_factor``); ``gains_file`` (a
 :class:`~shimmy_ros.control.schedules.GainTable`, relative paths under config/damping/);
-``towing_speed`` [m/s] until a speed arrives. All but ``model``, ``parameter_set`` and ``sim_node``
-can be changed at run time; invalid values are refused with a reason.
+``towing_speed`` [m/s] until a speed arrives. Given ``model``, ``params.*`` of its own are the map's
+operating point (:mod:`shimmy_ros.nodes.model_parameters`; ``params.towing_speed`` the speed until one
+arrives); without, given ``params.*`` are refused. Modes ``active`` and ``auto`` need an active law
+(a gain table or non-zero gains). All but ``model``, ``parameter_set`` and ``sim_node`` can be changed
+at run time; invalid values are refused with a reason.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from __future__ import annotations
 import math
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -55,17 +62,24 @@ from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
+from shimmy_ros.nodes.model_parameters import ModelParameters
+from shimmy_ros.nodes.monitor_status import MonitorStatus
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 from shimmy_ros.nodes.sim_follower import SimFollower
 
 NODE_NAME = "shimmy_damper"
 LAW_LEVELS = {0: DiagnosticStatus.OK, 1: DiagnosticStatus.WARN, 2: DiagnosticStatus.ERROR}
+# [s] an auto change waits this long for the monitor's status naming its rules before it is reported
+# without them: the monitor publishes it at once on a level change, and at least once a second
+RULES_WAIT_S = 1.5
 # the laws' builders live in the core (control.laws), shared with the offline play
 __all__ = ["SCHEDULE_SOURCES", "DamperNode", "load_gains", "load_schedule", "main"]
 
 
 class DamperNode(ShimmyNode):
     """Answer every caster state with a limited yaw torque; fall back to 0 when the state stops."""
+
+    CHECKED_AT_CONFIGURE = ("params.",)  # named by the given model, checked as it is built
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
@@ -81,6 +95,8 @@ class DamperNode(ShimmyNode):
         self.declare("joint_name", "caster", "JointState joint of the caster")
         vehicle_io.declare_state_qos(self)
         vehicle_io.declare_speed_msg_type(self)
+        self.model_parameters = ModelParameters(self)
+        self.model_parameters.declare_given_model()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.start()
 
@@ -95,6 +111,8 @@ class DamperNode(ShimmyNode):
         speed_type = vehicle_io.speed_msg_type(self)
         self._speed_from_topic = False
         self._no_model = f"waiting for the model of {self.resolve_topic_name(self.sim_node)}"
+        given = self.model_parameters.given_model_values(model, parameter_set, self.sim_node)
+        self.speed = given.get("towing_speed", self.speed)
         try:
             self.follower = SimFollower(
                 self,
@@ -104,6 +122,7 @@ class DamperNode(ShimmyNode):
                 on_model=self._on_model,
                 on_parameters=self._on_sim_parameters,
                 enabled=lambda: self.laws.schedule_source == "map",
+                parameters=given,
             )
             self.laws: DamperLaws = damper_laws(values, self.lookup, no_map_reason=self._no_model)
             self.controller = DamperController(
@@ -120,6 +139,9 @@ class DamperNode(ShimmyNode):
         self._columns: tuple[int, int, int] | None = None  # level, amplitude_rad, region_code (-1: none)
         self._command_msg = WrenchStamped()
         self._command_msg.header.frame_id = "kingpin"
+        self._state_stamp = Time()  # of the last state answered: the watchdog's commands carry it
+        self._unnamed: tuple[AutoEvent, float] | None = None  # a change awaiting the rules; deadline [s]
+        self.monitor_status = MonitorStatus(self, "monitor/estimate", self._on_monitor_rules)
         qos = QoSProfile(depth=100)
         self.command_pub = self.managed_publisher(WrenchStamped, "damper/torque_command", qos)
         self.diag_pub = self.managed_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -193,6 +215,8 @@ class DamperNode(ShimmyNode):
         values = {}
         speed = self.speed
         for p in params:
+            if p.name.startswith("params."):
+                continue
             if p.name in ("model", "parameter_set", "sim_node", "autostart"):
                 reason = f"{p.name} is read at configure only (cleanup, set, configure)"
                 return SetParametersResult(successful=False, reason=reason)
@@ -208,6 +232,9 @@ class DamperNode(ShimmyNode):
             controller = self.controller.with_settings(laws.settings, laws.schedule, laws.gain_schedule)
         except (TypeError, ValueError, OSError, KeyError, ShimmyError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        result = self.model_parameters.on_set(params, self.follower)  # takes them if valid
+        if not result.successful:
+            return result
         self.controller, self.laws, self.speed = controller, laws, speed
         return SetParametersResult(successful=True)
 
@@ -241,8 +268,32 @@ class DamperNode(ShimmyNode):
         level, amplitude, region_code = (data[i] if i >= 0 else math.nan for i in columns)
         code = int(region_code) if math.isfinite(region_code) else -1
         region = REGION_CODES[code] if 0 <= code < len(REGION_CODES) else ""
-        estimate = MonitorEstimate(time.monotonic_ns(), int(level), float(amplitude), region)
-        self._report(self.controller.on_estimate(now, estimate))
+        rules = self.monitor_status.rules_at(int(level))
+        estimate = MonitorEstimate(time.monotonic_ns(), int(level), float(amplitude), region, rules)
+        event = self.controller.on_estimate(now, estimate)
+        if event is None:
+            return
+        if not event.rules_known:
+            self._report_unnamed()  # an earlier change still waiting: as it is, first
+            self._unnamed = (event, now + RULES_WAIT_S)  # its status is on its way: name the rule
+        else:
+            self._report(event)
+
+    def _on_monitor_rules(self, rules: tuple[str, ...]) -> None:
+        if self._unnamed is None or not self.active:
+            return
+        event = self._unnamed[0]
+        named = self.monitor_status.rules_at(event.level)
+        if named is not None:
+            self._unnamed = None
+            auto = self.controller.auto
+            self._report(auto.name_rules(event, named) if auto is not None else event)
+
+    def _report_unnamed(self, now: float | None = None) -> None:
+        """Report the change waiting for the monitor's rules without them (at once, or from ``now`` on)."""
+        if self._unnamed is not None and (now is None or now >= self._unnamed[1]):
+            event, self._unnamed = self._unnamed[0], None
+            self._report(event)
 
     def _publish(self, torque: float, stamp) -> None:
         cmd = self._command_msg  # reused: building a message costs about half of this callback
@@ -264,6 +315,7 @@ class DamperNode(ShimmyNode):
         if torque is None:
             self.rejected_states += 1
             return
+        self._state_stamp = msg.header.stamp
         self._publish(torque, msg.header.stamp)
 
     def _on_watchdog(self) -> None:
@@ -271,15 +323,19 @@ class DamperNode(ShimmyNode):
             return
         now = time.monotonic()
         self.follower.ask()
+        self._report_unnamed(now)
         self._report(self.controller.check_monitor(now))
         torque = self.controller.tick(now)
         if torque is not None and self.controller.has_state:
-            self._publish(torque, self.get_clock().now().to_msg())
+            # the last state's stamp, not this node's clock: a sim's stamps stand still while it
+            # pauses, so a clock stamp here would be followed by older ones when it resumes
+            self._publish(torque, self._state_stamp)
 
     def _report(self, event: AutoEvent | None) -> None:
-        """Log an auto transition and publish it on /diagnostics at once."""
+        """Log an auto transition and publish it on /diagnostics at once (after one still waiting)."""
         if event is None:
             return
+        self._report_unnamed()
         self.auto_events.append(event)
         level = LAW_LEVELS[event.level]
         # rclpy ties a severity to its call site: one call per severity
@@ -300,6 +356,9 @@ class DamperNode(ShimmyNode):
             warnings.insert(0, "caster state stale: commanding 0 N m")
         elif c.saturated:
             warnings.insert(0, "torque saturated")
+        if c.effective_mode == "active" and not (c.gains[0] or c.gains[1]):
+            source = self.laws.gains_file or "angle_gain, rate_gain"
+            warnings.insert(0, f"active law empty: gains (0, 0) at {self.speed:g} m/s ({source})")
         if warnings:
             level, message = DiagnosticStatus.WARN, "; ".join(warnings)
         else:

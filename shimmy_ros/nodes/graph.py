@@ -29,7 +29,7 @@ from shimmy_ros.integrate.settings import SimSettings
 from shimmy_ros.nodes.damper_node import DamperNode
 from shimmy_ros.nodes.monitor_node import MonitorNode
 from shimmy_ros.nodes.recorder_node import RecorderNode
-from shimmy_ros.nodes.runner import NodeConfigError, NodeFactory, RunResult, run_nodes
+from shimmy_ros.nodes.runner import NodeConfigError, NodeFactory, RunResult, run_nodes, share_arguments
 from shimmy_ros.nodes.sim_node import SimNode
 from shimmy_ros.scenario import WheelGroup, load_groups
 
@@ -111,20 +111,24 @@ def group_factories(
         ns = {"namespace": g.group.namespace} if g.group.namespace else {}
 
         def sim(context, g=g, ns=ns, first=i == 0):
+            share_arguments(context)  # a command-line -p is meant for one of the graph's nodes
             g.sim = SimNode(context=context, parameter_overrides=sim_parameters(g.group, first), **ns)
             return g.sim
 
         def monitor(context, g=g, ns=ns):
+            share_arguments(context)
             g.monitor = MonitorNode(context=context, parameter_overrides=parameters_of(g.group.monitor), **ns)
             return g.monitor
 
         def damper(context, g=g, ns=ns):
+            share_arguments(context)
             g.damper = DamperNode(context=context, parameter_overrides=parameters_of(g.group.damper), **ns)
             return g.damper
 
         factories += [sim, monitor, damper]
 
     def recorder(context):
+        share_arguments(context)
         origin["ns"] = time.time_ns()
         for g in made:
             g.sim.start_clock(origin["ns"])

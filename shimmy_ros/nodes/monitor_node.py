@@ -10,6 +10,9 @@ Topics (relative; SI units):
 - sub ``/parameter_events``: changes of the sim's ``params.*`` (the map's operating point and the
   parameters the map must have been built for); at start the sim node ``sim_node`` is asked for its
   model and parameter set (unless ``model`` is given: a vehicle without a sim), then its ``params.*``.
+  Given ``model``, the node takes ``params.*`` of its own (declared and validated as the sim's: a
+  vehicle's caster length), which a sim's do not replace; without, ``params.*`` are refused (the
+  followed sim's are the operating point: set them there). See :mod:`shimmy_ros.nodes.model_parameters`.
 - pub ``monitor/estimate`` (std_msgs/Float64MultiArray) at ``estimate_rate``: the values of
   :data:`shimmy_ros.estimation.monitor.ESTIMATE_FIELDS` in that order; ``layout.dim[0].label`` holds
   the comma-separated names. One array rather than one topic per quantity: the numbers of one instant
@@ -34,6 +37,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.context import Context
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
@@ -47,6 +51,7 @@ from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
+from shimmy_ros.nodes.model_parameters import ModelParameters
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 from shimmy_ros.nodes.sim_follower import SimFollower
 
@@ -69,6 +74,8 @@ def _settings(node: ShimmyNode, prefix: str, cls):
 class MonitorNode(ShimmyNode):
     """Estimate the caster's oscillation, judge it with the map, publish estimate and diagnostics."""
 
+    CHECKED_AT_CONFIGURE = ("params.",)  # named by the given model, checked as it is built
+
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self.declare("joint_name", "caster", "JointState joint to monitor")
@@ -84,6 +91,9 @@ class MonitorNode(ShimmyNode):
         )
         _declare_settings(self, "estimator", EstimatorSettings)
         _declare_settings(self, "rules", RuleSettings)
+        self.model_parameters = ModelParameters(self)
+        self.model_parameters.declare_given_model()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.start()
 
     def _configure(self) -> None:
@@ -102,6 +112,7 @@ class MonitorNode(ShimmyNode):
             raise NodeConfigError(f"startup_wait must be >= 0 s, not {self.startup_wait}")
         estimator = _settings(self, "estimator", EstimatorSettings)
         rules = _settings(self, "rules", RuleSettings)
+        given = self.model_parameters.given_model_values(model, parameter_set, self.sim_node)
         try:
             self.follower = SimFollower(
                 self,
@@ -111,6 +122,7 @@ class MonitorNode(ShimmyNode):
                 self.map_file,
                 on_model=self._on_model,
                 on_parameters=self._on_sim_parameters,
+                parameters=given,
             )
         except (ShimmyError, ValueError, OSError) as exc:
             raise NodeConfigError(f"model {model!r} / parameter set {parameter_set!r}: {exc}") from exc
@@ -119,8 +131,8 @@ class MonitorNode(ShimmyNode):
             "parameters model and parameter_set)"
         )
         self.monitor = JointMonitor(estimator, rules)
-        # [m/s] from towing/velocity, else the sim's params.towing_speed; unknown until either arrives
-        self.speed = math.nan
+        # [m/s] from towing/velocity, else the sim's (or its own) params.towing_speed; until then unknown
+        self.speed = given.get("towing_speed", math.nan)
         self._speed_from_topic = False
         self._pending: tuple[list[int], list[float], list[float]] = ([], [], [])
         self.states_received = 0
@@ -190,6 +202,9 @@ class MonitorNode(ShimmyNode):
     def _on_sim_parameters(self, changed: dict[str, float]) -> None:
         if self.lookup is not None and "towing_speed" in changed and not self._speed_from_topic:
             self.speed = changed["towing_speed"]
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        return self.model_parameters.on_set(params, self.configured and self.follower)
 
     def _on_model(self, lookup: MapLookup | None) -> None:
         """Say which model is followed now (``lookup``), or why the sim's could not be (None)."""

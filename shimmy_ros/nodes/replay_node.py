@@ -119,6 +119,8 @@ class ReplayNode(UnmanagedShimmyNode):
             except (LookupError, ValueError) as exc:  # a type that is not installed, a bad name
                 raise ValueError(f"cannot replay {topic}: {exc}") from None
         super().__init__(NODE_NAME, context=context, **kwargs)
+        self._messages = None  # what destroy_node closes, should the start below refuse a parameter
+        self.start()  # it declares none: refuse every start-up parameter but ROS's own
         self.rate = float(rate)
         self.drain_s = float(drain_s)
         self.ack_timeout_s = max(float(ack_timeout_s), self.drain_s)

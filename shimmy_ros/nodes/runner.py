@@ -7,11 +7,13 @@ the process exits 0 without a traceback.
 
 from __future__ import annotations
 
+import difflib
 import os
 import signal
 import sys
 import threading
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -31,6 +33,31 @@ class NodeConfigError(ShimmyError):
 
 
 NodeFactory = Callable[[Context], Node]
+
+# Contexts whose command-line arguments several nodes share (the in-process graph): a global ``-p``
+# there is meant for one of them, so each node only records what it does not take, and
+# :func:`run_nodes` refuses what no node of the process takes.
+_SHARED_ARGUMENTS: weakref.WeakSet = weakref.WeakSet()
+
+
+# Parameters ROS itself reads from a node's overrides without the node declaring them.
+ROS_PARAMETER_PREFIXES = ("qos_overrides.",)
+
+
+def did_you_mean(name: str, names) -> str:
+    """Return `` (did you mean 'x'?)`` for the closest of ``names`` to ``name``, or "" if none is close."""
+    close = difflib.get_close_matches(name, sorted(names), n=1, cutoff=0.75)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def share_arguments(context: Context) -> None:
+    """Say that several nodes take their start-up parameters from ``context``'s arguments."""
+    _SHARED_ARGUMENTS.add(context)
+
+
+def shares_arguments(context: Context) -> bool:
+    """Tell whether several nodes take their start-up parameters from ``context``'s arguments."""
+    return context in _SHARED_ARGUMENTS
 
 
 def make_executor(context: Context):
@@ -114,11 +141,15 @@ def run_nodes(
     executor = make_executor(context)
     status = 0
     names: list[str] = []
+    if len(factories) > 1:
+        share_arguments(context)
     try:
         for factory in factories:
             if stop.is_set():  # asked to stop while starting: build no more
                 break
             nodes.append(factory(context))
+        if len(factories) > 1:
+            refuse_unknown_in_process(nodes)
         for node in nodes:
             executor.add_node(node)
         names = [node.get_fully_qualified_name() for node in nodes]
@@ -146,6 +177,27 @@ def run_nodes(
         executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown(context=context)
     return RunResult(status, nodes, names)
+
+
+def refuse_unknown_in_process(nodes: Sequence[Node]) -> None:
+    """Raise NodeConfigError naming the start-up parameters that no node of the process takes.
+
+    A node of the package lists what it was given and does not take in ``unknown_overrides``; for
+    any other node that is every override it has not declared (ROS's ``qos_overrides.*`` aside).
+    """
+    declared: set[str] = set()
+    unknown: set[str] = set()
+    for node in nodes:
+        names = set(node._parameters)
+        declared |= names
+        listed = getattr(node, "unknown_overrides", None)
+        if listed is None:
+            listed = [n for n in node._parameter_overrides if n not in names]
+        unknown |= {n for n in listed if not n.startswith(ROS_PARAMETER_PREFIXES)}
+    refused = sorted(unknown - declared)
+    if refused:
+        named = ", ".join(f"'{n}'{did_you_mean(n, declared)}" for n in refused)
+        raise NodeConfigError(f"no node of this process has parameter {named}")
 
 
 def main_for(*factories: NodeFactory) -> None:

@@ -3,10 +3,13 @@
 A node that judges or schedules by the risk map needs the map of the model being simulated, at its
 current parameters (a caster length set on the sim changes the map's operating point or makes the
 map invalid). :class:`SimFollower` holds that :class:`~shimmy_ros.maps.lookup.MapLookup`: given a
-model at start-up it uses it (a vehicle without a sim); else it asks the sim node (GetParameters)
+model at start-up it uses it, at the parameter values the node was given (its own ``params.*``: a
+vehicle without a sim); else it asks the sim node (GetParameters)
 for ``model`` and ``parameter_set``, then once for the ``params.*`` of that model, and from then on
 takes the sim's changes from ``/parameter_events``. A sim that does not answer (not there yet, or
-gone) is asked again once its service is back.
+gone) is asked again once its service is back. Given a model, a sim of that name, if one runs, still
+gives its ``params.*`` (the speed among them), but for those the node was given itself: its own
+values stay, and a sim's differing value is logged once as a warning.
 """
 
 from __future__ import annotations
@@ -43,8 +46,12 @@ class SimFollower:
         on_model: Callable[[MapLookup | None], None] | None = None,
         on_parameters: Callable[[dict[str, float]], None] | None = None,
         enabled: Callable[[], bool] = lambda: True,
+        parameters: dict[str, float] | None = None,
     ):
-        """Use ``model`` at once when given (raising ShimmyError, ValueError or OSError for a bad one)."""
+        """Use ``model`` at once when given, at ``parameters`` (the node's own; others the set's).
+
+        A bad model raises ShimmyError, ValueError or OSError.
+        """
         self.node = node
         self.sim_fqn = node.resolve_topic_name(sim_node)
         self.map_file = map_file
@@ -54,18 +61,29 @@ class SimFollower:
         self._on_model = on_model or (lambda lookup: None)
         self._on_parameters = on_parameters or (lambda changed: None)
         self._enabled = enabled
+        self.own = set(parameters or {})  # names the node was given: a sim's values do not replace them
+        self._warned: set[str] = set()
         if model:
-            self.use_model(model, parameter_set)
+            self.use_model(model, parameter_set, parameters)
         # the node's cleanup destroys both: a follower lives from configure to cleanup
         node.managed_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event, 100)
         self._client = node.managed_client(GetParameters, f"{self.sim_fqn}/get_parameters")
         self._asked = False
 
-    def use_model(self, model: str, parameter_set: str) -> None:
+    def use_model(self, model: str, parameter_set: str, parameters: dict[str, float] | None = None) -> None:
         """Take the model's parameter values and find its map (raises ShimmyError for a bad model)."""
         defaults = create_model(model, parameter_set or None)
         self.parameters = {n: float(v) for n, v in defaults.p.items()}
+        self.parameters.update(parameters or {})
         self.lookup = MapLookup(model, parameter_set, self.parameters, self.map_file)
+
+    def set_parameters(self, changed: dict[str, float]) -> None:
+        """Take new values of the model's parameters (name without the prefix -> SI value)."""
+        if changed and self.lookup is not None:
+            self.parameters.update(changed)
+            self.lookup.update_parameters(changed)
+        if changed:
+            self._on_parameters(changed)
 
     def take(self, named_values: Iterable) -> None:
         """Take (name, rcl_interfaces ParameterValue) pairs of the sim's parameters."""
@@ -73,11 +91,15 @@ class SimFollower:
         for name, value in named_values:
             if name.startswith(PARAM_PREFIX) and value.type == ParameterType.PARAMETER_DOUBLE:
                 changed[name[len(PARAM_PREFIX) :]] = value.double_value
-        if changed and self.lookup is not None:
-            self.parameters.update(changed)
-            self.lookup.update_parameters(changed)
-        if changed:
-            self._on_parameters(changed)
+        for name in self.own & set(changed):
+            value = changed.pop(name)
+            if value != self.parameters.get(name) and name not in self._warned:
+                self._warned.add(name)
+                self.node.get_logger().warning(
+                    f"{self.sim_fqn} has {PARAM_PREFIX}{name} = {value:g}, this node "
+                    f"{self.parameters.get(name):g}: keeping this node's (its own {PARAM_PREFIX}{name})"
+                )
+        self.set_parameters(changed)
 
     def _on_parameter_event(self, event: ParameterEvent) -> None:
         if event.node == self.sim_fqn and self._enabled():

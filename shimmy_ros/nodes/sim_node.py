@@ -29,7 +29,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.msg import FloatingPointRange, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.parameter import Parameter
@@ -42,11 +42,12 @@ from std_srvs.srv import Trigger
 from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.integrate.realtime import RealTimeStepper
 from shimmy_ros.integrate.settings import RUN_TIME_SETTINGS, SimSettings
-from shimmy_ros.models import ParameterError, create_model
+from shimmy_ros.models import ParameterError
 from shimmy_ros.models.parameter_sets import get_parameter_set
 from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.base import ShimmyNode, fully_qualified
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
+from shimmy_ros.nodes.model_parameters import ModelParameters
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 
 NODE_NAME = "shimmy_sim"
@@ -72,6 +73,8 @@ def _options(entries: list[str]) -> dict[str, str]:
 class SimNode(ShimmyNode):
     """Step one model in real time (or faster) and publish its state, wrench, clock and health."""
 
+    CHECKED_AT_CONFIGURE = ("params.",)  # named by the model, checked as it is built
+
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self.declare("model", "rigid_caster", "model name (shimmy models)")
@@ -85,9 +88,9 @@ class SimNode(ShimmyNode):
         self.model = None  # built by configure, dropped by cleanup
         self.clock_origin_ns: int | None = None
         self._given_clock_origin_ns: int | None = None  # start_clock's, kept for a later configure
-        self._params_declared_for: str | None = None  # repr of the (model, set, options) declared
+        self.model_parameters = ModelParameters(self)
         try:  # so params.* can be set before configure; a model that cannot be built waits for it
-            self._declare_model_parameters(self._model_from_set(*self._model_choice()))
+            self.model_parameters.declare(*self._model_choice())
         except NodeConfigError:
             pass
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -205,62 +208,16 @@ class SimNode(ShimmyNode):
             for field, name in self.model.wrench_outputs.items()
         ]
 
-    def _model_from_set(self, model_name: str, pset: str, options: dict[str, str]):
-        try:
-            return create_model(model_name, pset or None, None, options)
-        except ParameterError as exc:
-            raise NodeConfigError(str(exc)) from exc
-
-    def _declare_model_parameters(self, from_set) -> None:
-        """Declare ``params.<name>`` of ``from_set``'s model (again, when model, set or options changed).
-
-        Declared with the set's values as defaults, they take what the command line, a params file or
-        ``parameter_overrides`` gave; the parameters of another model or set are undeclared first, so
-        the defaults are always the set's.
-        """
-        choice = self._model_choice()
-        if self._params_declared_for == repr(choice):
-            return
-        for name in [n for n in self._parameters if n.startswith("params.")]:
-            self.undeclare_parameter(name)
-        for spec in from_set.parameters:
-            extra = {}
-            if math.isfinite(spec.low) and math.isfinite(spec.high):
-                extra["floating_point_range"] = [FloatingPointRange(from_value=spec.low, to_value=spec.high)]
-            description = f"{spec.description} [{spec.unit}], allowed {spec.range_text()}"
-            self.declare(f"params.{spec.name}", float(from_set.p[spec.name]), description, **extra)
-        self._params_declared_for = repr(choice)
-
     def _startup_model(self):
         """Build the model from its set, then its ``params.<name>`` values, validated by the model.
 
         Every model parameter is declared as ``params.<name>`` (SI units, range in the descriptor) with
         the set's value as default; what the command line, a params file, ``parameter_overrides`` or a
         ``ros2 param set`` before configure gave instead is what the model is built with, so the
-        physics, the diagnostics and the run configuration all use it. A value the model refuses fails
-        the configure (NodeConfigError).
+        physics, the diagnostics and the run configuration all use it. A value the model refuses, or a
+        name it does not have, fails the configure (NodeConfigError).
         """
-        from_set = self._model_from_set(self.model_name, self.parameter_set, self.model_options)
-        self._declare_model_parameters(from_set)
-        given = {}
-        for spec in from_set.parameters:
-            value = self.value(f"params.{spec.name}")
-            if value != float(from_set.p[spec.name]):
-                given[spec.name] = value
-        # rclpy drops overrides of undeclared names silently; a misspelt model parameter must not.
-        known = {f"params.{spec.name}" for spec in from_set.parameters}
-        unknown = sorted(n for n in self._parameter_overrides if n.startswith("params.") and n not in known)
-        if unknown:
-            raise NodeConfigError(
-                f"{self.model_name} has no parameter {', '.join(unknown)}; its parameters: "
-                + ", ".join(sorted(known))
-            )
-        if not given:
-            return from_set
-        try:
-            return create_model(self.model_name, self.parameter_set or None, given, self.model_options)
-        except ParameterError as exc:
-            raise NodeConfigError(f"start-up model parameter refused: {exc}") from exc
+        return self.model_parameters.build(self.model_name, self.parameter_set, self.model_options)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         if self.model is None:  # unconfigured: configure validates the values
