@@ -13,6 +13,9 @@ Topics (relative; SI units):
 - sub ``/parameter_events``: changes of the sim's ``params.*`` (the map's operating point and the
   parameters the map must have been built for); at start the sim node ``sim_node`` is asked for its
   model and parameter set (unless ``model`` is given: a vehicle without a sim), then its ``params.*``.
+  Given ``model``, the node takes ``params.*`` of its own (declared and validated as the sim's: a
+  vehicle's caster length), which a sim's do not replace; without, ``params.*`` are refused (the
+  followed sim's are the operating point: set them there). See :mod:`shimmy_ros.nodes.model_parameters`.
 - pub ``monitor/estimate`` (std_msgs/Float64MultiArray) at ``estimate_rate``: the values of
   :data:`shimmy_ros.estimation.monitor.ESTIMATE_FIELDS` in that order; ``layout.dim[0].label`` holds
   the comma-separated names. One array rather than one topic per quantity: the numbers of one instant
@@ -43,6 +46,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.qos import QoSProfile
@@ -66,6 +70,7 @@ from shimmy_ros.maps.lookup import MapLookup
 from shimmy_ros.nodes import vehicle_io
 from shimmy_ros.nodes.base import ShimmyNode
 from shimmy_ros.nodes.diagnostics import node_status, publish_status
+from shimmy_ros.nodes.model_parameters import ModelParameters
 from shimmy_ros.nodes.runner import NodeConfigError, main_for
 from shimmy_ros.nodes.sim_follower import SimFollower
 
@@ -88,6 +93,8 @@ def _settings(node: ShimmyNode, prefix: str, cls):
 class MonitorNode(ShimmyNode):
     """Estimate the caster's oscillation, judge it with the map, publish estimate and diagnostics."""
 
+    CHECKED_AT_CONFIGURE = ("params.",)  # named by the given model, checked as it is built
+
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self.declare("joint_name", "caster", "JointState joint to monitor")
@@ -107,6 +114,9 @@ class MonitorNode(ShimmyNode):
         vehicle_io.declare_stamp_source(self)
         _declare_settings(self, "estimator", EstimatorSettings)
         _declare_settings(self, "rules", RuleSettings)
+        self.model_parameters = ModelParameters(self)
+        self.model_parameters.declare_given_model()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.start()
 
     def _configure(self) -> None:
@@ -130,6 +140,7 @@ class MonitorNode(ShimmyNode):
         self.stamp_source = vehicle_io.stamp_source(self)
         estimator = _settings(self, "estimator", EstimatorSettings)
         rules = _settings(self, "rules", RuleSettings)
+        given = self.model_parameters.given_model_values(model, parameter_set, self.sim_node)
         try:
             self.follower = SimFollower(
                 self,
@@ -139,6 +150,7 @@ class MonitorNode(ShimmyNode):
                 self.map_file,
                 on_model=self._on_model,
                 on_parameters=self._on_sim_parameters,
+                parameters=given,
             )
         except (ShimmyError, ValueError, OSError) as exc:
             raise NodeConfigError(f"model {model!r} / parameter set {parameter_set!r}: {exc}") from exc
@@ -147,8 +159,8 @@ class MonitorNode(ShimmyNode):
             "parameters model and parameter_set)"
         )
         self.monitor = JointMonitor(estimator, rules)
-        # [m/s] from towing/velocity, else the sim's params.towing_speed; unknown until either arrives
-        self.speed = math.nan
+        # [m/s] from towing/velocity, else the sim's (or its own) params.towing_speed; until then unknown
+        self.speed = given.get("towing_speed", math.nan)
         self._speed_from_topic = False
         self._pending: tuple[list[int], list[float], list[float]] = ([], [], [])
         self.states_received = 0
@@ -240,6 +252,9 @@ class MonitorNode(ShimmyNode):
     def _on_sim_parameters(self, changed: dict[str, float]) -> None:
         if self.lookup is not None and "towing_speed" in changed and not self._speed_from_topic:
             self.speed = changed["towing_speed"]
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        return self.model_parameters.on_set(params, self.configured and self.follower)
 
     def _on_model(self, lookup: MapLookup | None) -> None:
         """Say which model is followed now (``lookup``), or why the sim's could not be (None)."""
