@@ -12,7 +12,6 @@ are processes that must end at once with one line naming the parameter, started 
 from __future__ import annotations
 
 import math
-import signal
 import subprocess
 import time
 
@@ -23,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
+from test_monitor_processes import _stop_all
 
 from shimmy_ros.control.laws import load_gains
 from shimmy_ros.maps.lookup import MapLookup
@@ -53,23 +53,6 @@ def _vehicle(module: str, ns: str, *extra: str) -> subprocess.Popen:
 
 def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def _stop_all(procs: list[subprocess.Popen]) -> list[tuple[list[str], int, str]]:
-    """SIGINT every process still running at once, then collect (command, exit status, stderr)."""
-    for proc in procs:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-    ended = []
-    for proc in procs:
-        try:
-            _, err = proc.communicate(timeout=20.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            _, err = proc.communicate()
-            err += "\n(killed: did not end within 20 s of SIGINT)"
-        ended.append((proc.args, proc.returncode, err))
-    return ended
 
 
 class Vehicle:
