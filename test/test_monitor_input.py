@@ -89,6 +89,10 @@ def node_processes():
             *vehicle,
             "-p",
             "mode:=auto",
+            "-p",  # the file's auto (map schedule, gains table) replaced by one law for every level
+            "schedule_source:=table",
+            "-p",
+            "gains_file:=''",
             "-p",
             "angle_gain:=0.0",
             "-p",
@@ -231,7 +235,12 @@ def test_empty_velocity_is_differenced_then_a_stopped_stream_is_stale_and_recove
     # over the stamps: to the sample before (or an earlier one when best effort lost some).
     stamps = sorted(stream.sent)
     index = {s: i for i, s in enumerate(stamps)}
-    answered = [c for c in commands if _ns(c) in index and index[_ns(c)] > 10]
+    # The first command of each stamp: a watchdog command (no state for watchdog_timeout, under load)
+    # repeats the last state's stamp with its own ramped torque.
+    first: dict[int, object] = {}
+    for c in commands:
+        first.setdefault(_ns(c), c)
+    answered = [c for stamp, c in first.items() if stamp in index and index[stamp] > 10]
     assert len(answered) >= 50, len(answered)
     for cmd in answered[-100:]:
         k = index[_ns(cmd)]

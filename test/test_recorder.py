@@ -481,10 +481,13 @@ def test_replay_of_a_live_run_delivers_the_live_messages_in_order(tmp_path, make
         # Every message the probe saw live is replayed, in the live order, but for the two ends: the
         # probe may have subscribed before the recorder, and at SIGINT the recorder stops without
         # taking what is still queued for it, which the probe (another process) may have had.
-        position = {data: i for i, data in enumerate(received[topic])}
-        inside = [position[m] for m in live[topic] if m in position]
+        # Identical messages can repeat (the damper's watchdog commands carry the last state's stamp),
+        # so the live messages must be a subsequence of the replayed ones, matched in turn.
+        position = set(received[topic])
+        inside = [m for m in live[topic] if m in position]
         assert len(inside) > 100, topic
-        assert inside == sorted(inside) and len(set(inside)) == len(inside), topic
+        rest = iter(received[topic])
+        assert all(any(m == r for r in rest) for m in inside), topic
         present = [i for i, m in enumerate(live[topic]) if m in position]
         assert present == list(range(present[0], present[-1] + 1)), (
             f"{topic}: live messages missing in between"

@@ -40,5 +40,6 @@
       growth_cycles: 1.0               # consecutive cycles growing
       micro_cycles: 6.0                # cycles below shimmy_amplitude for the micro-shimmy WARN
       speed_margin_m_s: 0.5            # m/s, closer to a region boundary: WARN
+      committed_margin: 1.25           # x the map's unstable cycle: a swing past it at a bistable point is ERROR
       clear_ratio: 0.8                 # 1, hysteresis of a raised rule
       hold_s: 3.0                      # s, a rule stays raised at least this long
