@@ -33,6 +33,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-rosbags</test_depend>
+  <test_depend>python3-xarray</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
 
   <export>

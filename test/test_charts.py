@@ -119,7 +119,7 @@ def test_chart_file_is_plain_netcdf_and_round_trips(trolley_chart, tmp_path):
     path = write_chart(trolley_chart, tmp_path / "chart.nc")
     with netcdf_file(path, "r", mmap=False) as nc:  # scipy alone, no shimmy_ros
         assert nc.variables["max_real_part"].shape == (40, 30)
-        assert nc.variables["x"].parameter in (b"towing_speed", "towing_speed")
+        assert nc.variables["boundary_x"].parameter in (b"towing_speed", "towing_speed")
         assert np.allclose(nc.variables["boundary_y"][:], L_CR, rtol=1e-9)
         assert set(np.array(nc.variables["boundary_criticality"][:])) == {1}
     back = read_chart(path)
@@ -128,6 +128,48 @@ def test_chart_file_is_plain_netcdf_and_round_trips(trolley_chart, tmp_path):
     assert back.boundaries[0].criticality == trolley_chart.boundaries[0].criticality
     png = write_chart(trolley_chart, tmp_path / "chart.png")
     assert png.stat().st_size > 10_000
+
+
+def _cf_checked(ds) -> None:
+    """Assert every variable has units and a long_name, and integer codes their flags."""
+    for name, var in ds.variables.items():
+        assert "units" in var.attrs and var.attrs.get("long_name"), name
+        counts = name == "boundary_curve" or name.endswith("_lattice") or name == "pocket_size"
+        if var.dtype.kind in "iu" and not counts:
+            assert len(var.attrs["flag_values"]) == len(var.attrs["flag_meanings"].split()), name
+
+
+def test_chart_and_map_files_follow_cf_as_xarray_reads_them(trolley_chart, tmp_path):
+    """Coordinates named by their parameters: ``sel`` by parameter works on a chart as on a map."""
+    xr = pytest.importorskip("xarray")
+    path = write_chart(trolley_chart, tmp_path / "chart.nc")
+    with xr.open_dataset(path, engine="scipy", mask_and_scale=False) as ds:
+        assert ds.attrs["Conventions"].startswith("CF-")
+        point = ds.sel(caster_length=0.05, towing_speed=5.0, method="nearest")
+        i = int(np.argmin(np.abs(trolley_chart.x - 5.0)))
+        j = int(np.argmin(np.abs(trolley_chart.y - 0.05)))
+        assert float(point["max_real_part"]) == trolley_chart.max_real[j, i]
+        assert ds["caster_length"].attrs["units"] == "m" and ds["towing_speed"].attrs["units"] == "m/s"
+        assert ds["frequency"].attrs["units"] == "Hz"
+        flags = ds["boundary_criticality"].attrs
+        meanings = dict(zip(flags["flag_values"].tolist(), flags["flag_meanings"].split(), strict=True))
+        assert meanings == {-1: "supercritical", 0: "unknown", 1: "subcritical", 2: "neutral"}
+        _cf_checked(ds)
+    from shimmy_ros.config_paths import config_dir
+
+    with xr.open_dataset(config_dir() / "maps" / "rigid_caster_takacs2005_trolley.nc", engine="scipy") as ds:
+        region = ds.sel(caster_length=0.05, towing_speed=5.0, method="nearest")["region"]
+        assert int(region) in range(5)
+    # a map written now carries the flags too
+    from shimmy_ros.maps.risk_map import read_map, write_map
+
+    written = write_map(
+        read_map(config_dir() / "maps" / "rigid_caster_takacs2005_trolley.nc"), tmp_path / "m.nc"
+    )
+    with xr.open_dataset(written, engine="scipy", mask_and_scale=False) as ds:
+        assert ds["region"].attrs["flag_meanings"].split() == ["stable", "bistable", "shimmy", "micro_shimmy",
+                                                               "divergent"]  # fmt: skip
+        _cf_checked(ds)
 
 
 class HopfNormalForm(Model):

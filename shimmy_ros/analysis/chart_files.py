@@ -1,12 +1,17 @@
 """Stability charts as files: NetCDF (read by xarray or scipy without this package) and PNG figures.
 
-NetCDF-3 layout (scipy.io.netcdf_file): dimensions ``x``, ``y`` (the grid) and ``point`` (every traced
-boundary point); variables ``x``, ``y`` (the parameter values, attribute ``parameter`` names them),
-``max_real_part`` [1/s] and ``frequency`` [Hz] of the rightmost root on (y, x), ``stable`` (1/0),
-and per boundary point ``boundary_x``, ``boundary_y``, ``boundary_frequency`` [Hz], ``boundary_curve``
+NetCDF-3 following the CF conventions (1.8), as xarray and Panoply expect: the grid's dimensions and
+coordinate variables are named by their parameters (``towing_speed``, ``caster_length``...), with
+``units`` and ``long_name``, so ``ds.sel(caster_length=0.05, towing_speed=0.3, method="nearest")``
+works as on a risk map; on (parameter 2, parameter 1): ``max_real_part`` [1/s] and ``frequency``
+[Hz] of the rightmost root, ``stable`` (``flag_values`` 0 1, ``flag_meanings`` unstable stable); on
+the dimension ``point`` (every traced boundary point): ``boundary_x``, ``boundary_y`` (the two
+parameters, attribute ``parameter`` naming each), ``boundary_frequency`` [Hz], ``boundary_curve``
 (which curve it belongs to), ``boundary_criticality_value`` (l1 or delta, NaN if unknown) and
-``boundary_criticality`` (+1 subcritical, -1 supercritical, 2 neutral, 0 unknown). Global attributes: model,
-parameter set, fixed parameters and options (JSON), notes, the package version.
+``boundary_criticality`` (``flag_values`` -1 0 1 2: supercritical, unknown, subcritical, neutral).
+Every variable has ``units`` and ``long_name``. Global attributes: ``Conventions``, ``x_parameter``
+and ``y_parameter``, model, parameter set, fixed parameters and options (JSON), notes, the package
+version. :func:`read_chart` also reads the earlier layout (dimensions ``x``, ``y``).
 
 The figure follows brush paper Fig 6 (beregi2019brush): stable white, unstable light red, boundary
 points coloured by criticality (red subcritical, blue supercritical, black neutral, grey unknown),
@@ -51,39 +56,70 @@ def write_chart(chart: StabilityChart, path: str | os.PathLike[str]) -> Path:
     from scipy.io import netcdf_file
 
     points = [(i, b, k) for i, b in enumerate(chart.boundaries) for k in range(b.x.size)]
+    model = model_class(chart.model)
+    x_name, y_name = chart.x_axis.name, chart.y_axis.name
+    if x_name == y_name or "point" in (x_name, y_name):
+        raise ParameterError(f"a chart needs two different axes, got {x_name} and {y_name}")
     tmp = path.with_suffix(".nc.tmp")
     with netcdf_file(tmp, "w", version=2) as nc:
+        nc.Conventions = "CF-1.8"
+        nc.title = f"{chart.model}: linear stability of straight rolling over {x_name} and {y_name}"
+        nc.x_parameter, nc.y_parameter = x_name, y_name
         nc.model = chart.model
         nc.parameter_set = chart.parameter_set or ""
         nc.fixed_parameters = json.dumps(chart.fixed)
         nc.options = json.dumps(chart.options)
         nc.notes = json.dumps(chart.notes)
         nc.shimmy_ros_version = __version__
-        nc.createDimension("x", chart.x.size)
-        nc.createDimension("y", chart.y.size)
+        nc.createDimension(x_name, chart.x.size)
+        nc.createDimension(y_name, chart.y.size)
         nc.createDimension("point", len(points))
-        for name, axis in (("x", chart.x_axis), ("y", chart.y_axis)):
-            var = nc.createVariable(name, "d", (name,))
+        for axis in (chart.x_axis, chart.y_axis):
+            parameter = model.parameter(axis.name)
+            var = nc.createVariable(axis.name, "d", (axis.name,))
             var[:] = axis.values
-            var.parameter = axis.name
-        for name, data, unit in (
-            ("max_real_part", chart.max_real, "1/s"),
-            ("frequency", chart.omega / (2 * np.pi), "Hz"),
+            var.units = parameter.unit
+            var.long_name = parameter.description or axis.name
+        grid = (y_name, x_name)
+        for name, data, unit, long_name in (
+            ("max_real_part", chart.max_real, "1/s", "real part of the rightmost characteristic root"),
+            ("frequency", chart.omega / (2 * np.pi), "Hz", "frequency of the rightmost root, Im / (2 pi)"),
         ):
-            var = nc.createVariable(name, "d", ("y", "x"))
+            var = nc.createVariable(name, "d", grid)
             var[:] = data
-            var.units = unit
-        nc.createVariable("stable", "b", ("y", "x"))[:] = chart.stable.astype(np.int8)
+            var.units, var.long_name = unit, long_name
+        var = nc.createVariable("stable", "b", grid)
+        var[:] = chart.stable.astype(np.int8)
+        var.units, var.long_name = "1", "straight rolling linearly stable"
+        var.flag_values, var.flag_meanings = np.array([0, 1], dtype=np.int8), "unstable stable"
+        x_unit, y_unit = (model.parameter(n).unit for n in (x_name, y_name))
         columns = {
-            "boundary_x": ("d", [b.x[k] for _, b, k in points]),
-            "boundary_y": ("d", [b.y[k] for _, b, k in points]),
-            "boundary_frequency": ("d", [b.frequency_hz[k] for _, b, k in points]),
-            "boundary_curve": ("i", [i for i, _, _ in points]),
-            "boundary_criticality_value": ("d", [b.criticality_value[k] for _, b, k in points]),
-            "boundary_criticality": ("b", [_CODE[b.criticality[k]] for _, b, k in points]),
-        }
-        for name, (kind, values) in columns.items():
-            nc.createVariable(name, kind, ("point",))[:] = np.asarray(values)
+            "boundary_x": ("d", [b.x[k] for _, b, k in points], x_unit, f"{x_name} of the boundary point"),
+            "boundary_y": ("d", [b.y[k] for _, b, k in points], y_unit, f"{y_name} of the boundary point"),
+            "boundary_frequency": (
+                "d", [b.frequency_hz[k] for _, b, k in points], "Hz", "frequency of the Hopf mode there"
+            ),
+            "boundary_curve": ("i", [i for i, _, _ in points], "1", "index of the boundary curve"),
+            "boundary_criticality_value": (
+                "d",
+                [b.criticality_value[k] for _, b, k in points],
+                "1",
+                "first Lyapunov coefficient l1 or the brush tyre's delta (NaN: unknown)",
+            ),
+            "boundary_criticality": (
+                "b", [_CODE[b.criticality[k]] for _, b, k in points], "1", "criticality of the Hopf point"
+            ),
+        }  # fmt: skip
+        for name, (kind, values, unit, long_name) in columns.items():
+            var = nc.createVariable(name, kind, ("point",))
+            var[:] = np.asarray(values)
+            var.units, var.long_name = unit, long_name
+        nc.variables["boundary_x"].parameter = x_name
+        nc.variables["boundary_y"].parameter = y_name
+        codes = sorted(_KIND)
+        var = nc.variables["boundary_criticality"]
+        var.flag_values = np.array(codes, dtype=np.int8)
+        var.flag_meanings = " ".join(_KIND[c] for c in codes)
     tmp.replace(path)
     return path
 
@@ -98,11 +134,15 @@ def read_chart(path: str | os.PathLike[str]) -> StabilityChart:
             value = getattr(nc, name)
             return value.decode() if isinstance(value, bytes) else str(value)
 
-        def axis(name):
-            values = np.array(nc.variables[name][:])
-            param = nc.variables[name].parameter
-            param = param.decode() if isinstance(param, bytes) else param
-            return GridAxis(param, float(values[0]), float(values[-1]), values.size)
+        def axis(which):
+            if hasattr(nc, f"{which}_parameter"):  # named coordinates (CF)
+                name = text(f"{which}_parameter")
+                values = np.array(nc.variables[name][:])
+            else:  # the earlier layout: coordinates x and y, the parameter in an attribute
+                values = np.array(nc.variables[which][:])
+                name = nc.variables[which].parameter
+                name = name.decode() if isinstance(name, bytes) else name
+            return GridAxis(name, float(values[0]), float(values[-1]), values.size)
 
         curve = np.array(nc.variables["boundary_curve"][:])
         cols = {n: np.array(nc.variables[n][:]) for n in nc.variables if n.startswith("boundary_")}

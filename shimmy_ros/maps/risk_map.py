@@ -42,8 +42,8 @@ _READABLE = ("shimmy_ros risk map 2", FORMAT)
 
 # Field name -> (unit, description), in file order.
 FIELDS = {
-    "region": ("1", "index into the attribute 'regions'"),
-    "linearly_stable": ("1", "1 where straight rolling is linearly stable"),
+    "region": ("1", "region of the operating point (flag_meanings; also the attribute 'regions')"),
+    "linearly_stable": ("1", "straight rolling linearly stable"),
     "max_real": ("1/s", "real part of the rightmost characteristic root of straight rolling"),
     "omega": ("rad/s", "its imaginary part (frequency of the linear mode)"),
     "kick_threshold": ("rad/s", "smallest caster-rate kick from straight rolling that ends in shimmy"),
@@ -125,6 +125,7 @@ def write_map(risk_map: RiskMap, path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     with netcdf_file(tmp, "w", version=2) as nc:
+        nc.Conventions = "CF-1.8"
         nc.format = FORMAT
         nc.model = risk_map.model
         nc.parameter_set = risk_map.parameter_set
@@ -142,6 +143,7 @@ def write_map(risk_map: RiskMap, path: str | os.PathLike[str]) -> Path:
             var = nc.createVariable(axis.name, "d", (axis.name,))
             var[:] = axis.values
             var.units = risk_map.units.get(axis.name, "")
+            var.long_name = _description(risk_map.model, axis.name)
             dims.append(axis.name)
         for name, (unit, description) in FIELDS.items():
             data = risk_map.fields[name]
@@ -150,6 +152,7 @@ def write_map(risk_map: RiskMap, path: str | os.PathLike[str]) -> Path:
             var[:] = data.astype(np.int8 if kind == "b" else float)
             var.units = unit
             var.long_name = description
+            _flags(var, name)
         _write_refinement(nc, risk_map)
     tmp.replace(path)
     return path
@@ -230,9 +233,11 @@ def _write_refinement(nc, risk_map: RiskMap) -> None:
             var = nc.createVariable(f"pocket_{axis.name}_lattice", "i", (_POCKETS,))
             var[:] = refined.pockets[:, a].astype(np.int32)
             var.long_name = f"lattice index of {axis.name} of the lowest corner of a cell with a pocket"
+            var.units = "1"
         var = nc.createVariable("pocket_size", "i", (_POCKETS,))
         var[:] = refined.pockets[:, -1].astype(np.int32)
         var.long_name = "size of that cell in lattice units"
+        var.units = "1"
     if refined.size == 0:
         return
     from shimmy_ros.maps.refine import lattice_values
@@ -247,6 +252,7 @@ def _write_refinement(nc, risk_map: RiskMap) -> None:
         var.long_name = f"{axis.name} of the point the refinement added"
         lattice = nc.createVariable(f"refined_{axis.name}_lattice", "i", (_REFINED,))
         lattice[:] = refined.index[:, a].astype(np.int32)
+        lattice.units = "1"
         lattice.long_name = f"grid index of {axis.name} times 2**refine_depth (plus the offset of the point)"
     for name, (unit, description) in FIELDS.items():
         kind = "b" if name in ("region", "linearly_stable") else "d"
@@ -255,6 +261,27 @@ def _write_refinement(nc, risk_map: RiskMap) -> None:
         var.units = unit
         var.long_name = description
         var.coordinates = coordinates
+        _flags(var, name)
+
+
+def _description(model: str, parameter: str) -> str:
+    """Return the model parameter's description (its name where the model does not know it)."""
+    from shimmy_ros.models import model_class
+
+    try:
+        return model_class(model).parameter(parameter).description or parameter
+    except (LookupError, ValueError):
+        return parameter
+
+
+def _flags(var, name: str) -> None:
+    """Give an integer-coded field its CF ``flag_values`` and ``flag_meanings``."""
+    if name == "region":
+        var.flag_values = np.arange(len(REGIONS), dtype=np.int8)
+        var.flag_meanings = " ".join(REGIONS)
+    elif name == "linearly_stable":
+        var.flag_values = np.array([0, 1], dtype=np.int8)
+        var.flag_meanings = "unstable stable"
 
 
 def _read_refinement(nc, attrs: dict, axis_names: list[str]) -> Refinement:
