@@ -1,4 +1,7 @@
-"""Static checks the test command runs: ruff lint (incl. pep257 docstrings), format, package.xml, layering."""
+"""Static checks the test command runs: ruff lint (incl. pep257 docstrings), format, package.xml, layering.
+
+And the size of every module: at most 500 lines.
+"""
 
 import re
 import subprocess
@@ -95,13 +98,26 @@ def test_every_error_the_package_defines_is_a_shimmy_error():
     assert not outside, f"errors outside the ShimmyError family: {outside}"
 
 
+# A module holds one concern; one past this size holds several and is split by concern.
+MAX_MODULE_LINES = 500
+
+
+def test_every_module_is_at_most_500_lines():
+    lengths = {
+        str(p.relative_to(REPO_ROOT)): len(p.read_text().splitlines())
+        for p in (REPO_ROOT / "shimmy_ros").rglob("*.py")
+    }
+    offenders = sorted(f"{path} ({n} lines)" for path, n in lengths.items() if n > MAX_MODULE_LINES)
+    assert not offenders, f"modules over {MAX_MODULE_LINES} lines (split by concern): {', '.join(offenders)}"
+
+
 # The import direction, lowest layer first: a module may import its own layer or a lower one.
 # Within a layer the packages must not import each other in a cycle, and no module graph has one.
 LAYERS = (
     ("(top)", "errors", "config_paths", "numerics"),
     ("integrate",),
     ("models",),
-    ("analysis", "maps", "estimation", "control", "bag", "report", "scenario", "kick_timing"),
+    ("analysis", "maps", "estimation", "control", "bag", "report", "scenario"),
     ("nodes", "cli", "testing"),
 )
 

@@ -3,7 +3,9 @@
 System (25) with the Coulomb law (15)-(17) or the creep laws (18), (21), plus an optional laterally
 elastic king pin; see :class:`TowedWheel`. Modules: ``kernels`` (the physics, elementwise),
 ``events`` (Coulomb transitions inside a step), ``compiled`` (one system as machine code), ``model``
-(the class), ``formulas`` (the paper's closed-form results), ``run`` (:func:`run_with_modes`).
+(the class: contact law, stepping, states), ``tables`` (its parameters, states and outputs),
+``outputs`` (the outputs of a state), ``paper_quantities`` (thresholds, limit directions, roots of
+straight rolling), ``formulas`` (the paper's closed-form results), ``run`` (:func:`run_with_modes`).
 """
 
 # _MAX_SUBSTEPS is re-exported (alias form) for the tests, which size event buffers by it.
@@ -16,8 +18,9 @@ from shimmy_ros.models.towed_wheel.kernels import (
     towed_wheel_rolling_kernel,
     towed_wheel_slipping_kernel,
 )
-from shimmy_ros.models.towed_wheel.model import CONTACT_LAWS, TowedWheel
+from shimmy_ros.models.towed_wheel.model import TowedWheel
 from shimmy_ros.models.towed_wheel.run import run_with_modes
+from shimmy_ros.models.towed_wheel.tables import CONTACT_LAWS
 
 __all__ = [
     "CONTACT_LAWS",

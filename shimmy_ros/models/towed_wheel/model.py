@@ -1,84 +1,56 @@
-"""The towed wheel model class (antali_towed, system (25)): parameters, states, outputs, stepping.
+"""The towed wheel model class (antali_towed, system (25)): contact law, stepping, states.
 
 :class:`TowedWheel` puts the elementwise physics of :mod:`~shimmy_ros.models.towed_wheel.kernels` on
 the :class:`~shimmy_ros.models.base.Model` interface: numpy for ensembles (Coulomb events from
 :mod:`~shimmy_ros.models.towed_wheel.events`), compiled for one system
-(:mod:`~shimmy_ros.models.towed_wheel.compiled`), to round-off the same numbers.
+(:mod:`~shimmy_ros.models.towed_wheel.compiled`), to round-off the same numbers. Its parameters,
+states and outputs are declared in :mod:`~shimmy_ros.models.towed_wheel.tables`, the outputs
+computed in :mod:`~shimmy_ros.models.towed_wheel.outputs`, the paper's thresholds and the roots of
+straight rolling in :mod:`~shimmy_ros.models.towed_wheel.paper_quantities`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 import numpy as np
 
 from shimmy_ros.integrate import compiled
 from shimmy_ros.integrate.fixed_step import rk4_step
-from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal, sort_rightmost
-from shimmy_ros.models.towed_wheel import formulas
+from shimmy_ros.models.base import Model, ParameterError
 from shimmy_ros.models.towed_wheel.compiled import _EVENT_BUFFER, _NO_RECORDS, _run_compiled
 from shimmy_ros.models.towed_wheel.events import StepReport, _coulomb_step_members
 from shimmy_ros.models.towed_wheel.kernels import (
-    _AX,
-    _AY,
-    _B,
-    _B11,
-    _B12,
-    _B22,
-    _COS,
     _ELASTIC,
-    _J,
-    _K,
     _KERNEL_ROWS,
-    _KP_FORCE,
-    _KP_Q,
-    _KP_QD,
     _L,
     _M,
     _MODE,
-    _MUN,
-    _MX,
     _N_STATE,
     _PSI,
-    _Q,
     _QD,
     _RATE,
     _S,
-    _SIN,
     _UX,
     _UY,
     _V,
-    _YAW_RATE,
     ROLLING,
     SLIPPING,
     _cols,
-    _coulomb_slip_force,
-    _creep_force,
     _creep_project,
-    _mech,
-    _required_force,
     _sub,
     _sync_rate,
     towed_wheel_creep_kernel,
     towed_wheel_rolling_kernel,
     towed_wheel_slipping_kernel,
 )
+from shimmy_ros.models.towed_wheel.outputs import TowedWheelOutputs
+from shimmy_ros.models.towed_wheel.paper_quantities import TowedWheelPaperQuantities
 from shimmy_ros.models.towed_wheel.run import run_with_modes
-
-CONTACT_LAWS = ("coulomb", "linear_creep", "nonlinear_creep")
-# The parameters of the thresholds in formulas, in their argument order.
-_FORMULA_ARGS = (
-    "friction_coefficient",
-    "normal_load",
-    "caster_length",
-    "towing_speed",
-    "equivalent_mass_x",
-    "equivalent_mass_y",
-)
+from shimmy_ros.models.towed_wheel.tables import CONTACT_LAWS, OUTPUTS, PARAMETERS, STATES
 
 
-class TowedWheel(Model):
+class TowedWheel(TowedWheelOutputs, TowedWheelPaperQuantities, Model):
     """Towed wheel on a rigid (or laterally elastic) king pin with Coulomb, linear or nonlinear creep.
 
     antali_towed: a wheel on a caster of length L trails a king pin A towed straight at the constant
@@ -129,117 +101,9 @@ class TowedWheel(Model):
     name = "towed_wheel"
     summary = "towed wheel with dry friction: slipping-rolling transitions (Coulomb set-valued or creep law)"
     source = "antali_towed, system (25) with (15)-(17), (18), (21)"
-    parameters = (
-        Parameter(
-            "caster_length",
-            "m",
-            0.4,
-            0.0,
-            math.inf,
-            low_open=True,
-            description="L, king pin to contact point",
-        ),
-        Parameter("towing_speed", "m/s", 10.0, 0.0, math.inf, description="v, constant forward speed of A"),
-        Parameter("normal_load", "N", 18.75, 0.0, math.inf, low_open=True, description="N, wheel load"),
-        Parameter(
-            "equivalent_mass_x",
-            "kg",
-            0.5,
-            0.0,
-            math.inf,
-            low_open=True,
-            description="m_x = J_Cy/R^2, wheel spin inertia reduced to the contact point (13)",
-        ),
-        Parameter(
-            "equivalent_mass_y",
-            "kg",
-            1.458,
-            0.0,
-            math.inf,
-            low_open=True,
-            description="m_y = J_Az/L^2, yaw inertia about the king pin reduced to the contact (13)",
-        ),
-        Parameter(
-            "friction_coefficient",
-            "1",
-            0.8,
-            0.0,
-            5.0,
-            low_open=True,
-            description="mu, Coulomb friction coefficient (static = kinetic), also the creep saturation",
-        ),
-        Parameter(
-            "creep_coefficient_x",
-            "N s/m",
-            100.0,
-            0.0,
-            math.inf,
-            low_open=True,
-            description="c_x, longitudinal creep coefficient (18), (21)",
-        ),
-        Parameter(
-            "creep_coefficient_y",
-            "N s/m",
-            100.0,
-            0.0,
-            math.inf,
-            low_open=True,
-            description="c_y, lateral creep coefficient (18), (21)",
-        ),
-        Parameter(
-            "kingpin_lateral_stiffness",
-            "N/m",
-            0.0,
-            0.0,
-            math.inf,
-            description="k, lateral king-pin spring; 0 = rigid towing point (the paper's model)",
-        ),
-        Parameter(
-            "kingpin_lateral_damping",
-            "N s/m",
-            0.0,
-            0.0,
-            math.inf,
-            description="b, lateral king-pin damper; needs kingpin_lateral_stiffness > 0",
-        ),
-        Parameter(
-            "lateral_mass",
-            "kg",
-            2.327,
-            0.0,
-            math.inf,
-            low_open=True,
-            description="m, caster + wheel mass moving with the elastic king pin (only if k > 0)",
-        ),
-        Parameter(
-            "caster_first_moment",
-            "kg m",
-            0.6654,
-            description=(
-                "S, first mass moment of caster + wheel about the king pin, positive behind it "
-                "(only if k > 0)"
-            ),
-        ),
-    )
-    states = (
-        Signal("caster_angle", "rad", "psi, caster angle from the towing direction (counter-clockwise)"),
-        Signal("caster_rate", "rad/s", "psi', kept equal to (-v sin psi + q' cos psi - u_y)/L"),
-        Signal("slip_velocity_x", "m/s", "u_x, contact-point slip velocity along the caster (8)"),
-        Signal("slip_velocity_y", "m/s", "u_y, contact-point slip velocity across the caster (8)"),
-        Signal("kingpin_displacement", "m", "q, lateral king-pin displacement (only if k > 0)"),
-        Signal("kingpin_velocity", "m/s", "q', lateral king-pin velocity (only if k > 0)"),
-    )
-    outputs = (
-        Signal("friction_force_x", "N", "T_x on the wheel (rolling: the constraint force)"),
-        Signal("friction_force_y", "N", "T_y on the wheel (rolling: the constraint force)"),
-        Signal("friction_utilisation", "1", "|T|/(mu N); <= 1 while rolling, 1 when Coulomb-slipping"),
-        Signal("rolling", "1", "1 rolling, 0 slipping (creep laws: always 0)"),
-        Signal("slip_speed", "m/s", "|u|"),
-        Signal("friction_power", "W", "T . u, power of the friction force (<= 0: dissipation)"),
-        Signal("road_power", "W", "-v T . X, power the moving road feeds in (vehicle frame)"),
-        Signal("energy", "J", "kinetic energy in the vehicle frame + king-pin spring energy"),
-        Signal("kingpin_force", "N", "-k q - b q', lateral king-pin force on the caster"),
-    )
+    parameters = PARAMETERS
+    states = STATES
+    outputs = OUTPUTS
     internal_state_size = 1
     integrator_order = 4
     # RK4 between events. 1 ms resolves the fastest smooth rate of Figs 9-11, c_x/m_x = 200 1/s
@@ -484,111 +348,3 @@ class TowedWheel(Model):
     def mode(self, x: np.ndarray) -> np.ndarray:
         """Return 1.0 where the member rolls, 0.0 where it slips (creep laws: 0)."""
         return np.asarray(x, dtype=float)[..., _MODE].copy()
-
-    # ----------------------------------------------------------------- outputs
-    def output_values(self, x: np.ndarray, yaw_torque: np.ndarray | float = 0.0) -> dict[str, np.ndarray]:
-        """Return contact forces, utilisation, mode, slip speed, powers, energy and king-pin force.
-
-        ``yaw_torque`` [N m] enters the constraint force of rolling Coulomb members.
-        """
-        X, P, Mk, lead = self._flat(x, yaw_torque)
-        rows = X.T
-        mc = _mech(rows, P, Mk)
-        if self.contact_law == "coulomb":
-            rolling = X[:, _MODE] > 0.5
-            tsx, tsy = _required_force(mc)
-            slx, sly = _coulomb_slip_force(rows, P, mc)
-            tx, ty = np.where(rolling, tsx, slx), np.where(rolling, tsy, sly)
-        else:
-            rolling = np.zeros(X.shape[0], bool)
-            tx, ty = _creep_force(rows, P)
-        ux, uy = np.where(rolling, 0.0, X[:, _UX]), np.where(rolling, 0.0, X[:, _UY])
-        v = P[_V]
-        s, c, p, q, qd = mc[_SIN], mc[_COS], mc[_YAW_RATE], mc[_KP_Q], mc[_KP_QD]
-        elastic = P[_ELASTIC] > 0.5
-        spin = v * c + qd * s - ux  # R theta'
-        energy = (
-            0.5 * P[_MX] * spin**2
-            + 0.5 * P[_J] * p**2
-            + np.where(elastic, 0.5 * P[_M] * qd**2 - P[_S] * c * qd * p + 0.5 * P[_K] * q**2, 0.0)
-        )
-        out = {
-            "friction_force_x": tx,
-            "friction_force_y": ty,
-            "friction_utilisation": np.hypot(tx, ty) / P[_MUN],
-            "rolling": rolling.astype(float),
-            "slip_speed": np.hypot(ux, uy),
-            "friction_power": tx * ux + ty * uy,
-            "road_power": -v * (tx * c - ty * s),
-            "energy": energy,
-            "kingpin_force": np.where(elastic, mc[_KP_FORCE], 0.0),
-        }
-        return {k: np.broadcast_to(val, (X.shape[0],)).reshape(lead).copy() for k, val in out.items()}
-
-    # ----------------------------------------------------------------- paper quantities
-    def tangency_angle(self) -> np.ndarray | float:
-        """Return psi_T = mu N L/(v^2 m_y) [rad] (57): rolling stops being sustainable (linearised)."""
-        return formulas.tangency_angle(*(self.p[k] for k in _FORMULA_ARGS[:4]), self.p["equivalent_mass_y"])
-
-    def pitchfork_angle(self) -> np.ndarray | float:
-        """Return psi_P = mu N L/(v^2 m_hat) [rad] (56), 1/m_hat = 1/m_x - 1/m_y; inf if m_hat <= 0."""
-        return formulas.pitchfork_angle(*(self.p[k] for k in _FORMULA_ARGS))
-
-    def rolling_limit_angle(self) -> np.ndarray | float:
-        """Return the smallest psi in (0, pi/2] [rad] where rolling needs |T*| = mu N (rigid pin, M = 0).
-
-        Exact version of psi_T (:func:`~shimmy_ros.models.towed_wheel.formulas.rolling_limit_angle`);
-        inf if rolling is admissible at every angle up to pi/2.
-        """
-        return formulas.rolling_limit_angle(*(self.p[k] for k in _FORMULA_ARGS))
-
-    def limit_directions(self, caster_angle: float) -> list[dict]:
-        """Return the limit directions (Definition 1) of the Coulomb field at u = 0, psi = caster_angle.
-
-        Rigid towing point, zero torque, single parameter point; the field is the model's own
-        f*(phi) = a - mu N B n(phi), i.e. (35). Entries as
-        :func:`~shimmy_ros.models.towed_wheel.formulas.limit_directions`: ``phi`` [rad] in (-pi, pi],
-        ``R`` [m/s^2] (41), ``dV`` [m/s^2] (42), ``kind`` attracting / repelling, ``type`` dominant /
-        isolated.
-        """
-        if self.ensemble_shape != ():
-            raise ParameterError("limit_directions() needs a single parameter point, not an ensemble")
-        P = self._kernel_rows().copy()
-        P[[_K, _B, _ELASTIC]] = 0.0  # rigid towing point
-        x = np.zeros(_N_STATE)
-        x[_PSI] = caster_angle
-        mc = _mech(x, P, 0.0)
-        ax, ay, b11, b12, b22 = (float(mc[k]) for k in (_AX, _AY, _B11, _B12, _B22))
-        return formulas.limit_directions(ax, ay, b11, b12, b22, float(P[_MUN]))
-
-    # ----------------------------------------------------------------- linear
-    def jacobian(self, x0: np.ndarray | None = None, eps: float = 1e-7) -> np.ndarray:
-        """Return the numerical Jacobian of ``rhs`` at ``x0`` (default: straight rolling, mode rolling)."""
-        return super().jacobian(self.initial_state() if x0 is None else x0, eps)
-
-    def characteristic_roots(self) -> np.ndarray:
-        """Return the roots of straight rolling [1/s], rightmost first.
-
-        Creep laws, rigid king pin: (30), lambda_1 = -c_x/m_x and the roots of lambda^2 + (c_y/m_y) lambda
-        + c_y v/(m_y L). Coulomb, rigid: the rolling root -v/L of (36). Elastic king pin: eigenvalues of
-        the Jacobian in the independent coordinates (psi, u, q, q') (Coulomb: rolling, (psi, q, q')).
-        """
-        if self.ensemble_shape != ():
-            raise ParameterError("characteristic_roots() needs a single parameter point, not an ensemble")
-        p = self.params
-        v, L = p["towing_speed"], p["caster_length"]
-        rigid = p["kingpin_lateral_stiffness"] == 0
-        if rigid and self.contact_law == "coulomb":
-            return np.array([-v / L], dtype=complex)
-        if rigid:
-            creep = ("equivalent_mass_x", "equivalent_mass_y", "creep_coefficient_x", "creep_coefficient_y")
-            return formulas.creep_rolling_roots(v, L, *(p[k] for k in creep))
-        coords = [_PSI, _Q, _QD] if self.contact_law == "coulomb" else [_PSI, _UX, _UY, _Q, _QD]
-        x0 = self.initial_state()
-        n = len(coords)
-        jac = np.empty((n, n))
-        for j, cj in enumerate(coords):
-            h = np.zeros(_N_STATE)
-            h[cj] = 1e-7
-            jac[:, j] = (self.rhs(x0 + h)[coords] - self.rhs(x0 - h)[coords]) / 2e-7
-        return sort_rightmost(np.linalg.eigvals(jac))
