@@ -175,10 +175,13 @@ def test_two_groups_in_one_graph_move_by_their_own_kicks_and_dampers_answer_thei
 
     for ns, other in (("/left", "/right"), ("/right", "/left")):
         command_ns, commands = _series(bag, decoders, f"{ns}/damper/torque_command")
-        # Commands stamped with a recorded state's stamp answer that state; the others are the watchdog's
-        # (stamped now, when no state came for watchdog_timeout on this loaded machine) or answer the
-        # first states, published before the recorder's subscription matched.
-        answers = np.isin(command_ns, stamps[ns])
+        # The first command stamped with a recorded state's stamp answers that state; the others are the
+        # watchdog's (when no state came for watchdog_timeout on this loaded machine: stamped with the
+        # last state's stamp) or answer the first states, published before the recorder's subscription
+        # matched.
+        first = np.zeros(command_ns.size, dtype=bool)
+        first[np.unique(command_ns, return_index=True)[1]] = True
+        answers = np.isin(command_ns, stamps[ns]) & first
         assert answers.sum() > 25
         command_ns, commands = command_ns[answers], [m for m, k in zip(commands, answers, strict=True) if k]
         torque = np.array([m.wrench.torque.z for m in commands])
