@@ -7,12 +7,15 @@ keeps ``except ValueError`` in callers working.
 
 from __future__ import annotations
 
+import difflib
+
 __all__ = [
     "BagError",
     "BagWriteError",
     "ModelValidityError",
     "ParameterError",
     "ShimmyError",
+    "did_you_mean",
 ]
 
 
@@ -47,3 +50,9 @@ class BagWriteError(BagError, OSError):
     def __str__(self) -> str:
         """Return the message (OSError would format it from errno)."""
         return str(self.args[0])
+
+
+def did_you_mean(name: str, names) -> str:
+    """Return `` (did you mean 'x'?)`` for the closest of ``names`` to ``name``, or "" if none is close."""
+    close = difflib.get_close_matches(name, sorted(names), n=1, cutoff=0.75)
+    return f" (did you mean '{close[0]}'?)" if close else ""

@@ -2,7 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+# Below this a run's steady motion has no frequency: what is left is the tail of a decay or roundoff.
+# Relative [1] to the signal's largest magnitude over the run: a millionth of it is far below the cycles
+# the maps tell apart (micro-shimmy is below 5e-3 rad, 3e-3 of the trolley's 1.5 rad cycle) and ten
+# orders above the integrator's roundoff (1e-16 relative).
+NOISE_FLOOR_RELATIVE = 1e-6
+# Absolute, in the signal's SI unit (rad for a caster angle, m for a displacement): for a run that starts
+# at rest, where the relative floor is 0; dominant_frequency's ``settled_below``.
+NOISE_FLOOR_ABSOLUTE = 1e-9
 
 
 def steady_amplitude(signal: np.ndarray, tail_fraction: float = 0.25) -> float:
@@ -25,6 +36,8 @@ def dominant_frequency(
 
     Uses the mean period between upward mean crossings (exact for periodic signals,
     unlike an FFT bin), falling back to the FFT peak when fewer than two crossings exist.
+    NaN when that peak is the lowest bin: the window holds no cycle (a monotonic decay or drift),
+    and the bin's frequency would only be the inverse of the window's length.
     """
     t = np.asarray(t, dtype=float)
     signal = np.asarray(signal, dtype=float)
@@ -40,4 +53,42 @@ def dominant_frequency(
         return float((up.size - 1) / (tc[-1] - tc[0]))
     spectrum = np.abs(np.fft.rfft(y * np.hanning(y.size)))
     freqs = np.fft.rfftfreq(y.size, d=float(np.mean(np.diff(t))))
-    return float(freqs[1 + np.argmax(spectrum[1:])])
+    peak = 1 + int(np.argmax(spectrum[1:]))
+    return float("nan") if peak == 1 else float(freqs[peak])
+
+
+@dataclass(frozen=True)
+class SteadyOscillation:
+    """The steady motion of a run: amplitude [signal unit], frequency [Hz] and why it has none.
+
+    ``frequency_hz`` is NaN where ``no_frequency`` says why: ``"below_noise_floor"`` (``amplitude``
+    under ``noise_floor`` [signal unit], :func:`noise_floor`) or ``"no_cycle"`` (the tail holds no
+    cycle: a decay or drift without oscillation); None where it was measured.
+    """
+
+    amplitude: float
+    frequency_hz: float
+    noise_floor: float
+    no_frequency: str | None
+
+
+def noise_floor(signal: np.ndarray) -> float:
+    """Return the amplitude [signal unit] below which a run's motion has no frequency.
+
+    The larger of :data:`NOISE_FLOOR_ABSOLUTE` and :data:`NOISE_FLOOR_RELATIVE` times the signal's
+    largest finite magnitude over the run.
+    """
+    signal = np.asarray(signal, dtype=float)
+    finite = signal[np.isfinite(signal)]
+    peak = float(np.max(np.abs(finite))) if finite.size else 0.0
+    return max(NOISE_FLOOR_ABSOLUTE, NOISE_FLOOR_RELATIVE * peak)
+
+
+def steady_oscillation(t: np.ndarray, signal: np.ndarray) -> SteadyOscillation:
+    """Return the steady amplitude and frequency of a run, the frequency NaN where there is none."""
+    amplitude = steady_amplitude(signal)
+    floor = noise_floor(signal)
+    if amplitude < floor:
+        return SteadyOscillation(amplitude, float("nan"), floor, "below_noise_floor")
+    frequency = dominant_frequency(t, signal)
+    return SteadyOscillation(amplitude, frequency, floor, None if frequency > 0 else "no_cycle")

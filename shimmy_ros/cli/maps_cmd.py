@@ -8,7 +8,10 @@ import math
 import shlex
 import sys
 
+import numpy as np
+
 from shimmy_ros.cli.options import add_model_arguments, name_value
+from shimmy_ros.errors import ParameterError, ShimmyError, did_you_mean
 from shimmy_ros.maps.refine import DEFAULT_DEPTH, DEFAULT_TOLERANCE, MAX_DEPTH
 
 
@@ -81,23 +84,101 @@ def _query(args: argparse.Namespace) -> int:
     from shimmy_ros.maps.query import MapQuery
     from shimmy_ros.maps.risk_map import read_map
 
-    risk_map = read_map(args.file)
     values = dict(args.set)
     if args.speed is not None:
         values["towing_speed"] = args.speed
+    for name, value in values.items():  # NaN would read as "outside the grid", inf as a real speed
+        if not math.isfinite(value):
+            given = "--speed" if name == "towing_speed" and args.speed is not None else f"--set {name}"
+            raise ParameterError(f"{given} must be a finite number, got {value}")
+    risk_map = read_map(args.file)
     axes = {a.name for a in risk_map.axes}
+    _check_names(risk_map, [k for k in values if k not in axes])
     risk_map.check_parameters({k: v for k, v in values.items() if k not in axes})
     point = {k: v for k, v in values.items() if k in axes}
     for axis in risk_map.axes:  # a one-point axis needs no value
         if axis.n == 1 and axis.name not in point:
             point[axis.name] = axis.lo
     answer = MapQuery(risk_map).at(**point)
+    answer["grid_range"] = {
+        a.name: {"lo": a.lo, "hi": a.hi, "unit": risk_map.units.get(a.name, "")} for a in risk_map.axes
+    }
     if args.json:
         print(json.dumps(answer, indent=2))
     else:
-        for key, value in answer.items():
-            print(f"{key}: {value}")
+        print("\n".join(_query_text(risk_map, point, answer)))
     return 0
+
+
+def _check_names(risk_map, names: list[str]) -> None:
+    """Raise ParameterError for a name that is neither an axis nor a parameter of the map's model."""
+    from shimmy_ros.models import model_class
+
+    known = set(risk_map.parameters) | {a.name for a in risk_map.axes}
+    try:
+        known |= {p.name for p in model_class(risk_map.model).parameters}
+    except ShimmyError:  # a map of a model this version does not have: its own names only
+        pass
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        hints = [did_you_mean(n, known) for n in unknown]
+        named = ", ".join(f"'{n}'{hint}" for n, hint in zip(unknown, hints, strict=True))
+        listed = "" if all(hints) else f"; known: {', '.join(sorted(known))}"
+        raise ParameterError(f"unknown parameter {named} for the map's model '{risk_map.model}'{listed}")
+
+
+# A value this small against its field's largest magnitude in the map prints as 0: the answer is a
+# weighted sum or difference of map values of that size (interpolation, speed margin), whose roundoff
+# is a few 1e-16 of it (-2.8e-17 m/s for a margin at a boundary half-way between points), while the map
+# resolves nothing finer than its 1e-9 grid-line snap. Relative, not an absolute 1e-12 SI: the fields
+# differ by orders of magnitude in their units (rad, Hz, N m s/rad).
+_ZERO_TO_ROUNDING = 1e-12
+_SPEED_UNIT = "m/s"
+
+
+def _query_text(risk_map, point: dict[str, float], answer: dict) -> list[str]:
+    """Return the lines of a query's answer for a reader: every number with its unit."""
+    from shimmy_ros.maps.risk_map import FIELDS
+
+    ranges = [
+        f"{a.name} {a.lo:g} to {a.hi:g} {risk_map.units.get(a.name, '')}".rstrip() for a in risk_map.axes
+    ]
+    lines = []
+    for key, value in answer.items():
+        if key == "grid_range":
+            lines.append(f"grid_range: {', '.join(ranges)}")
+        elif key == "inside_grid" and not value:
+            off = [
+                f"{a.name} = {point[a.name]:g} {risk_map.units.get(a.name, '')}".rstrip()
+                for a in risk_map.axes
+                if not a.lo <= point[a.name] <= a.hi
+            ]
+            lines.append(
+                f"inside_grid: False ({', '.join(off)} outside the grid of {', '.join(ranges)}: "
+                "a map does not extrapolate)"
+            )
+        elif key == "corner_regions" and value is not None:
+            lines.append(f"{key}: {', '.join(value)}")
+        elif isinstance(value, float):
+            unit = _SPEED_UNIT if key == "speed_margin" else FIELDS[key][0]
+            shown = 0.0 if abs(value) < _ZERO_TO_ROUNDING * _scale(risk_map, key) else value
+            lines.append(f"{key}: {shown:.6g} {unit}")
+        else:
+            lines.append(f"{key}: {value}")
+    return lines
+
+
+def _scale(risk_map, key: str) -> float:
+    """Return the largest finite magnitude of ``key`` in the map: a field's values, a margin's speeds."""
+    if key == "speed_margin":
+        speed = next(a for a in risk_map.axes if a.name == "towing_speed")
+        return max(abs(speed.lo), abs(speed.hi))
+    values = [np.asarray(risk_map.fields[key], dtype=float).ravel()]
+    if risk_map.refinement.size:
+        values.append(np.asarray(risk_map.refinement.fields[key], dtype=float).ravel())
+    data = np.abs(np.concatenate(values))
+    data = data[np.isfinite(data)]
+    return float(data.max()) if data.size else 0.0
 
 
 def _info(args: argparse.Namespace) -> int:

@@ -8,28 +8,47 @@ from pathlib import Path
 
 import numpy as np
 
-from shimmy_ros.analysis.oscillation import dominant_frequency, steady_amplitude
+from shimmy_ros.analysis.oscillation import NOISE_FLOOR_ABSOLUTE, NOISE_FLOOR_RELATIVE, steady_oscillation
 from shimmy_ros.cli.options import add_model_arguments, model_from_args, name_value
 from shimmy_ros.integrate.fixed_step import Trajectory
 from shimmy_ros.models import Model
 
 
 def simulation_summary(model: Model, traj: Trajectory, extras: dict | None = None) -> dict:
-    """Return the run summary: final public state, steady amplitude [state unit], frequency [Hz]."""
+    """Return the run summary: final public state, steady amplitude [state unit], frequency [Hz].
+
+    The frequency is None where the motion has none (``frequency_note`` says why, else None).
+    """
     public = model.public_state(traj.x)
-    signal = public[:, model.state_index(model.oscillation_state)]
+    index = model.state_index(model.oscillation_state)
+    signal = public[:, index]
+    steady = steady_oscillation(traj.t, signal)
     summary = {
         "model": model.name,
         "parameters": model.params,
         "duration": float(traj.t[-1]),
         "final_state": {name: float(public[-1, i]) for i, name in enumerate(model.state_names())},
         "oscillation_state": model.oscillation_state,
-        "amplitude": steady_amplitude(signal),
-        "frequency_hz": dominant_frequency(traj.t, signal),
+        "amplitude": steady.amplitude,
+        "frequency_hz": None if steady.no_frequency else steady.frequency_hz,
+        "frequency_note": _frequency_note(steady, model.oscillation_state, model.states[index].unit),
         "stopped_reason": traj.stopped_reason,
     }
     summary.update(extras or {})
     return summary
+
+
+def _frequency_note(steady, state: str, unit: str) -> str | None:
+    """Return why the run has no frequency, in words with units, or None if it has one."""
+    if steady.no_frequency == "below_noise_floor":
+        return (
+            f"no oscillation: amplitude {steady.amplitude:.3g} {unit} is below the noise floor "
+            f"{steady.noise_floor:.3g} {unit} ({NOISE_FLOOR_RELATIVE:g} of the run's largest |{state}|, "
+            f"at least {NOISE_FLOOR_ABSOLUTE:g} {unit})"
+        )
+    if steady.no_frequency == "no_cycle":
+        return "no oscillation: the second half of the run holds no cycle (a decay or drift)"
+    return None
 
 
 def write_trajectory(model: Model, traj: Trajectory, path: Path) -> None:
@@ -60,8 +79,9 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        for key in ("final_state", "amplitude", "frequency_hz", "stopped_reason"):
-            print(f"{key}: {summary[key]}")
+        for key in ("final_state", "amplitude", "frequency_hz", "frequency_note", "stopped_reason"):
+            if key != "frequency_note" or summary[key]:
+                print(f"{key}: {summary[key]}")
     return 0
 
 

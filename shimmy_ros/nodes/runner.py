@@ -7,7 +7,6 @@ the process exits 0 without a traceback.
 
 from __future__ import annotations
 
-import difflib
 import os
 import signal
 import sys
@@ -24,7 +23,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from shimmy_ros.errors import ShimmyError
+from shimmy_ros.errors import ShimmyError, did_you_mean
 from shimmy_ros.nodes import early_stop
 
 
@@ -42,12 +41,6 @@ _SHARED_ARGUMENTS: weakref.WeakSet = weakref.WeakSet()
 
 # Parameters ROS itself reads from a node's overrides without the node declaring them.
 ROS_PARAMETER_PREFIXES = ("qos_overrides.",)
-
-
-def did_you_mean(name: str, names) -> str:
-    """Return `` (did you mean 'x'?)`` for the closest of ``names`` to ``name``, or "" if none is close."""
-    close = difflib.get_close_matches(name, sorted(names), n=1, cutoff=0.75)
-    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 def share_arguments(context: Context) -> None:
