@@ -404,3 +404,28 @@ def test_map_lookup_follows_the_model_parameters_and_says_why_there_is_no_map(tm
     assert corrupt.answer(towing_speed=5.0) is None and "not a" in corrupt.reason
     other = MapLookup("creep_tyre", "creep_brush_table1", {}, lookup.path)
     assert "a map of rigid_caster, not creep_tyre" in other.reason
+
+
+def test_map_figure_legend_names_the_regions_and_both_contours(tmp_path):
+    from shimmy_ros.maps import RiskMap
+    from shimmy_ros.maps.compute import REGIONS
+    from shimmy_ros.maps.plot import map_figure, plot_map
+    from shimmy_ros.maps.risk_map import FIELDS
+
+    axes = (GridAxis("towing_speed", 0.1, 0.5, 6), GridAxis("caster_length", 0.01, 0.1, 5))
+    v, length = np.meshgrid(axes[0].values, axes[1].values, indexing="ij")
+    fields = {name: np.full(v.shape, np.nan) for name in FIELDS}
+    fields["region"] = np.where(v > 0.3, REGIONS.index("bistable"), REGIONS.index("stable")).astype(np.int8)
+    fields["linearly_stable"] = np.ones(v.shape, dtype=np.int8)
+    fields["stable_cycle_amplitude"] = 0.1 + v + length  # solid contours [rad]
+    fields["kick_threshold"] = 1.0 + 2 * v - length  # dashed contours [rad/s]
+    risk_map = RiskMap("rigid_caster", "takacs2005_trolley", {}, {}, axes, fields, MapSettings())
+    fig = map_figure(risk_map)
+    (legend,) = [a.get_legend() for a in fig.axes if a.get_legend() is not None]
+    texts = [t.get_text() for t in legend.get_texts()]
+    assert texts == [*REGIONS, "stable cycle amplitude [rad]", "kick threshold [rad/s]"]
+    assert legend.get_lines()[-1].get_linestyle() == "--"
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    assert plot_map(risk_map, tmp_path / "map.png").stat().st_size > 5000

@@ -243,3 +243,62 @@ def test_non_convergence_says_where_and_why():
     with pytest.raises(ConvergenceError, match="no convergence in 1 Newton iterations") as info:
         periodic_orbit_by_shooting(model, model.mode_state(0.05), 0.9, max_iter=1)
     assert isinstance(info.value, ShimmyError) and "shooting brush_sliding" in str(info.value)
+
+
+def _fold_rows(note: str) -> tuple[float, float]:
+    """Return (parameter, caster amplitude) of the table row a fold note names."""
+    import re
+
+    found = re.search(r"row at \w+ = ([0-9.eE+-]+), caster amplitude ([0-9.eE+-]+) rad\)$", note)
+    return float(found.group(1)), float(found.group(2))
+
+
+def test_each_fold_note_names_its_own_row_and_no_warning_escapes():
+    """The trolley's isola (lateral damping 0.35 N s/m) shot from a settled cycle: one note per fold."""
+    import warnings
+
+    from shimmy_ros.analysis.shooting import cycle_guess_from_run
+
+    model = create_model(
+        "rigid_caster", "takacs2005_trolley", {"lateral_damping": 0.35, "caster_length": 0.3}
+    )
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        guess = cycle_guess_from_run(model, model.initial_state(caster_angle=1.4), 20.0)
+        branch = continue_by_shooting(
+            model,
+            "caster_length",
+            0.005,
+            1.5,
+            start=guess,
+            max_points=60,
+            max_amplitude=1.5,
+            ds=0.1,
+            ds_max=0.4,
+        )
+    assert [w for w in record if issubclass(w.category, RuntimeWarning)] == []
+    notes = [n for n in branch.notes if n.startswith("fold (LP) at")]
+    rows = [(p.param, p.amplitudes["caster_angle"]) for p in branch.special("LP")]
+    assert len(rows) >= 2 and len(notes) == len(rows)
+    named = [_fold_rows(n) for n in notes]
+    assert len({round(a, 6) for _, a in named}) == len(named)  # every fold its own amplitude
+    for (p_note, a_note), (p_row, a_row) in zip(named, rows, strict=True):
+        assert p_note == pytest.approx(p_row, rel=1e-7) and a_note == pytest.approx(a_row, rel=1e-5)
+    assert rows[0][0] == pytest.approx(0.9401, abs=1e-3)  # the isola's fold at large caster length
+
+
+def test_a_trial_orbit_that_overflows_is_rejected_and_counted_without_a_warning():
+    """The period map of the thesis' tyre from a state far outside its domain: overflow, handled."""
+    import warnings
+
+    from shimmy_ros.analysis.shooting.period_map import _PeriodMap
+
+    model = create_model("delayed_tyre", "takacs2005_tyre")
+    pmap = _PeriodMap(model, "towing_speed", 100)
+    start = np.full(model.state_size, 1e200)
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        with pytest.raises(ConvergenceError, match="not finite"):
+            pmap.evaluate(start, 0.5, 0.2, np.full(model.state_size, 1e190), True)
+    assert [w for w in record if issubclass(w.category, RuntimeWarning)] == []
+    assert pmap.left_domain == 1

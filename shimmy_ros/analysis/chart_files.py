@@ -15,13 +15,15 @@ version. :func:`read_chart` also reads the earlier layout (dimensions ``x``, ``y
 
 The figure follows brush paper Fig 6 (beregi2019brush): stable white, unstable light red, boundary
 points coloured by criticality (red subcritical, blue supercritical, black neutral, grey unknown),
-and below it the frequency along the boundaries.
+and below it the frequency along the boundaries; the legend beside the axes names the shading and
+the criticalities drawn.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +34,7 @@ from shimmy_ros.analysis.sweep import GridAxis
 from shimmy_ros.errors import ParameterError
 from shimmy_ros.models import model_class
 
-__all__ = ["plot_chart", "read_chart", "write_chart"]
+__all__ = ["chart_figure", "plot_chart", "read_chart", "write_chart"]
 
 UNSTABLE_COLOR = "#f4c7c3"
 CRITICALITY_COLORS = {
@@ -174,14 +176,32 @@ def read_chart(path: str | os.PathLike[str]) -> StabilityChart:
 
 def plot_chart(chart: StabilityChart, path: str | os.PathLike[str], dpi: int = 120) -> Path:
     """Draw ``chart`` as the papers do (stable white, unstable light red, boundaries by criticality)."""
+    import matplotlib.pyplot as plt
+
+    fig = chart_figure(chart)
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def chart_figure(chart: StabilityChart):
+    """Return the matplotlib figure of :func:`plot_chart` (the caller saves and closes it).
+
+    The legend, outside the axes so that it hides no boundary, names the shading (stable, unstable)
+    and the criticality of the boundary points drawn.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    from matplotlib.ticker import MaxNLocator
 
     fig, (ax, axf) = plt.subplots(
-        2, 1, figsize=(6.4, 7.2), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]}, layout="constrained"
+        2, 1, figsize=(8.0, 7.2), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]}, layout="constrained"
     )
     unstable = np.where(np.isfinite(chart.max_real), (chart.max_real >= 0).astype(float), np.nan)
     cmap = ListedColormap(["white", UNSTABLE_COLOR])
@@ -190,19 +210,27 @@ def plot_chart(chart: StabilityChart, path: str | os.PathLike[str], dpi: int = 1
         colors = [CRITICALITY_COLORS[k] for k in b.criticality]
         ax.scatter(b.x, b.y, c=colors, s=4, linewidths=0)
         axf.scatter(b.x, b.frequency_hz, c=colors, s=4, linewidths=0)
-    for kind, color in CRITICALITY_COLORS.items():
-        ax.plot([], [], "o", color=color, label=kind, markersize=4)
-    ax.legend(loc="best", fontsize=8, title="Hopf boundary", title_fontsize=8)
+    drawn = {k for b in chart.boundaries for k in b.criticality}
+    handles = [
+        Patch(facecolor="white", edgecolor="0.5", label="stable (every root Re < 0)"),
+        Patch(facecolor=UNSTABLE_COLOR, edgecolor="0.5", label="unstable"),
+    ] + [
+        Line2D([], [], ls="", marker="o", color=color, markersize=4, label=f"Hopf boundary, {kind}")
+        for kind, color in CRITICALITY_COLORS.items()
+        if kind in drawn
+    ]
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False)
     unit = model_class(chart.model).parameter
-    ax.set_ylabel(f"{chart.y_axis.name} [{unit(chart.y_axis.name).unit}]")
+    ax.set_ylabel(f"{chart.y_axis.name} [{unit(chart.y_axis.name).unit}]", fontsize=8)
     given = [f"{k}={v}" for k, v in chart.options.items()] + [f"{k}={v:g}" for k, v in chart.fixed.items()]
-    where = ", ".join([chart.parameter_set or "defaults", *given])
-    ax.set_title(f"{chart.model}: linear stability of straight rolling\n{where}", fontsize=9)
-    axf.set_xlabel(f"{chart.x_axis.name} [{unit(chart.x_axis.name).unit}]")
-    axf.set_ylabel("frequency on the boundary [Hz]")
+    where = textwrap.fill(", ".join([chart.parameter_set or "defaults", *given]), 90)
+    ax.set_title(f"{chart.model}: linear stability of straight rolling\n{where}", fontsize=8)
+    axf.set_xlabel(f"{chart.x_axis.name} [{unit(chart.x_axis.name).unit}]", fontsize=8)
+    axf.set_ylabel("boundary frequency [Hz]", fontsize=8)
+    for a in (ax, axf):
+        a.tick_params(labelsize=7)
+        # At most 8 ticks: long parameter values (0.0125, 1.5e-05) would run into each other.
+        a.xaxis.set_major_locator(MaxNLocator(8))
     ax.set_xlim(chart.x[0], chart.x[-1])
     ax.set_ylim(chart.y[0], chart.y[-1])
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return fig

@@ -20,6 +20,7 @@ import numpy as np
 
 from shimmy_ros.analysis.criticality import criticality
 from shimmy_ros.analysis.sweep import GridAxis, SweepSpec, run_sweep
+from shimmy_ros.analysis.warning_notes import CountedWarnings
 from shimmy_ros.errors import ParameterError
 from shimmy_ros.models import Model, create_model, model_class
 
@@ -34,6 +35,9 @@ __all__ = [
 
 _NEWTON_ITERATIONS = 40
 _NEWTON_TOL = 1e-13  # relative step size at which a boundary point counts as converged
+# A point that does not converge from its grid cell is traced again from 1/8, then 1/64 of the cell.
+_RETRY_SUBSTEPS = 8
+_RETRY_LEVELS = 2
 
 
 def rightmost_root(model: Model) -> dict[str, np.ndarray]:
@@ -300,11 +304,99 @@ def _refine(chart: StabilityChart, seeds) -> tuple[np.ndarray, np.ndarray, np.nd
     return xs, ys, om, converged & inside
 
 
+def _finer_seeds(chart: StabilityChart, seeds) -> list:
+    """Return each seed cut down to the sub-step of its edge where the rightmost real part changes sign.
+
+    The edge is sampled at ``_RETRY_SUBSTEPS`` steps; of the sign changes the one nearest the seed's
+    guess becomes the new edge, its guess interpolated there and its frequency that of the sample
+    nearest the crossing. A seed with no sign change on its edge (NaN samples) comes back as None.
+    """
+    frac = np.linspace(0.0, 1.0, _RETRY_SUBSTEPS + 1)
+    axis = np.array([s[0] for s in seeds])[:, None]
+    fixed_v = np.array([s[1] for s in seeds], dtype=float)[:, None]
+    ts = np.array([s[2] + frac * (s[3] - s[2]) for s in seeds])
+    xs = np.where(axis == 0, ts, fixed_v)
+    ys = np.where(axis == 1, ts, fixed_v)
+    probe = _model_at(chart, xs[:1, 0], ys[:1, 0])
+    root = rightmost_at(probe, **{chart.x_axis.name: xs.ravel(), chart.y_axis.name: ys.ravel()})
+    re, om = root["max_real"].reshape(ts.shape), root["omega"].reshape(ts.shape)
+    out = []
+    for k, seed in enumerate(seeds):
+        change = np.flatnonzero(
+            np.isfinite(re[k, :-1]) & np.isfinite(re[k, 1:]) & ((re[k, :-1] < 0) != (re[k, 1:] < 0))
+        )
+        if change.size == 0:
+            out.append(None)
+            continue
+        j = int(change[np.argmin(np.abs(0.5 * (ts[k, change] + ts[k, change + 1]) - seed[4]))])
+        r0, r1 = re[k, j], re[k, j + 1]
+        guess = ts[k, j] + (ts[k, j + 1] - ts[k, j]) * r0 / (r0 - r1)
+        # The frequency of a cell's corners can belong to different roots (a real and a complex one);
+        # the sample nearest the crossing is on the crossing root.
+        w = om[k, j] if abs(r0) <= abs(r1) else om[k, j + 1]
+        out.append((seed[0], seed[1], ts[k, j], ts[k, j + 1], guess, w))
+    return out
+
+
+def _retrace(chart: StabilityChart, seeds, xs, ys, om, ok) -> int:
+    """Trace the seeds that did not converge again on finer steps of their edges (arrays updated in place).
+
+    Newton starts from the zero of the rightmost real part interpolated linearly across a grid cell,
+    at the mean frequency of the cell's corners. On a coarse grid the real part is far from linear
+    across the cell, or the corners carry different roots (a real one at one end, the complex pair at
+    the other), and Newton from there leaves the cell (rigid_caster with lateral damping 0.3 on
+    50 x 50: every point above 6.6 m/s, where the boundary is supercritical). Returns how many
+    converged on a finer step.
+    """
+    current = list(seeds)
+    recovered = 0
+    for _ in range(_RETRY_LEVELS):
+        bad = np.flatnonzero(~ok)
+        if bad.size == 0:
+            break
+        finer = _finer_seeds(chart, [current[i] for i in bad])
+        usable = [(i, s) for i, s in zip(bad, finer, strict=True) if s is not None]
+        if not usable:
+            break
+        idx = np.array([i for i, _ in usable])
+        for i, s in usable:
+            current[i] = s
+        rx, ry, rom, rok = _refine(chart, [s for _, s in usable])
+        xs[idx], ys[idx], om[idx], ok[idx] = rx, ry, rom, rok
+        recovered += int(np.sum(rok))
+    return recovered
+
+
+def _dropped_note(chart: StabilityChart, seeds, ok: np.ndarray) -> str:
+    """Return the note on the boundary points that could not be traced: how many and where (their edges)."""
+    bad = [seeds[i] for i in np.flatnonzero(~ok)]
+    cls = model_class(chart.model)
+    parts = []
+    for k, axis in enumerate((chart.x_axis, chart.y_axis)):
+        values = [v for s in bad for v in ((s[2], s[3]) if s[0] == k else (s[1],))]
+        unit = cls.parameter(axis.name).unit
+        parts.append(f"{axis.name} in [{min(values):.4g}, {max(values):.4g}] {unit}".rstrip())
+    finest = _RETRY_SUBSTEPS**_RETRY_LEVELS
+    return (
+        f"{len(bad)} boundary points did not converge, also traced again on steps down to 1/{finest} of "
+        f"a grid cell, and were dropped: {', '.join(parts)}"
+    )
+
+
 def trace_boundaries(chart: StabilityChart) -> tuple[list[Boundary], list[str]]:
-    """Return the boundaries of ``chart`` traced onto D(i omega) = 0, and notes on what could not be."""
+    """Return the boundaries of ``chart`` traced onto D(i omega) = 0, and notes on what could not be.
+
+    Numerical warnings while tracing become counted notes (:class:`CountedWarnings`).
+    """
+    notes: list[str] = []
+    with CountedWarnings("the boundary tracing (Newton on D(i omega) = 0, criticality)") as caught:
+        boundaries = _trace(chart, notes)
+    return boundaries, notes + caught.notes()
+
+
+def _trace(chart: StabilityChart, notes: list[str]) -> list[Boundary]:
     from contourpy import LineType, contour_generator
 
-    notes: list[str] = []
     z = np.where(np.isfinite(chart.max_real), chart.max_real, np.nan)
     gen = contour_generator(x=chart.x, y=chart.y, z=z, line_type=LineType.Separate)
     lines = [line for line in gen.lines(0.0) if len(line) >= 2]
@@ -319,8 +411,15 @@ def trace_boundaries(chart: StabilityChart) -> tuple[list[Boundary], list[str]]:
     if exact and lines:  # every vertex of every line in one Newton iteration (one ensemble)
         every = [seed for seeds in seeds_per_line for seed in seeds]
         all_x, all_y, all_om, all_ok = _refine(chart, every)
+        first_failed = int(np.sum(~all_ok))
+        recovered = _retrace(chart, every, all_x, all_y, all_om, all_ok) if first_failed else 0
+        if recovered:
+            notes.append(
+                f"{recovered} of {first_failed} boundary points that did not converge from the grid cell "
+                "converged when traced again on a finer step"
+            )
         if not np.all(all_ok):
-            notes.append(f"{int(np.sum(~all_ok))} boundary points did not converge and were dropped")
+            notes.append(_dropped_note(chart, every, all_ok))
         ends = np.cumsum([0] + [len(seeds) for seeds in seeds_per_line])
     boundaries = []
     for k, (line, seeds) in enumerate(zip(lines, seeds_per_line, strict=True)):
@@ -340,4 +439,4 @@ def trace_boundaries(chart: StabilityChart) -> tuple[list[Boundary], list[str]]:
             kinds.append(result["kind"])
             method = result["method"]
         boundaries.append(Boundary(xs, ys, om, np.array(values), kinds, method))
-    return boundaries, notes
+    return boundaries

@@ -169,7 +169,7 @@ def normal_form(
 
     Returns a dict: ``delta`` [1/(rad s)] (Poincare-Lyapunov constant, < 0 supercritical),
     ``mu_prime`` [1/m] = d Re(lambda)/dV, ``slope`` [rad s/m] = -mu'/delta of (102) (amplitude of
-    psi per unit V - V_cr), ``dlambda_dv``, ``v_rear`` (H per unit psi amplitude).
+    psi per unit V - V_cr; inf or NaN where delta = 0), ``dlambda_dv``, ``v_rear`` (H per unit psi amplitude).
     """
     l, a, k, ja = caster_length, contact_half_length, tyre_stiffness, yaw_inertia
     v = towing_speed
@@ -187,11 +187,14 @@ def normal_form(
     delta_scale = (8 / (3 * math.pi)) * abs(c) * abs(v_rear) * abs(v_rear / d_lam)
     dlam_dv = -d_v / d_lam
     mu_prime = dlam_dv.real
+    # delta vanishes on the line l = a (Fig 6): there is no second-order cone, the slope is inf or NaN.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = float(-mu_prime / np.float64(delta))
     return {
         "delta": float(delta),
         "delta_scale": float(delta_scale),
         "mu_prime": float(mu_prime),
-        "slope": float(-mu_prime / delta),
+        "slope": slope,
         "dlambda_dv": complex(dlam_dv),
         "v_rear": complex(v_rear),
         "alpha": float(alpha),

@@ -1,7 +1,8 @@
 """Draw a risk map as the thesis' Figs 54-55: regions over two axes, cycle amplitude and kick contours.
 
 :func:`draw_map` draws onto given matplotlib axes (the run report puts a run's operating points on
-it); :func:`plot_map` writes the figure of ``shimmy maps show``.
+it); :func:`plot_map` writes the figure of ``shimmy maps show`` (:func:`map_figure`), its legend
+beside the axes naming the regions and the contours drawn.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from shimmy_ros.errors import ParameterError
 from shimmy_ros.maps.compute import REGIONS
 from shimmy_ros.maps.risk_map import RiskMap
 
-__all__ = ["REGION_COLORS", "MapSlice", "draw_map", "map_slice", "plot_map"]
+__all__ = ["REGION_COLORS", "MapSlice", "contour_handles", "draw_map", "map_figure", "map_slice", "plot_map"]
 
 REGION_COLORS = {
     "stable": "#ffffff",
@@ -111,14 +112,17 @@ def draw_map(
         )
         amp = part.fields["stable_cycle_amplitude"].T
         if np.isfinite(amp).sum() > 3:
-            cs = ax.contour(xv, yv, amp, colors="k", linewidths=0.7)
-            ax.clabel(cs, fontsize=6, fmt="%.2g rad")
+            # Where the contours crowd (the amplitude grows steeply at a boundary) their labels would
+            # overlap: about six levels, every other one labelled.
+            cs = ax.contour(xv, yv, amp, levels=6, colors="k", linewidths=0.7)
+            cs.set_gid("stable_cycle_amplitude")
+            ax.clabel(cs, cs.levels[::2], fontsize=6, fmt="%.2g rad")
         kick = part.fields["kick_threshold"].T
         kick = np.where(kick > 0, kick, np.nan)
         if np.isfinite(kick).sum() > 3:
-            ks = ax.contour(xv, yv, kick, colors="tab:blue", linewidths=0.7, linestyles="--")
+            ks = ax.contour(xv, yv, kick, levels=6, colors="tab:blue", linewidths=0.7, linestyles="--")
             ks.set_gid("kick_threshold")
-            ax.clabel(ks, fontsize=6, fmt="%.2g rad/s")
+            ax.clabel(ks, ks.levels[::2], fontsize=6, fmt="%.2g rad/s")
         _draw_refined(risk_map, ax, part, cmap)
         ax.set_ylabel(f"{part.y_name} [{risk_map.units.get(part.y_name, '')}]")
     ax.set_xlabel(f"{part.x_name} [{risk_map.units.get(part.x_name, '')}]")
@@ -146,21 +150,48 @@ def _draw_refined(risk_map: RiskMap, ax, part: MapSlice, cmap) -> None:
     )  # fmt: skip
 
 
-def plot_map(risk_map: RiskMap, path: str | os.PathLike[str], dpi: int = 120) -> Path:
-    """Write the regions (first two axes; a third at its first value) with contours as a PNG."""
+def contour_handles(ax) -> list:
+    """Return legend proxies of the contour sets :func:`draw_map` drew on ``ax`` (solid, dashed)."""
+    from matplotlib.lines import Line2D
+
+    drawn = {artist.get_gid() for artist in ax.get_children()}
+    proxies = {
+        "stable_cycle_amplitude": Line2D([], [], color="k", lw=0.7, label="stable cycle amplitude [rad]"),
+        "kick_threshold": Line2D([], [], color="tab:blue", lw=0.7, ls="--", label="kick threshold [rad/s]"),
+    }
+    return [handle for gid, handle in proxies.items() if gid in drawn]
+
+
+def map_figure(risk_map: RiskMap):
+    """Return the figure of :func:`plot_map` (the caller saves and closes it).
+
+    The legend, beside the axes so that it hides no region, names the regions and the contours drawn.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.8), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.4, 4.8), layout="constrained")
     _, handles = draw_map(risk_map, ax)
-    ax.legend(handles=handles, fontsize=7, loc="upper right")
+    handles = handles + contour_handles(ax)
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False)
+    ax.tick_params(labelsize=7)
+    ax.xaxis.label.set_fontsize(8)
+    ax.yaxis.label.set_fontsize(8)
     ax.set_title(
         f"{risk_map.model} ({risk_map.parameter_set or 'defaults'}): risk map, kicks up to "
         f"{risk_map.settings.kick_max:g} rad/s",
         fontsize=9,
     )
+    return fig
+
+
+def plot_map(risk_map: RiskMap, path: str | os.PathLike[str], dpi: int = 120) -> Path:
+    """Write the regions (first two axes; a third at its first value) with contours as a PNG."""
+    import matplotlib.pyplot as plt
+
+    fig = map_figure(risk_map)
     path = Path(path)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)

@@ -31,6 +31,7 @@ from shimmy_ros.analysis.shooting.period_map import (
     _steps_for,
 )
 from shimmy_ros.analysis.shooting.special_points import _classify, _confirm_stability, _note_fold
+from shimmy_ros.analysis.warning_notes import warnings_as_notes
 from shimmy_ros.errors import ParameterError
 from shimmy_ros.models import Model
 
@@ -56,6 +57,7 @@ def _cone_slope(model: Model, hopf: HopfPoint, param_name: str) -> float | None:
     return float(normal_form_at(at, hopf.omega)["slope"])
 
 
+@warnings_as_notes("the shooting continuation")
 def continue_by_shooting(
     model: Model,
     param_name: str,
@@ -327,7 +329,7 @@ def continue_by_shooting(
                 target = point if turn_is_new else prev
                 if target.point_type == "":
                     target.point_type = "LP"
-                _note_fold(branch, z_prev, z_new, tangent, new_tangent, weights, n)
+                _note_fold(branch, target, z_prev, z_new, tangent, new_tangent, weights, n)
             cls = _classify(point.multipliers)
             if sum(cls) != sum(last_class):
                 cls = _confirm_stability(pmap, point, k_angle)
@@ -362,6 +364,11 @@ def continue_by_shooting(
         branch.notes.append(
             f"{len(approximate)} orbit(s) kept at a scaled residual up to {max(approximate):.2g} > tol "
             "(Newton stagnated on a kink of the discretised map)"
+        )
+    if pmap.left_domain:
+        branch.notes.append(
+            f"{pmap.left_domain} trial orbit(s) overflowed (the trajectory left the model's domain) and "
+            "were rejected as a corrector that does not converge is"
         )
     if timings:
         branch.notes.append(

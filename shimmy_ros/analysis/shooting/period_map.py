@@ -53,6 +53,7 @@ class _PeriodMap:
         self.npub = len(model.states)
         self._cache: dict = {}
         self.evaluations = 0
+        self.left_domain = 0  # evaluations whose trajectory overflowed (rejected trial orbits)
 
     def _members(self, values: tuple[float, ...]) -> Model:
         if values not in self._cache:
@@ -97,22 +98,28 @@ class _PeriodMap:
         x[1 : n + 1] += np.diag(h)
         dt = period / steps
         fast = ens.compiled_march(profile=True)
-        if fast is not None:  # the same RK4 in compiled code: numpy's per-step cost is most of a build
-            march, rows = fast
-            x, profile = march(np.ascontiguousarray(x), rows, dt, steps, self.npub)
-        else:
-            profile = np.empty((steps + 1, self.npub))
-            profile[0] = x[0, : self.npub]
-            for i in range(steps):
-                x = ens.step(x, dt)
-                profile[i + 1] = x[0, : self.npub]
-        if not np.all(np.isfinite(x)):
+        # A trial orbit of a predictor far off the branch can run away and overflow: that is an
+        # expected event, rejected below (the driver retries with another step) and counted.
+        with np.errstate(over="ignore", invalid="ignore"):
+            if fast is not None:  # the same RK4 in compiled code: numpy's per-step cost is most of a build
+                march, rows = fast
+                x, profile = march(np.ascontiguousarray(x), rows, dt, steps, self.npub)
+            else:
+                profile = np.empty((steps + 1, self.npub))
+                profile[0] = x[0, : self.npub]
+                for i in range(steps):
+                    x = ens.step(x, dt)
+                    profile[i + 1] = x[0, : self.npub]
+            finite = bool(np.all(np.isfinite(x)))
+            d_period = self._period_derivative(x0, period, param) if finite else None
+        if not finite:
+            self.left_domain += 1
             raise ConvergenceError(
                 f"the period map is not finite at T = {period:.6g} s, {self.param_name} = {param:.6g} "
                 "(the trajectory left the model's domain)"
             )
-        d_period = self._period_derivative(x0, period, param)
         if not np.all(np.isfinite(d_period)):
+            self.left_domain += 1
             raise ConvergenceError(f"the period derivative is not finite at T = {period:.6g} s")
         base = x[0]
         monodromy = (x[1 : n + 1] - base).T / h[None, :]

@@ -76,10 +76,22 @@ def _fold_between(z0, z1, tau0, tau1, k: int) -> tuple[float, float]:
     return u, h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
 
 
-def _note_fold(branch: Branch, z0, z1, tau0, tau1, weights, n) -> None:
-    """Note the fold's parameter and amplitude, located between the two points that bracket the turn."""
+def _note_fold(branch: Branch, lp: OrbitPoint, z0, z1, tau0, tau1, weights, n) -> None:
+    """Note the fold located between the two orbits that bracket the turn, and its row ``lp`` of the table.
+
+    The located turn (parameter and amplitude interpolated along the step) comes first; the row of the
+    table marked for it (LP, or the label it already had) follows with its own parameter and amplitude,
+    so that each fold's note can be told from the others' and found in the table, also where a long
+    step puts the located turn far from the orbits either side.
+    """
     u, p_scaled = _fold_between(z0, z1, tau0, tau1, n + 1)
-    amp = [p.amplitudes["caster_angle"] for p in branch.points[-2:]]
+    before, after = branch.points[-2:]
+    amp = [p.amplitudes["caster_angle"] for p in (before, after)]
     a_star = amp[0] + u * (amp[1] - amp[0])
     p_star = p_scaled * weights[n + 1]
-    branch.notes.append(f"fold (LP) at {branch.param_name} = {p_star:.8g}, caster amplitude {a_star:.6g} rad")
+    name = branch.param_name
+    branch.notes.append(
+        f"fold (LP) at {name} = {p_star:.8g}, caster amplitude {a_star:.6g} rad (located between the "
+        f"orbits at {name} = {before.param:.8g} and {after.param:.8g}; {lp.point_type} row at {name} = "
+        f"{lp.param:.8g}, caster amplitude {lp.amplitudes['caster_angle']:.6g} rad)"
+    )
