@@ -151,12 +151,27 @@ def test_vehicle_stack_judges_its_own_caster_length_and_auto_damps_with_the_rule
         print(f"\nTIMING processes up after {time.monotonic() - wall:.2f} s")
         vehicle.publishing = True
         active = "auto: scheduled -> active"
+
+        def went_active() -> str | None:
+            """Return the reason of the change to active: its one-off status, else the 1 Hz one's.
+
+            The one-off status can go out before this probe's subscription matched the damper's
+            publisher (a loaded machine); the periodic status repeats the reason as auto_reason.
+            """
+            event = vehicle.status(damper, ERROR, text=active)
+            if event:
+                return event[1].removeprefix(f"{active}: ")
+            for _, _, values in vehicle.statuses.get(damper, []):
+                if values.get("effective_mode") == "active" and values.get("auto_reason"):
+                    return values["auto_reason"]
+            return None
+
         assert spin_until(
             package_executor,
             lambda: (
                 vehicle.status(monitor_u, ERROR, rule="linearly_unstable")
                 and vehicle.status(monitor_f, WARN, rule="bistable")
-                and vehicle.status(damper, ERROR, text=active)
+                and went_active()
             ),
             timeout=STARTUP_TIMEOUT_S,
         ), {name: statuses[-2:] for name, statuses in vehicle.statuses.items()}
@@ -171,9 +186,8 @@ def test_vehicle_stack_judges_its_own_caster_length_and_auto_damps_with_the_rule
         assert all(lv != ERROR for lv, _, _ in vehicle.statuses[monitor_f])
 
         # (e) the change names the rule that fired, not the map region
-        _, message, values = vehicle.status(damper, ERROR, text=active)
-        assert message == f"{active}: monitor ERROR (linearly_unstable)", message
-        assert values["effective_mode"] == "active"
+        assert went_active() == "monitor ERROR (linearly_unstable)", went_active()
+        assert any(v.get("effective_mode") == "active" for _, _, v in vehicle.statuses[damper])
 
         # (c) the active law of the file's gain table: non-zero, opposing the caster rate
         def active_commands():
