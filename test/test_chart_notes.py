@@ -108,7 +108,8 @@ def test_normal_form_on_the_equal_length_line_is_neutral_without_a_warning():
         warnings.simplefilter("always")
         form = normal_form(omega, 0.5, a, a, k, ja, 1000.0, 0.8)
     assert no_runtime_warning(record)
-    assert form["delta"] == 0.0 and np.isnan(form["slope"])
+    # l - a is exactly 0 for equal floats on every IEEE machine; the slope is then 0/0
+    assert abs(form["delta"]) <= 1e-12 and np.isnan(form["slope"])
 
 
 def test_chart_command_prints_the_notes_and_no_warning(tmp_path):

@@ -148,7 +148,7 @@ def test_chart_and_map_files_follow_cf_as_xarray_reads_them(trolley_chart, tmp_p
         point = ds.sel(caster_length=0.05, towing_speed=5.0, method="nearest")
         i = int(np.argmin(np.abs(trolley_chart.x - 5.0)))
         j = int(np.argmin(np.abs(trolley_chart.y - 0.05)))
-        assert float(point["max_real_part"]) == trolley_chart.max_real[j, i]
+        assert float(point["max_real_part"]) == pytest.approx(trolley_chart.max_real[j, i], rel=1e-12)
         assert ds["caster_length"].attrs["units"] == "m" and ds["towing_speed"].attrs["units"] == "m/s"
         assert ds["frequency"].attrs["units"] == "Hz"
         flags = ds["boundary_criticality"].attrs

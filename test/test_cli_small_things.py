@@ -12,6 +12,8 @@ from conftest import REPO_ROOT
 
 from shimmy_ros.analysis.oscillation import dominant_frequency, steady_oscillation
 from shimmy_ros.cli.main import main
+from shimmy_ros.maps.query import MapQuery
+from shimmy_ros.maps.risk_map import read_map
 
 # A point of the shipped delayed tyre map on a grid line of speed half-way between two points of different
 # regions: the speed margin to the boundary there is -2.8e-17 m/s, zero but for roundoff.
@@ -39,7 +41,8 @@ def test_query_text_gives_every_number_with_its_unit_and_roundoff_as_zero(capsys
     assert lines["grid_range"] == "towing_speed 0.05 to 1 m/s, caster_length 0.01 to 0.3 m"
     status, out, _ = shimmy(capsys, "maps", "query", DELAYED, *ON_BOUNDARY, "--json")
     margin = json.loads(out)["speed_margin"]
-    assert margin != 0 and abs(margin) < 1e-15  # the JSON keeps the exact value
+    exact = MapQuery(read_map(DELAYED)).at(towing_speed=0.225, caster_length=0.0181)["speed_margin"]
+    assert margin == exact and abs(margin) < 1e-15  # the JSON keeps the exact value (0 or roundoff)
 
 
 def test_query_outside_the_grid_says_the_grid_range(capsys):

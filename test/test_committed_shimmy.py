@@ -78,10 +78,18 @@ def _initial(point: str, kind: str, factor: float) -> dict[str, float]:
     return {"caster_rate": factor}  # an absolute kick [rad/s]
 
 
-def _run(point: str, initial: dict[str, float], duration_s: float, seed: int = 0) -> dict:
-    """Run the model from ``initial`` after PRE_S of straight rolling, monitor it; return the times."""
+def _run(
+    point: str, initial: dict[str, float], duration_s: float, seed: int = 0, perturb: float = 0.0
+) -> dict:
+    """Run the model from ``initial`` after PRE_S of straight rolling, monitor it; return the times.
+
+    ``perturb`` scales the map's amplitudes and frequency and the samples by ``1 + perturb``.
+    """
     name, parameter_set, _, at = POINTS[point]
     answer = _answer(point)
+    if perturb:
+        scaled = ("unstable_cycle_amplitude", "stable_cycle_amplitude", "shimmy_frequency_hz")
+        answer = {k: v * (1 + perturb) if k in scaled and v else v for k, v in answer.items()}
     unstable = answer["unstable_cycle_amplitude"]
     model = create_model(name, parameter_set, dict(at), {})
     traj, _ = model.simulate_run(
@@ -93,7 +101,7 @@ def _run(point: str, initial: dict[str, float], duration_s: float, seed: int = 0
     clean = np.where(after, np.interp(t - PRE_S, traj.t, public[:, model.state_index("caster_angle")]), 0.0)
     rate = np.where(after, np.interp(t - PRE_S, traj.t, public[:, model.state_index("caster_rate")]), 0.0)
     sigma = unstable / math.sqrt(2.0) / 10.0  # 20 dB below the unstable cycle
-    noisy = clean + np.random.default_rng(seed).normal(0.0, sigma, t.size)
+    noisy = (clean + np.random.default_rng(seed).normal(0.0, sigma, t.size)) * (1 + perturb)
     stamps = 1_700_000_000_000_000_000 + np.round(t * 1e9).astype(np.int64)
     monitor = JointMonitor(EstimatorSettings(sample_rate_hz=SAMPLE_RATE_HZ))
     block = round(JUDGE_S * SAMPLE_RATE_HZ)
@@ -144,6 +152,14 @@ def test_no_error_for_a_response_20_percent_below_the_threshold(point, kind):
     run = _run(point, _initial(point, kind, 0.8), duration_s=20.0)
     assert run["crossing_s"] is None and run["peak_over_unstable"] > 0.7  # it does swing near the cycle
     assert run["errors"] == []
+
+
+@pytest.mark.parametrize(("point", "kind", "factor"), [("brush", "kick", 3.0), ("isola", "kick", 0.8)])
+def test_the_verdicts_do_not_move_under_1e_12_moves_of_the_map_and_the_samples(point, kind, factor):
+    """Another CPU's roundoff: the first ERROR's judging block (or none) stays where it was."""
+    runs = [_run(point, _initial(point, kind, factor), 6.0, perturb=e) for e in (0.0, 1e-12, -1e-12)]
+    firsts = [r["errors"][0][0] if r["errors"] else None for r in runs]
+    assert firsts == [firsts[0]] * 3, firsts
 
 
 def test_ten_minutes_of_noise_20_db_below_the_unstable_cycle_raise_no_error():

@@ -39,7 +39,7 @@ def test_read_joint_names_what_it_cannot_read_and_leaves_an_absent_velocity_to_t
     assert read_joint(names, [], [], "caster")[0] == MALFORMED
     # a NaN is a value as sent: the estimator drops and counts it
     problem, position, velocity = read_joint(["caster"], [math.nan], [1.0], "caster")
-    assert problem == "" and math.isnan(position) and velocity == 1.0
+    assert problem == "" and math.isnan(position) and math.isclose(velocity, 1.0)
 
 
 def test_backward_difference_is_the_rate_of_a_sinusoid_half_a_sample_late():

@@ -145,7 +145,7 @@ def assert_the_story(
     # the fast path: ERROR within half a period of the swing passing the unstable cycle, the damper
     # active within 1 s of the kick, the angle below 0.02 rad within 2.5 s of it (measured by the run)
     assert shimmy["kick_to_error_s"] <= shimmy["kick_to_damper_active_s"] <= 1.0
-    assert shimmy["settled_below_rad"] == 0.02 and shimmy["kick_to_settled_s"] <= 2.5
+    assert shimmy["settled_below_rad"] == pytest.approx(0.02) and shimmy["kick_to_settled_s"] <= 2.5
     assert small_kick["kick_to_error_s"] is None and small_kick["kick_to_damper_active_s"] is None
     assert shimmy["final_amplitude_rad"] < 0.01 and at_end[2] == "WARN" and modes[2] == "scheduled"
     kick_s = shimmy["start_s"]

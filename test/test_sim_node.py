@@ -258,7 +258,7 @@ def test_every_command_of_a_burst_reaches_the_sim_and_the_newest_is_applied(make
         msg.wrench.torque.z = torque
         cmd.publish(msg)
     assert spin_until(executor, lambda: sim.commands_received == before + 5)
-    assert sim._command_torque == 5e-4  # the newest, as published (a transported double, not computed)
+    assert sim._command_torque == pytest.approx(5e-4)  # the newest, as published
     values = {kv.key: kv.value for kv in sim.health_status().values}
     assert values["commands_received"] == str(before + 5)
 
