@@ -29,8 +29,8 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from shimmy_ros.errors import ShimmyError
-from shimmy_ros.nodes.runner import ROS_PARAMETER_PREFIXES, NodeConfigError, did_you_mean, shares_arguments
+from shimmy_ros.errors import ShimmyError, did_you_mean
+from shimmy_ros.nodes.runner import ROS_PARAMETER_PREFIXES, NodeConfigError, shares_arguments
 
 # What a failing configure reports as its reason; anything else is a bug and keeps its traceback.
 CONFIG_ERRORS = (ShimmyError, InvalidParameterTypeException, InvalidParameterValueException)

@@ -14,8 +14,9 @@ import math
 
 from rcl_interfaces.msg import FloatingPointRange, SetParametersResult
 
+from shimmy_ros.errors import did_you_mean
 from shimmy_ros.models import ParameterError, create_model
-from shimmy_ros.nodes.runner import NodeConfigError, did_you_mean
+from shimmy_ros.nodes.runner import NodeConfigError
 
 PREFIX = "params."
 

@@ -126,9 +126,8 @@ def closed_loop_matrix(
     return m
 
 
-def _delay_nodes(n: int) -> int:
-    # The loop delay is short against the patch's 2a/V: 8 nodes resolve |lambda| < 4 / tau_c.
-    return 8
+# The loop delay is short against the patch's 2a/V: 8 nodes resolve |lambda| < 4 / tau_c.
+DELAY_NODES = 8
 
 
 def _char_fn(plant: _Plant, angle_gain: float, rate_gain: float, loop_delay_s: float):
@@ -258,7 +257,3 @@ def closed_loop_roots(
             "certainty (gains too large for the patch resolution)"
         )
     return roots
-
-
-def _closed_loop_roots(plant: _Plant, kp: float, kd: float, tau: float, count: int, sigma: float = 0.0):
-    return _certified_roots(plant, kp, kd, tau, sigma, count)[0]

@@ -21,8 +21,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from shimmy_ros.analysis.active_design.closed_loop import (
+    DELAY_NODES,
     _certified_roots,
-    _delay_nodes,
     _Plant,
     closed_loop_matrix,
     linear_plant,
@@ -39,7 +39,7 @@ class _FastLoop:
 
     def __init__(self, plant: _Plant, tau: float, n: int):
         a, b = plant.matrices(n)
-        nodes = _delay_nodes(n) if plant.delay_family else n
+        nodes = DELAY_NODES if plant.delay_family else n
         self.m0 = closed_loop_matrix(a, b, 0.0, 0.0, tau, nodes)
         self.mp = closed_loop_matrix(a, b, 1.0, 0.0, tau, nodes) - self.m0
         self.md = closed_loop_matrix(a, b, 0.0, 1.0, tau, nodes) - self.m0
