@@ -41,6 +41,9 @@ def smoothed_deviation(
     if first >= stamps_ns.size:
         return np.empty(0)
     width_ns = int(SMOOTHING_PERIODS / frequency_hz * 1e9)
+    # only the samples the averages reach back to: the buffer may hold many periods more
+    head = int(np.searchsorted(stamps_ns, stamps_ns[first] - width_ns, side="right"))
+    stamps_ns, angles, first = stamps_ns[head:], angles[head:], first - head
     ok = np.isfinite(angles)
     values = np.where(ok, angles - centre, 0.0)
     total = np.concatenate(([0.0], np.cumsum(values)))
