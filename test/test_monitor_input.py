@@ -306,7 +306,13 @@ def test_empty_velocity_is_differenced_then_a_stopped_stream_is_stale_and_recove
     )
     back = monitor.first(lambda s: s[0] != STALE, after=resumed)
     print(f"TIMING resumed -> level {back[0]} {back[3] - resumed:.2f} s: {back[1]}")
-    assert int(back[2]["gap_restarts"]) >= 1
+    # the gap is counted when the estimator takes the first samples after it, which may be after the
+    # first status back (published on the level's change)
+    assert spin_until(
+        package_executor,
+        lambda: monitor.first(lambda s: int(s[2].get("gap_restarts", 0)) >= 1, after=resumed),
+        timeout=10.0,
+    ), monitor.statuses[-2:]
     assert spin_until(
         package_executor,
         lambda: damper.first(lambda s: s[2].get("monitor_silent") == "False", after=resumed),
