@@ -164,6 +164,7 @@ ROS_MODULES = {
     "test_recorder",
     "test_replay",
     "test_report",
+    "test_report_clock",
     "test_ros2_run",
     "test_sim_node",
     "test_sim_startup_parameters",

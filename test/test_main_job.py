@@ -91,7 +91,7 @@ def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_supp
     before, at = (query.at(towing_speed=v, caster_length=0.02) for v in (speed - 0.001, speed + 0.0005))
     assert before["linearly_stable"] and before["region"] == "bistable"
     assert at["boundary_cell"] and not at["linearly_stable"]
-    # the report, from the bag, says the same per phase (its clock: the states' receive times)
+    # the report, from the bag, says the same per phase (on the same clock: the sim's from clock_origin_ns)
     for live, from_bag in zip(summary["phases"], numbers["phases"], strict=True):
         assert live["monitor_level_at_end"] == from_bag["monitor_level_at_end"]
         for level, seconds in live["monitor_time_at_level_s"].items():

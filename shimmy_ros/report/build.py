@@ -68,21 +68,32 @@ def _num(x: Any) -> Any:
 def _phases(run: RunData) -> list[dict]:
     """Per phase of the run's scenario: caster angle, the monitor's levels and the damper's modes.
 
-    Empty without a scenario or caster states. Phase times are simulated seconds since the first
-    caster state (the scenario's clock, within one publishing period); the monitor's verdicts and the
-    damper's diagnostic reports are placed on it through the states' receive times.
+    Empty without a scenario or caster states. On the scenario's clock every series is on the phases'
+    time already; without it phase times are simulated seconds since the first caster state (within
+    one publishing period) and the monitor's verdicts and the damper's diagnostic reports are placed
+    on them through the states' receive times.
     """
     data = run.run_config.get("scenario")
     s, m = run.state, run.monitor
     if not data or s is None or len(s) < 2:
         return []
     scenario = Scenario.from_dict(data)
-    sim_t = s.sim_t_s - s.sim_t_s[0]
+    if run.scenario_clock:
+        sim_t = s.sim_t_s
+
+        def place(t: np.ndarray) -> np.ndarray:
+            return t
+    else:
+        sim_t = s.sim_t_s - s.sim_t_s[0]
+
+        def place(t: np.ndarray) -> np.ndarray:
+            return np.interp(t, s.t_s, sim_t)
+
     monitor = None
     if m is not None and len(m) and "level" in m.columns:
-        monitor = (np.interp(m.t_s, s.t_s, sim_t), m.columns["level"])
+        monitor = (place(m.t_s), m.columns["level"])
     modes = run.damper_modes()
-    damper = (np.interp(modes.t_s, s.t_s, sim_t), modes.mode) if modes is not None else None
+    damper = (place(modes.t_s), modes.mode) if modes is not None else None
     return phase_summary(scenario, sim_t, s.angle_rad, monitor=monitor, damper=damper)
 
 
@@ -109,6 +120,11 @@ def summarize(run: RunData) -> dict[str, Any]:
             "end_ns": run.end_ns,
             "duration_s": run.duration_s,
             "message_count": sum(run.topic_counts.values()),
+        },
+        # t = 0 of every time here: the sim's time 0 (clock_origin_ns), else the bag's first message
+        "time_origin": {
+            "ns": run.time_origin_ns,
+            "source": "clock_origin_ns" if run.scenario_clock else "first_message",
         },
         "topics": {
             name: {
@@ -196,6 +212,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         f"- start: {_fmt(bag['start_utc'])}, end: {_fmt(bag['end_utc'])}, "
         f"duration: {bag['duration_s']:.3f} s",
         f"- messages: {bag['message_count']}",
+        "- times from the sim's time 0 (the run configuration's clock_origin_ns), as in the scenario summary"
+        if summary["time_origin"]["source"] == "clock_origin_ns"
+        else "- times from the bag's first message: the bag has no clock origin",
         "",
         "| topic | type | messages | mean rate [Hz] |",
         "|---|---|---:|---:|",

@@ -69,7 +69,7 @@ class CasterStatePanel(Panel):
         ax1.set_ylabel("caster angle [rad]")
         ax2.plot(s.t_s, s.rate_rad_s, lw=0.8, color="tab:orange")
         ax2.set_ylabel("caster rate [rad/s]")
-        ax2.set_xlabel("time since bag start [s]")
+        ax2.set_xlabel(run.time_label)
         mark_kicks(run, (ax1, ax2), label_axis=ax1)
         for ax in (ax1, ax2):
             ax.grid(True, alpha=0.3)
@@ -198,7 +198,11 @@ class SpectrogramPanel(Panel):
         ax2.set_ylabel("dominant freq. [Hz]")
         ax3.plot(osc.amp_t_s, osc.amplitude_rad, lw=0.8, color="tab:blue")
         ax3.set_ylabel("amplitude [rad]")
-        ax3.set_xlabel("time since bag start [s] (simulated time from the first state)")
+        ax3.set_xlabel(
+            run.time_label
+            if run.scenario_clock
+            else f"{run.time_label} (simulated time from the first state)"
+        )
         ax3.set_title(f"half peak-to-peak over the trailing {osc.amp_window_s:.3g} s", fontsize=9)
         mark_kicks(run, (ax2, ax3))
         for ax in (ax2, ax3):
@@ -246,7 +250,7 @@ class TyreWrenchPanel(Panel):
             ax.set_ylabel(f"{'force' if kind == 'force' else 'moment'} [{unit}]")
             ax.legend(loc="upper right", fontsize=8)
             ax.grid(True, alpha=0.3)
-        axes[-1].set_xlabel("time since bag start [s]")
+        axes[-1].set_xlabel(run.time_label)
         mark_kicks(run, tuple(axes))
         fig.suptitle(f"{self.title} ({run.roles['tyre_wrench']})")
         return fig
@@ -272,7 +276,7 @@ class DamperPanel(Panel):
         if run.state is not None and np.any(np.isfinite(run.state.effort_nm)):
             ax.plot(run.state.t_s, run.state.effort_nm, lw=0.8, alpha=0.8, label="applied (caster effort)")
         ax.set_ylabel("yaw torque [N m]")
-        ax.set_xlabel("time since bag start [s]")
+        ax.set_xlabel(run.time_label)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
         fig.suptitle(f"{self.title} ({run.roles['damper_command']})")
@@ -296,7 +300,7 @@ class DiagnosticsPanel(Panel):
         fig = figure_or_new(figure, (10, 3.5 + 0.25 * len(names)))
         ax = fig.subplots()
         spread = min(0.08, 0.4 / max(1, len(names)))
-        end = run.duration_s
+        end = run.end_s
         for i, name in enumerate(names):
             d = run.diagnostics[name]
             offset = (i - (len(names) - 1) / 2) * spread
@@ -310,7 +314,7 @@ class DiagnosticsPanel(Panel):
             range(len(DIAGNOSTIC_LEVEL_NAMES)), [f"{i} {n}" for i, n in enumerate(DIAGNOSTIC_LEVEL_NAMES)]
         )
         ax.set_ylim(-0.5, len(DIAGNOSTIC_LEVEL_NAMES) - 0.5)
-        ax.set_xlabel("time since bag start [s]")
+        ax.set_xlabel(run.time_label)
         ax.grid(True, axis="x", alpha=0.3)
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), fontsize=7, ncol=2, frameon=False)
         fig.suptitle(self.title)
@@ -349,7 +353,7 @@ class MonitorPanel(Panel):
         if modes is not None:
             # each report's mode holds until the next, the last one to the end of the bag
             held = phase_modes(
-                [float(modes.t_s[0]), max(run.duration_s, float(modes.t_s[-1]))], modes.t_s, modes.mode
+                [float(modes.t_s[0]), max(run.end_s, float(modes.t_s[-1]))], modes.t_s, modes.mode
             )
             values["damper_time_in_mode_s"] = held[0]["damper_time_in_mode_s"]
         return self.draw(run), values
@@ -386,7 +390,7 @@ class MonitorPanel(Panel):
             index = np.array([names.index(mode) for mode in modes.mode], dtype=float)
             # Hold the last mode one reporting period, as the diagnostics panel does.
             period = float(np.median(np.diff(modes.t_s))) if len(modes) > 1 else 1.0
-            end = min(modes.t_s[-1] + period, max(run.duration_s, modes.t_s[-1]))
+            end = min(modes.t_s[-1] + period, max(run.end_s, modes.t_s[-1]))
             ax4.step(
                 np.append(modes.t_s, end),
                 np.append(index, index[-1]),
@@ -399,7 +403,7 @@ class MonitorPanel(Panel):
             ax4.set_ylim(-0.5, len(names) - 0.5)
             ax4.set_ylabel("damper mode")
             mark_kicks(run, (ax4,))
-        axes[-1].set_xlabel("time since bag start [s]")
+        axes[-1].set_xlabel(run.time_label)
         for ax in axes:
             ax.grid(True, alpha=0.3)
         fig.suptitle(f"{self.title} ({run.roles['monitor_estimate']})")

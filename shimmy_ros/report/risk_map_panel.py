@@ -39,7 +39,7 @@ def held(t_s: np.ndarray, value: np.ndarray, at_s: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RiskMapView:
-    """A run's operating points over the risk map they are drawn on (times: receive time [s])."""
+    """A run's operating points over the risk map they are drawn on (times [s] on the report's time axis)."""
 
     map_path: Path
     risk_map: RiskMap
@@ -145,7 +145,7 @@ class RiskMapPanel(Panel):
             v0 = (run.run_config.get("parameters") or {}).get("towing_speed")
             if v0 is None:
                 return np.zeros(0), np.zeros(0), ""
-            t, v = np.array([0.0, run.duration_s]), np.full(2, float(v0))
+            t, v = np.array([run.start_s, run.end_s]), np.full(2, float(v0))
             source = "run configuration parameter"
         keep = np.isfinite(v) & (v > 0)
         return t[keep], v[keep], source

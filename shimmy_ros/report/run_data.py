@@ -5,8 +5,16 @@ in the MCAP file itself, so nothing here needs ROS. Topics are found by their na
 node namespace (``caster/state`` matches ``/caster/state`` and ``/ns/caster/state``) and their type;
 when several topics match, the one with the most messages is used.
 
-Time axes. Every series has ``t_s`` = receive (log) time [s] since the bag's first message, the one
-axis all panels share. The caster state also has ``sim_t_s``: its header stamps (simulated time),
+Time axes. Every series has ``t_s`` [s], the one axis all panels share. When the run configuration
+names the sim's ``clock_origin_ns`` (the ROS time of simulated time 0; the sim stamps its messages
+``clock_origin_ns + sim_time``), ``t_s`` is the scenario's clock, that of ``shimmy run``'s summary:
+messages the sim's clock stamps (caster state, tyre wrench, the damper's command, which carries the
+stamp of the state it answers) are at their header stamp; the others (kicks and the monitor's
+estimates have no header, towing speed and diagnostics are stamped on their node's clock, which runs
+apart from simulated time whenever the sim lags) at the stamp of the last caster state received
+before them, the simulated time the run had reached, as the scenario driver times them. A bag without
+that origin has ``t_s`` = receive (log) time since its first message. The caster state also has
+``sim_t_s``: its header stamps (simulated time), on the scenario's clock, or without an origin
 shifted to start at the first state's ``t_s``; spectra and frequencies use it because it is free of
 receive jitter and counts simulated seconds (equal to wall seconds only at a real-time factor of 1).
 """
@@ -14,7 +22,7 @@ receive jitter and counts simulated seconds (equal to wall seconds only at a rea
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -169,8 +177,12 @@ class RunData:
     run_config: dict[str, Any]
     topic_types: dict[str, str]
     topic_counts: dict[str, int]
-    topic_first_s: dict[str, float]
+    topic_first_s: dict[str, float]  # receive times, for the rates
     topic_last_s: dict[str, float]
+    time_origin_ns: int = 0  # the ROS time [ns] of t_s = 0
+    scenario_clock: bool = False  # t_s is the scenario's clock (from clock_origin_ns), not receive time
+    start_s: float = 0.0  # the bag's first and last message on the t_s axis
+    end_s: float = 0.0
     roles: dict[str, str] = field(default_factory=dict)  # role -> topic name used
     state: CasterState | None = None
     state_problem: str = ""  # why ``state`` is None although the topic exists
@@ -222,6 +234,11 @@ class RunData:
                 best = ModeSeries(name, d.t_s[keep], tuple(m for m in modes if m is not None))
         return best
 
+    @property
+    def time_label(self) -> str:
+        """Return the label of the time axis."""
+        return "simulated time [s]" if self.scenario_clock else "time since the bag's first message [s]"
+
     def missing(self, role: str) -> str:
         """Return a one-line reason why the series of ``role`` is absent (for skipped panels)."""
         if role == "state" and self.state_problem:
@@ -245,13 +262,63 @@ def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
+def clock_origin_ns(run_config: Mapping[str, Any]) -> int | None:
+    """Return the ROS time [ns] of the sim's simulated time 0 named in ``run_config``, or None.
+
+    A bag of several groups has it at the top level, a one-group bag in the sim's entry.
+    """
+    sim = run_config.get("sim")
+    for value in (
+        run_config.get("clock_origin_ns"),
+        sim.get("clock_origin_ns") if isinstance(sim, Mapping) else None,
+    ):
+        if isinstance(value, int) and not isinstance(value, bool) and value > 0:
+            return value
+    return None
+
+
+def _usable_stamps(stamp: np.ndarray) -> bool:
+    return stamp.size >= 2 and stamp[0] > 0 and bool(np.all(np.diff(stamp) >= 0)) and stamp[-1] > stamp[0]
+
+
+@dataclass(frozen=True)
+class _Clock:
+    """Puts receive times and header stamps [ns] on the report's time axis [s]."""
+
+    origin_ns: int
+    scenario: bool
+    # Receive times and simulated times [ns since origin] of the caster states: empty unless
+    # ``scenario`` and the states have usable stamps.
+    state_log_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    state_sim_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def received(self, log_ns: Any) -> np.ndarray:
+        """Return the time [s] of messages received at ``log_ns``."""
+        log = np.asarray(log_ns, dtype=np.int64)
+        since = log - self.origin_ns
+        if not self.state_log_ns.size:
+            return since * 1e-9
+        i = np.searchsorted(self.state_log_ns, log, side="right") - 1
+        # Before the first state: that state's offset between receive and simulated time.
+        before = since + (self.state_sim_ns[0] - (self.state_log_ns[0] - self.origin_ns))
+        return np.where(i >= 0, self.state_sim_ns[np.maximum(i, 0)], before) * 1e-9
+
+    def stamped(self, stamp_ns: Any, log_ns: Any) -> np.ndarray:
+        """Return the time [s] of messages stamped on the sim's clock (an unset stamp: when received)."""
+        received = self.received(log_ns)
+        if not self.scenario:
+            return received
+        stamp = np.asarray(stamp_ns, dtype=np.int64)
+        return np.where(stamp > 0, (stamp - self.origin_ns) * 1e-9, received)
+
+
 class _StateCollector:
     def __init__(self) -> None:
-        self.t, self.stamp, self.angle, self.rate, self.effort = [], [], [], [], []
+        self.log, self.stamp, self.angle, self.rate, self.effort = [], [], [], [], []
         self.without_joint = 0
         self._index: dict[tuple[str, ...], int | None] = {}
 
-    def add(self, t_s: float, msg: Any) -> None:
+    def add(self, log_ns: int, msg: Any) -> None:
         names = tuple(msg.name)
         if names not in self._index:
             self._index[names] = names.index(CASTER_JOINT) if CASTER_JOINT in names else None
@@ -263,93 +330,110 @@ class _StateCollector:
         def pick(values: Any) -> float:
             return float(values[i]) if len(values) > i else np.nan
 
-        self.t.append(t_s)
+        self.log.append(log_ns)
         self.stamp.append(_stamp_ns(msg.header))
         self.angle.append(pick(msg.position))
         self.rate.append(pick(msg.velocity))
         self.effort.append(pick(msg.effort))
 
-    def result(self) -> CasterState | None:
-        if not self.t:
-            return None
-        t = np.asarray(self.t)
+    def clock(self, origin_ns: int, scenario: bool) -> _Clock:
+        """Return the report's clock: with a clock origin, placed on the simulated time of these states."""
         stamp = np.asarray(self.stamp, dtype=np.int64)
-        if t.size >= 2 and stamp[0] > 0 and np.all(np.diff(stamp) >= 0) and stamp[-1] > stamp[0]:
-            sim_t = t[0] + (stamp - stamp[0]) * 1e-9
-        else:  # no usable stamps: fall back to the receive times
-            sim_t = t.copy()
+        if not scenario or not _usable_stamps(stamp):
+            return _Clock(origin_ns, scenario)
+        log = np.asarray(self.log, dtype=np.int64)
+        return _Clock(origin_ns, scenario, log, stamp - origin_ns)
+
+    def result(self, clock: _Clock) -> CasterState | None:
+        if not self.log:
+            return None
+        stamp = np.asarray(self.stamp, dtype=np.int64)
+        if clock.state_log_ns.size:
+            t = (stamp - clock.origin_ns) * 1e-9
+            sim_t = t
+        else:
+            t = clock.received(self.log)
+            # no usable stamps: fall back to the receive times
+            sim_t = t[0] + (stamp - stamp[0]) * 1e-9 if _usable_stamps(stamp) else t.copy()
         return CasterState(t, sim_t, np.asarray(self.angle), np.asarray(self.rate), np.asarray(self.effort))
 
 
 class _WrenchCollector:
     def __init__(self) -> None:
-        self.t, self.force, self.torque = [], [], []
+        self.log, self.stamp, self.force, self.torque = [], [], [], []
 
-    def add(self, t_s: float, msg: Any) -> None:
+    def add(self, log_ns: int, msg: Any) -> None:
         w = msg.wrench
-        self.t.append(t_s)
+        self.log.append(log_ns)
+        self.stamp.append(_stamp_ns(msg.header))
         self.force.append((w.force.x, w.force.y, w.force.z))
         self.torque.append((w.torque.x, w.torque.y, w.torque.z))
 
-    def result(self) -> WrenchSeries | None:
-        if not self.t:
+    def result(self, clock: _Clock) -> WrenchSeries | None:
+        if not self.log:
             return None
         return WrenchSeries(
-            np.asarray(self.t), np.asarray(self.force, dtype=float), np.asarray(self.torque, dtype=float)
+            clock.stamped(self.stamp, self.log),
+            np.asarray(self.force, dtype=float),
+            np.asarray(self.torque, dtype=float),
         )
 
 
 class _ScalarCollector:
     def __init__(self, get: Callable[[Any], float]) -> None:
-        self.t, self.value, self._get = [], [], get
+        self.log, self.value, self._get = [], [], get
 
-    def add(self, t_s: float, msg: Any) -> None:
-        self.t.append(t_s)
+    def add(self, log_ns: int, msg: Any) -> None:
+        self.log.append(log_ns)
         self.value.append(float(self._get(msg)))
 
-    def result(self) -> ScalarSeries | None:
-        return ScalarSeries(np.asarray(self.t), np.asarray(self.value)) if self.t else None
+    def result(self, clock: _Clock) -> ScalarSeries | None:
+        return ScalarSeries(clock.received(self.log), np.asarray(self.value)) if self.log else None
 
 
 class _DiagnosticCollector:
     def __init__(self) -> None:
         self.by_name: dict[str, tuple[list, list, list, list]] = {}
 
-    def add(self, t_s: float, msg: Any) -> None:
+    def add(self, log_ns: int, msg: Any) -> None:
         for status in msg.status:
-            t, level, text, values = self.by_name.setdefault(str(status.name), ([], [], [], []))
+            log, level, text, values = self.by_name.setdefault(str(status.name), ([], [], [], []))
             raw = status.level
-            t.append(t_s)
+            log.append(log_ns)
             level.append(raw[0] if isinstance(raw, (bytes, bytearray)) else int(raw))
             text.append(str(status.message))
             values.append({str(kv.key): str(kv.value) for kv in status.values})
 
-    def result(self) -> dict[str, DiagnosticSeries]:
+    def result(self, clock: _Clock) -> dict[str, DiagnosticSeries]:
         return {
-            name: DiagnosticSeries(np.asarray(t), np.asarray(level, dtype=int), tuple(text), tuple(values))
-            for name, (t, level, text, values) in sorted(self.by_name.items())
+            name: DiagnosticSeries(
+                clock.received(log), np.asarray(level, dtype=int), tuple(text), tuple(values)
+            )
+            for name, (log, level, text, values) in sorted(self.by_name.items())
         }
 
 
 class _EstimateCollector:
     def __init__(self) -> None:
-        self.t: list[float] = []
+        self.log: list[int] = []
         self.rows: list[list[float]] = []
         self.labels: list[str] = []
 
-    def add(self, t_s: float, msg: Any) -> None:
+    def add(self, log_ns: int, msg: Any) -> None:
         labels = msg.layout.dim[0].label.split(",") if msg.layout.dim else []
         if not labels or len(labels) != len(msg.data) or (self.labels and labels != self.labels):
             return  # not the monitor's layout
         self.labels = labels
-        self.t.append(t_s)
+        self.log.append(log_ns)
         self.rows.append([float(v) for v in msg.data])
 
-    def result(self) -> EstimateSeries | None:
-        if not self.t:
+    def result(self, clock: _Clock) -> EstimateSeries | None:
+        if not self.log:
             return None
         table = np.asarray(self.rows, dtype=float)
-        return EstimateSeries(np.asarray(self.t), {name: table[:, i] for i, name in enumerate(self.labels)})
+        return EstimateSeries(
+            clock.received(self.log), {name: table[:, i] for i, name in enumerate(self.labels)}
+        )
 
 
 def load_run_data(bag: Bag | str | os.PathLike[str], namespace: str = "") -> RunData:
@@ -398,7 +482,8 @@ def load_run_data(bag: Bag | str | os.PathLike[str], namespace: str = "") -> Run
     for topic, role in role_of.items():
         collectors[topic] = makers[role]()
     decoders = schema_decoders(bag.mcap_path) if collectors else {}
-    origin = bag.start_ns or 0
+    sim_origin = clock_origin_ns(data.run_config)
+    origin = sim_origin if sim_origin is not None else bag.start_ns or 0
     for msg in bag.messages():
         t_s = (msg.log_time_ns - origin) * 1e-9
         data.topic_first_s.setdefault(msg.topic, t_s)
@@ -416,11 +501,17 @@ def load_run_data(bag: Bag | str | os.PathLike[str], namespace: str = "") -> Run
                 f"bag {bag.directory}: cannot decode {msg.topic} message at log time {msg.log_time_ns} ns "
                 f"({type(exc).__name__}: {exc})"
             ) from None
-        collector.add(t_s, decoded)
+        collector.add(msg.log_time_ns, decoded)
+
+    states = collectors.get(data.roles.get("state", ""))
+    clock = states.clock(origin, sim_origin is not None) if states else _Clock(origin, sim_origin is not None)
+    data.time_origin_ns, data.scenario_clock = origin, clock.scenario
+    if bag.start_ns is not None and bag.end_ns is not None:
+        data.start_s, data.end_s = (float(t) for t in clock.received([bag.start_ns, bag.end_ns]))
 
     def result(role: str) -> Any:
         topic = data.roles.get(role)
-        return collectors[topic].result() if topic else None
+        return collectors[topic].result(clock) if topic else None
 
     data.state = result("state")
     if "state" in data.roles and data.state is None and collectors[data.roles["state"]].without_joint:

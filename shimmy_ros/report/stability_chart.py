@@ -179,7 +179,7 @@ class StabilityChartPanel(Panel):
             t, v = run.towing_speed.t_s, run.towing_speed.value
         else:
             v0 = float(run.run_config["parameters"]["towing_speed"])
-            t, v = np.array([0.0, run.duration_s]), np.array([v0, v0])
+            t, v = np.array([run.start_s, run.end_s]), np.array([v0, v0])
         keep = np.isfinite(v) & (v > 0)
         return t[keep], v[keep]
 
