@@ -152,6 +152,7 @@ ROS_MODULES = {
     "test_bag_writer",
     "test_cli",
     "test_damper_auto",
+    "test_docs_parameters",
     "test_graph_checks",
     "test_groups",
     "test_lifecycle",

@@ -41,26 +41,62 @@ __all__ = [
 
 # (name, default, description) of the damper's settings (DamperSettings), as damper_node declares them
 SETTING_PARAMETERS = (
-    ("mode", "off", "off | passive | scheduled | active | auto"),
-    ("passive_damping", 0.0, "viscous yaw damping of the passive mode [N m s/rad]"),
-    ("angle_gain", 0.0, "active mode: torque per caster angle [N m/rad]"),
-    ("rate_gain", 0.0, "active mode: torque per caster rate [N m s/rad]"),
-    ("torque_limit", 10.0, "saturation of the commanded torque [N m]"),
-    ("torque_rate_limit", 1000.0, "slew limit of the commanded torque [N m/s]"),
-    ("watchdog_timeout", 0.1, "state older than this [s] makes the command ramp to 0"),
-    ("auto_floor_damping", 0.0, "auto: damping where the monitor says OK [N m s/rad]"),
-    ("auto_release_amplitude", 2e-3, "auto: active is released below this amplitude [rad] ..."),
-    ("auto_release_hold", 2.0, "auto: ... held this long [s] (also OK this long before floor)"),
-    ("auto_monitor_timeout", 0.5, "auto: no monitor estimate for this long [s]: scheduled"),
-    ("auto_fallback_damping", 0.0, "the scheduled law without a usable schedule [N m s/rad]"),
+    ("mode", "off", "off, passive, scheduled, active or auto (the monitor's level chooses the law)"),
+    ("passive_damping", 0.0, "passive: T = -c psi' with this c [N m s/rad]"),
+    ("angle_gain", 0.0, "active: k_p of T = -k_p psi - k_d psi' [N m/rad]"),
+    ("rate_gain", 0.0, "active: k_d of T = -k_p psi - k_d psi' [N m s/rad]"),
+    ("torque_limit", 10.0, "saturation of the commanded torque, every law [N m]"),
+    ("torque_rate_limit", 1000.0, "slew limit of the commanded torque, every law [N m/s]"),
+    ("watchdog_timeout", 0.1, "no state this long [s]: the command ramps to 0"),
+    ("auto_floor_damping", 0.0, "auto: the law where the monitor says OK, T = -c psi' [N m s/rad]"),
+    (
+        "auto_release_amplitude",
+        2e-3,
+        "auto: active is released once the amplitude stayed below this for auto_release_hold [rad]",
+    ),
+    (
+        "auto_release_hold",
+        2.0,
+        "auto: how long a step down's reason must last (amplitude below auto_release_amplitude; OK "
+        "before floor), in estimate arrival times [s]",
+    ),
+    ("auto_monitor_timeout", 0.5, "auto: no monitor estimate this long [s]: the scheduled law"),
+    (
+        "auto_fallback_damping",
+        0.0,
+        "the scheduled law when the schedule cannot answer (no valid map) [N m s/rad]",
+    ),
 )
 # (name, default, description) of where the schedule and gains come from
 SCHEDULE_PARAMETERS = (
-    ("schedule_file", "", "damping schedule YAML (config/damping/)"),
-    ("schedule_source", "table", "table (schedule_file) | map"),
-    ("map_field", "required_damping", "required_damping | required_damping_linear"),
-    ("safety_factor", 1.5, "map schedule: factor on the map's damping"),
-    ("gains_file", "", "active gains over speed, YAML (config/damping/)"),
+    (
+        "schedule_file",
+        "",
+        "scheduled, table: damping schedule YAML from shimmy schedule (relative to config/damping/)",
+    ),
+    (
+        "schedule_source",
+        "table",
+        "scheduled: table (schedule_file) or map (the risk map's required damping of the sim's model "
+        "and set)",
+    ),
+    (
+        "map_field",
+        "required_damping",
+        "map schedule: the map's field, required_damping or required_damping_linear",
+    ),
+    (
+        "safety_factor",
+        1.5,
+        "map schedule: c = factor x the map's field - the model's own yaw damping [1]",
+    ),
+    (
+        "gains_file",
+        "",
+        "active: gains over speed instead, YAML of speeds, angle_gains, rate_gains (relative to "
+        "config/damping/); modes active and auto need it or angle_gain, rate_gain not both 0: else the "
+        "configure fails (a set at run time is refused)",
+    ),
 )
 SCHEDULE_SOURCES = ("table", "map")
 

@@ -7,7 +7,7 @@ the README's Markdown table (a test keeps the two equal).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from enum import IntEnum
 
 from shimmy_ros.errors import ParameterError
@@ -23,62 +23,82 @@ class Level(IntEnum):
     ERROR = 2
 
 
-# unit of each setting, for the table and the error messages
-_UNITS = {
-    "shimmy_amplitude": "rad",
-    "shimmy_cycles": "cycles",
-    "rms_limit": "rad",
-    "growth_rate_limit_1_s": "1/s",
-    "growth_significance": "standard deviations",
-    "growth_cycles": "cycles",
-    "micro_cycles": "cycles",
-    "speed_margin_m_s": "m/s",
-    "committed_margin": "x the unstable cycle",
-    "clear_ratio": "",
-    "hold_s": "s",
-}
+def _setting(default: float, unit: str, doc: str):
+    # The one source of a setting's unit and meaning: the rules table, the error messages, the
+    # monitor's ``rules.*`` parameter descriptions (``ros2 param describe``) and docs/nodes.md.
+    return field(default=default, metadata={"unit": unit, "doc": doc})
 
 
 @dataclass(frozen=True)
 class RuleSettings:
     """Thresholds of :class:`AlarmRules` (SI units; amplitudes are caster angle, zero to peak).
 
-    - ``shimmy_amplitude`` [rad]: sustained shimmy at or above it is an ERROR; a sustained
-      oscillation below it is micro-shimmy (5e-3 rad after beregi2019brush, as in the maps).
-    - ``shimmy_cycles``: consecutive cycles above ``shimmy_amplitude`` for ERROR (on-board
-      detectors use about 6).
-    - ``rms_limit`` [rad]: band-limited sliding RMS limit (the EN 14363 / UIC 518 criterion); the
-      default is the RMS of a ``shimmy_amplitude`` sinusoid.
-    - ``growth_rate_limit_1_s`` [1/s]: least envelope growth rate for a growing oscillation, which
-      must also exceed ``growth_significance`` standard deviations of its estimate for
-      ``growth_cycles`` consecutive cycles. Mirrored, it says when an oscillation is *decaying*
-      (a rate below minus that limit): a kick's response dying out raises none of the shimmy rules.
-    - ``micro_cycles``: consecutive cycles of a valid oscillation below ``shimmy_amplitude`` for the
-      micro-shimmy WARN.
-    - ``speed_margin_m_s`` [m/s]: an operating point closer than this to a region boundary (along the
-      towing speed) is a WARN.
-    - ``committed_margin``: at a bistable point, a de-noised caster angle this many times the map's
-      unstable-cycle amplitude away from its median is committed shimmy (ERROR at once). Kicks 20 %
-      below the map's threshold peak at 0.83-0.84 times that amplitude on the brush and trolley
-      (isola) points and kicks just below it at 1.02 times (the unstable cycle bounds the basin in
-      the whole state space, not in the angle alone); 1.25 keeps those clear with room for the
-      map's interpolation error and noise.
-    - ``clear_ratio``: hysteresis; a raised rule clears only below ``clear_ratio`` times its limit
-      (a speed margin above its limit divided by ``clear_ratio``).
-    - ``hold_s`` [s]: a rule stays raised at least this long after its condition cleared.
+    Each field's meaning and unit: :meth:`descriptions`. Why ``committed_margin`` is 1.25: kicks
+    20 % below the map's threshold peak at 0.83-0.84 times the unstable-cycle amplitude on the brush
+    and trolley (isola) points and kicks just below it at 1.02 times (the unstable cycle bounds the
+    basin in the whole state space, not in the angle alone); 1.25 keeps those clear with room for the
+    map's interpolation error and noise.
     """
 
-    shimmy_amplitude: float = 5e-3
-    shimmy_cycles: float = 6.0
-    rms_limit: float = 5e-3 / math.sqrt(2.0)
-    growth_rate_limit_1_s: float = 0.05
-    growth_significance: float = 3.0
-    growth_cycles: float = 1.0
-    micro_cycles: float = 6.0
-    speed_margin_m_s: float = 0.5
-    committed_margin: float = 1.25
-    clear_ratio: float = 0.8
-    hold_s: float = 3.0
+    shimmy_amplitude: float = _setting(
+        5e-3,
+        "rad",
+        "sustained oscillation at or above this amplitude is shimmy (ERROR), below it micro-shimmy "
+        "(after beregi2019brush, as in the maps)",
+    )
+    shimmy_cycles: float = _setting(
+        6.0,
+        "cycles",
+        "consecutive cycles above shimmy_amplitude (or rms_limit) for ERROR (on-board detectors use about 6)",
+    )
+    rms_limit: float = _setting(
+        5e-3 / math.sqrt(2.0),
+        "rad",
+        "band-limited sliding RMS limit (the EN 14363 / UIC 518 criterion); default the RMS of a "
+        "shimmy_amplitude sinusoid",
+    )
+    growth_rate_limit_1_s: float = _setting(
+        0.05,
+        "1/s",
+        "least envelope growth rate of a growing oscillation (ERROR); a rate below minus it is decaying, "
+        "which raises none of the shimmy rules",
+    )
+    growth_significance: float = _setting(
+        3.0,
+        "standard deviations",
+        "a growing or decaying rate must exceed this many standard deviations of its estimate",
+    )
+    growth_cycles: float = _setting(1.0, "cycles", "consecutive cycles of growth for the growing ERROR")
+    micro_cycles: float = _setting(
+        6.0,
+        "cycles",
+        "consecutive cycles of a valid oscillation below shimmy_amplitude for the micro-shimmy WARN",
+    )
+    speed_margin_m_s: float = _setting(
+        0.5,
+        "m/s",
+        "an operating point closer than this to a region boundary (along the towing speed) is a WARN",
+    )
+    committed_margin: float = _setting(
+        1.25,
+        "x the unstable cycle",
+        "at a bistable point, a de-noised caster angle this many times the map's unstable-cycle amplitude "
+        "away from its median is committed shimmy (ERROR at once); at least 1",
+    )
+    clear_ratio: float = _setting(
+        0.8,
+        "",
+        "hysteresis: a raised rule clears only below this times its limit (a speed margin: above its "
+        "limit divided by this); in (0, 1]",
+    )
+    hold_s: float = _setting(3.0, "s", "a rule stays raised at least this long after its condition cleared")
+
+    @classmethod
+    def descriptions(cls) -> dict[str, tuple[float, str]]:
+        """Return field name -> (default, one-line description ending in its unit in brackets; 1: none)."""
+        return {
+            f.name: (f.default, f"{f.metadata['doc']} [{f.metadata['unit'] or '1'}]") for f in fields(cls)
+        }
 
     def __post_init__(self) -> None:
         """Refuse settings that cannot work, naming the setting and its unit."""
@@ -97,6 +117,10 @@ class RuleSettings:
             )
         if self.shimmy_amplitude <= 0 or self.rms_limit <= 0:
             raise ParameterError("rule settings shimmy_amplitude and rms_limit must be > 0 rad")
+
+
+# unit of each setting, for the table and the error messages
+_UNITS = {f.name: f.metadata["unit"] for f in fields(RuleSettings)}
 
 
 @dataclass(frozen=True)

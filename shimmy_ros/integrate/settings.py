@@ -28,14 +28,20 @@ class SimSettings:
     """Start-up settings of a fixed-step run paced by the wall clock; bad values raise ParameterError."""
 
     publish_rate: float = _setting(500.0, "state publication rate [Hz]")
-    time_step: float = _setting(0.0, "integration step [s]; 0 = the model's default")
-    real_time_factor: float = _setting(1.0, "sim/wall speed; 0 = as fast as possible")
+    time_step: float = _setting(
+        0.0, "integration step [s]; 0 = the model's default; rounded to divide the publish period"
+    )
+    real_time_factor: float = _setting(1.0, "simulated/wall speed [1]; 0 = as fast as possible")
     publish_clock: bool = _setting(True, "publish /clock (simulated time)")
     qos_depth: int = _setting(100, "history depth of the published topics")
-    initial_caster_angle: float = _setting(0.0, "caster angle at start and reset [rad]")
-    torque_noise_std: float = _setting(0.0, "white yaw-torque noise per period [N m]")
+    initial_caster_angle: float = _setting(0.0, "caster angle at start and on reset [rad]")
+    torque_noise_std: float = _setting(
+        0.0, "standard deviation of the seeded white yaw-torque noise, one draw per period [N m]"
+    )
     noise_seed: int = _setting(0, "seed of the torque noise")
-    command_timeout: float = _setting(0.5, "torque falls back to 0 after this long without a command [s]")
+    command_timeout: float = _setting(
+        0.5, "the damper torque falls back to 0 after this long without a command [s]"
+    )
     wrench_decimation: int = _setting(5, "publish the tyre wrench every N-th state (its outputs are costly)")
 
     def __post_init__(self) -> None:

@@ -63,6 +63,9 @@ class _ShimmyParameters:
         self.add_pre_set_parameters_callback(self._refuse_undeclared)
         self._logged_graph_warnings: set[str] = set()
         self.unknown_overrides: list[str] = []  # given at start-up, not taken (shared arguments only)
+        # What each parameter was declared with, before any override: the value rclpy keeps is the
+        # start-up one, and the documentation (parameter_docs) states the default.
+        self.declared_defaults: dict[str, object] = {}
 
     def refuse_unknown_overrides(self, names: list[str] | None = None, reason: str = "") -> None:
         """Refuse start-up parameters the node does not take (NodeConfigError: one line, naming them).
@@ -99,7 +102,7 @@ class _ShimmyParameters:
         """Declare parameter ``name`` and return its start-up value (default, params file or ``-p``)."""
         descriptor = ParameterDescriptor(description=description, **descriptor_fields)
         try:
-            return self.declare_parameter(name, default, descriptor).value
+            value = self.declare_parameter(name, default, descriptor).value
         except InvalidParameterTypeException as exc:
             hint = " (write a double with a decimal point, e.g. 500.0)" if isinstance(default, float) else ""
             raise NodeConfigError(
@@ -107,6 +110,13 @@ class _ShimmyParameters:
             ) from exc
         except InvalidParameterValueException as exc:  # outside the descriptor's range
             raise NodeConfigError(f"parameter '{name}' refused: {exc}") from exc
+        self.declared_defaults[name] = default
+        return value
+
+    def undeclare_parameter(self, name: str) -> None:
+        """Undeclare parameter ``name`` (a model's ``params.*`` when the model changes)."""
+        super().undeclare_parameter(name)
+        self.declared_defaults.pop(name, None)
 
     def value(self, name: str):
         """Return the current value of the declared parameter ``name``."""
@@ -175,7 +185,9 @@ class ShimmyNode(_ShimmyParameters, LifecycleNode):
         self._owned: list[tuple[Callable, object]] = []  # (destroy, entity) made by _configure
         self._timers: list = []
         self.autostart = self.declare(
-            "autostart", True, "configure and activate at start-up; false: wait for a lifecycle manager"
+            "autostart",
+            True,
+            "configure and activate at start-up; false: stay unconfigured for a lifecycle manager",
         )
 
     def start(self) -> None:

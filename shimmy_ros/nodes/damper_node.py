@@ -91,11 +91,23 @@ class DamperNode(ShimmyNode):
             self.declare(name, default, text, dynamic_typing=name == "mode")
         for name, default, text in SCHEDULE_PARAMETERS:
             self.declare(name, default, text)
-        self.declare("model", "", "map schedule: model; empty: the sim's (asked from sim_node)")
-        self.declare("parameter_set", "", "map schedule: its parameter set")
-        self.declare("sim_node", "shimmy_sim", "node whose model and params.* the map follows")
-        self.declare("towing_speed", 1.0, "speed for the schedule [m/s]")
-        self.declare("joint_name", "caster", "JointState joint of the caster")
+        self.declare(
+            "model",
+            "",
+            "map schedule: whose map; empty: the sim's (asked from sim_node); while unconfigured only",
+        )
+        self.declare("parameter_set", "", "map schedule: the model's parameter set; while unconfigured only")
+        self.declare(
+            "sim_node", "shimmy_sim", "node whose model and params.* the map follows; while unconfigured only"
+        )
+        self.declare("towing_speed", 1.0, "schedule speed until towing/velocity arrives [m/s]")
+        self.declare(
+            "joint_name",
+            "caster",
+            "JointState joint of the caster; states without it, or with positions not one per name, are "
+            "counted (rejected_states), and one without a velocity and no differenced rate yet (the "
+            "first after a start or a gap) as states_without_rate, not answered",
+        )
         vehicle_io.declare_state_qos(self)
         vehicle_io.declare_speed_msg_type(self)
         vehicle_io.declare_stamp_source(self)

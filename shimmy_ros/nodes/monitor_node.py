@@ -78,8 +78,8 @@ NODE_NAME = "shimmy_monitor"
 
 
 def _declare_settings(node: ShimmyNode, prefix: str, cls) -> None:
-    for f in fields(cls):
-        node.declare(f"{prefix}.{f.name}", float(f.default), f"{cls.__name__}.{f.name}")
+    for name, (default, text) in cls.descriptions().items():
+        node.declare(f"{prefix}.{name}", float(default), text)
 
 
 def _settings(node: ShimmyNode, prefix: str, cls):
@@ -97,21 +97,49 @@ class MonitorNode(ShimmyNode):
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        self.declare("joint_name", "caster", "JointState joint to monitor")
+        self.declare(
+            "joint_name", "caster", "JointState joint to monitor; others are ignored, counted as other_joint"
+        )
         vehicle_io.declare_speed_msg_type(self)
         vehicle_io.declare_state_qos(self)
-        self.declare("model", "", "model whose map is used; empty: the sim's (asked from sim_node)")
+        self.declare(
+            "model",
+            "",
+            "model whose risk map is used; empty: the sim's model and set (asked from sim_node); set it "
+            "on a vehicle without a sim",
+        )
         self.declare("parameter_set", "", "its parameter set; with model empty: the sim's")
-        self.declare("map_file", "", "risk map (.nc); empty: config/maps/<model>_<set>.nc")
-        self.declare("sim_node", "shimmy_sim", "node whose model and params.* are followed")
-        self.declare("estimate_rate", 20.0, "rate of monitor/estimate and judging [Hz]")
         self.declare(
-            "startup_wait", 3.0, "wall time [s] after the first state for the sim's answer and the speed"
+            "map_file",
+            "",
+            "risk map (.nc); empty: config/maps/<model>_<set>.nc; a given one must exist (else the "
+            "configure fails)",
         )
         self.declare(
-            "input_timeout", 0.0, "no caster state this long [s]: STALE; 0: max(3 / estimate_rate, 0.5 s)"
+            "sim_node",
+            "shimmy_sim",
+            "node whose model, set and params.* are the map's operating point and checked parameters",
         )
-        vehicle_io.declare_stamp_source(self)
+        self.declare("estimate_rate", 20.0, "judging and monitor/estimate rate [Hz]")
+        self.declare(
+            "startup_wait",
+            3.0,
+            "wall time after the first caster state given to the sim's answer and the towing speed "
+            'before judging without them (until then /diagnostics says STALE "starting") [s]',
+        )
+        self.declare(
+            "input_timeout",
+            0.0,
+            "no usable caster state (the joint with a finite position) this long: level STALE [s]; 0 = "
+            "three estimate periods or 0.5 s, whichever is longer (0.5 s at 20 Hz); negative: the configure "
+            "fails",
+        )
+        vehicle_io.declare_stamp_source(
+            self,
+            "sample stamps: header (header.stamp), or receive (the node clock at reception, for a driver "
+            "that leaves header.stamp 0; reception jitter is then in the stamps: raise estimator.max_gap_s "
+            "if the states arrive in bursts); another value fails the configure; start-up only",
+        )
         _declare_settings(self, "estimator", EstimatorSettings)
         _declare_settings(self, "rules", RuleSettings)
         self.model_parameters = ModelParameters(self)

@@ -113,15 +113,35 @@ class RecorderNode(ShimmyNode):
         super().__init__(NODE_NAME, context=context, **kwargs)
         self._given_run_config = run_config  # a callable is asked at configure (the sim's, in the graph)
         self._namespaces = tuple(namespaces)
-        self.declare("output_dir", "", "bag directory to create ('' = rosbag2_<date-time>)")
-        self.declare("topics", list(package_topics(self._namespaces)), "topics to record")
-        self.declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
-        self.declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size [bytes, uncompressed]")
-        self.declare("flush_period", 1.0, "write the open chunk this often [s]; 0 = never")
-        self.declare("discovery_period", 0.5, "look for new topics this often [s]")
+        self.declare(
+            "output_dir",
+            "",
+            "bag directory to create; empty: rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory",
+        )
+        self.declare(
+            "topics",
+            list(package_topics(self._namespaces)),
+            "what to record (relative names resolve in the node's namespace); default: the package's "
+            "topics, /diagnostics, /clock",
+        )
+        self.declare("compression", "zstd", "MCAP chunk compression: zstd, lz4 or none")
+        self.declare("chunk_size", DEFAULT_CHUNK_SIZE, "chunk size before compression [bytes]")
+        self.declare(
+            "flush_period",
+            1.0,
+            "the open chunk is written at least this often, what a SIGKILL can lose [s]; 0 = never",
+        )
+        self.declare("discovery_period", 0.5, "how often the graph is searched for configured topics [s]")
         self.declare("queue_depth", 1000, "history depth of each subscription")
-        self.declare("run_config", "", "run configuration to store (JSON object)")
-        self.declare("topic_wait_timeout", 5.0, "report configured topics not seen after this long [s]")
+        self.declare(
+            "run_config", "", "JSON object stored in the bag as the run configuration (standalone use)"
+        )
+        self.declare(
+            "topic_wait_timeout",
+            5.0,
+            "topics of an explicitly given topics list with no publisher and no message after this long "
+            "are a WARN by name [s]",
+        )
         self.writer: BagWriter | None = None
         self.recorded: dict[str, _Recorded] = {}
         self.start()

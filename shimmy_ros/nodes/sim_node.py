@@ -77,13 +77,23 @@ class SimNode(ShimmyNode):
 
     def __init__(self, context: Context | None = None, **kwargs):
         super().__init__(NODE_NAME, context=context, **kwargs)
-        self.declare("model", "rigid_caster", "model name (shimmy models)")
-        self.declare("parameter_set", "takacs2005_trolley", "parameter set in config/models")
-        self.declare("model_options", [""], "model variants NAME=VALUE, e.g. contact_law=coulomb")
+        self.declare("model", "rigid_caster", "model name (shimmy models); while unconfigured only")
+        self.declare(
+            "parameter_set", "takacs2005_trolley", "parameter set in config/models; while unconfigured only"
+        )
+        self.declare(
+            "model_options",
+            [""],
+            "model variants NAME=VALUE, e.g. contact_law=linear_creep; while unconfigured only",
+        )
         for name, spec in SimSettings.descriptions().items():
             self.declare(name, *spec)
         vehicle_io.declare_joint_naming(self)
-        vehicle_io.declare_state_qos(self, "QoS of caster/state, caster/tyre_wrench: reliable | sensor_data")
+        vehicle_io.declare_state_qos(
+            self,
+            "QoS of caster/state and caster/tyre_wrench: reliable or sensor_data (best effort); "
+            "start-up only",
+        )
         vehicle_io.declare_speed_msg_type(self)
         self.model = None  # built by configure, dropped by cleanup
         self.clock_origin_ns: int | None = None

@@ -64,7 +64,10 @@ def _choice(parameter: str, value: str, allowed: Sequence[str]) -> str:
 def declare_speed_msg_type(node) -> None:
     """Declare ``speed_msg_type`` (TwistStamped | Twist | Odometry) on ``node`` (in its constructor)."""
     node.declare(
-        "speed_msg_type", "TwistStamped", "towing speed message type: TwistStamped | Twist | Odometry"
+        "speed_msg_type",
+        "TwistStamped",
+        "message type on towing/velocity: TwistStamped, Twist (a cmd_vel) or Odometry; another value "
+        "fails the configure (with autostart: status 2); start-up only",
     )
 
 
@@ -104,7 +107,8 @@ def subscribe_towing_speed(
 
 
 def declare_state_qos(
-    node, text: str = "QoS of the caster/state subscription: reliable | sensor_data"
+    node,
+    text: str = "QoS of the caster/state subscription: reliable or sensor_data (best effort); start-up only",
 ) -> None:
     """Declare ``state_qos`` (reliable | sensor_data) on ``node`` (in its constructor)."""
     node.declare("state_qos", "reliable", text)
@@ -139,11 +143,13 @@ def state_subscription_qos(kind: str, depth: int) -> QoSProfile:
     )
 
 
-def declare_stamp_source(node) -> None:
+def declare_stamp_source(
+    node,
+    text: str = "caster/state stamps: header (header.stamp), or receive (the node clock at reception, for "
+    "a driver that leaves header.stamp 0); another value fails the configure; start-up only",
+) -> None:
     """Declare ``stamp_source`` (header | receive) on ``node`` (in its constructor)."""
-    node.declare(
-        "stamp_source", "header", "caster/state stamps: header | receive (the node clock at reception)"
-    )
+    node.declare("stamp_source", "header", text)
 
 
 def stamp_source(node) -> str:
@@ -182,10 +188,15 @@ class JointNaming:
 
 def declare_joint_naming(node) -> None:
     """Declare ``joint_name``, ``joint_prefix``, ``frame_id``, ``wrench_frame_id`` (in the constructor)."""
-    node.declare("joint_name", CASTER_JOINT, "published name of the caster joint")
-    node.declare("joint_prefix", "", "prefix of the model's other joints' names")
-    node.declare("frame_id", "", "header.frame_id of caster/state")
-    node.declare("wrench_frame_id", "contact", "header.frame_id of caster/tyre_wrench")
+    node.declare("joint_name", CASTER_JOINT, "published name of the caster joint; start-up only")
+    node.declare(
+        "joint_prefix",
+        "",
+        "prefix of the model's other joints' names (several casters in one joint_states without "
+        "collisions); start-up only",
+    )
+    node.declare("frame_id", "", "header.frame_id of caster/state; start-up only")
+    node.declare("wrench_frame_id", "contact", "header.frame_id of caster/tyre_wrench; start-up only")
 
 
 def joint_naming(node) -> JointNaming:

@@ -7,7 +7,7 @@ the integer-nanosecond stamps the estimator takes.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -23,39 +23,54 @@ def seconds_to_ns(seconds) -> np.ndarray | int:
     return np.round(np.asarray(seconds, dtype=float) * _NS).astype(np.int64)
 
 
+def _setting(default: float, unit: str, doc: str):
+    # The one source of a setting's meaning: the monitor's ``estimator.*`` parameter descriptions
+    # (``ros2 param describe``) and docs/nodes.md are made from it.
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
 @dataclass(frozen=True)
 class EstimatorSettings:
     """Settings of :class:`.OscillationEstimator` (SI units; amplitudes in the channel's unit).
 
     The defaults suit caster shimmy (0.2-30 Hz, sampled at 100-1000 Hz); wheelset rumbling
-    harmonics take e.g. ``band_low_hz=20, band_high_hz=150, sample_rate_hz=2000``.
-
-    - ``sample_rate_hz`` [Hz]: the estimator's uniform grid; set it to the channel's nominal rate.
-    - ``band_low_hz``, ``band_high_hz`` [Hz]: the band of interest; ``band_high_hz`` at most 0.4 of
-      ``sample_rate_hz``.
-    - ``window_periods``: the fit window in periods of the slowest mode tracked.
-    - ``min_periods``: periods seen since the (re)start before an estimate counts as valid.
-    - ``noise_floor`` [channel unit]: amplitudes below it are never valid.
-    - ``detection_snr_db`` [dB]: least matched-filter SNR of a valid mode.
-    - ``max_damping_ratio``: modes more damped than this are transients, not oscillations.
-    - ``points_per_period``: samples per period of the fastest mode in the fit window.
-    - ``rms_window_s`` [s]: the sliding RMS window.
-    - ``refit_interval_s`` [s]: time between two refits (the estimate's update interval).
-    - ``max_gap_s`` [s]: a longer gap between two samples restarts the estimate.
+    harmonics take e.g. ``band_low_hz=20, band_high_hz=150, sample_rate_hz=2000``. Each field's
+    meaning and unit: :meth:`descriptions`.
     """
 
-    sample_rate_hz: float = 1000.0
-    band_low_hz: float = 0.2
-    band_high_hz: float = 30.0
-    window_periods: float = 3.0
-    min_periods: float = 2.0
-    noise_floor: float = 1e-4
-    detection_snr_db: float = 20.0
-    max_damping_ratio: float = 0.3
-    points_per_period: float = 16.0
-    rms_window_s: float = 2.0
-    refit_interval_s: float = 0.05
-    max_gap_s: float = 0.05
+    sample_rate_hz: float = _setting(
+        1000.0, "Hz", "the estimator's uniform sample grid; set it to the channel's nominal rate"
+    )
+    band_low_hz: float = _setting(0.2, "Hz", "lower edge of the band of interest")
+    band_high_hz: float = _setting(
+        30.0, "Hz", "upper edge of the band of interest, at most 0.4 sample_rate_hz"
+    )
+    window_periods: float = _setting(
+        3.0, "periods", "the fit window in periods of the slowest mode tracked, 1.5 to 50"
+    )
+    min_periods: float = _setting(
+        2.0,
+        "periods",
+        "periods seen since the (re)start (a kick, a gap) before an estimate counts as valid, 0 to 100",
+    )
+    noise_floor: float = _setting(
+        1e-4, "channel unit, rad on the monitor", "amplitudes below it are never valid"
+    )
+    detection_snr_db: float = _setting(20.0, "dB", "least matched-filter SNR of a valid mode")
+    max_damping_ratio: float = _setting(
+        0.3, "1", "modes more damped than this are transients, not oscillations; between 0 and 1"
+    )
+    points_per_period: float = _setting(
+        16.0, "1", "samples per period of the fastest mode in the fit window, 4 to 64"
+    )
+    rms_window_s: float = _setting(2.0, "s", "the sliding RMS window")
+    refit_interval_s: float = _setting(0.05, "s", "time between two refits (the estimate's update interval)")
+    max_gap_s: float = _setting(0.05, "s", "a longer gap between two samples restarts the estimate")
+
+    @classmethod
+    def descriptions(cls) -> dict[str, tuple[float, str]]:
+        """Return field name -> (default, one-line description ending in its unit in brackets)."""
+        return {f.name: (f.default, f"{f.metadata['doc']} [{f.metadata['unit']}]") for f in fields(cls)}
 
     def __post_init__(self) -> None:
         """Refuse settings that cannot work, naming the setting."""
