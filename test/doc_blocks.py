@@ -1,7 +1,7 @@
-"""The runnable blocks of the project's Markdown documents: ``shimmy`` commands and Python code.
+r"""The runnable blocks of the project's Markdown documents: ``shimmy`` commands and Python code.
 
 A fenced block is read in document order. In ``bash`` and ``console`` blocks every command whose first
-word is ``shimmy`` is taken (``\\`` continues a line; ``$ `` prompts are stripped); a ``console`` block's
+word is ``shimmy`` is taken (``\`` continues a line; ``$ `` prompts are stripped); a ``console`` block's
 lines after a command, up to the next prompt, are the output the text quotes. ``python`` blocks are
 code. An HTML comment on the line before a fence tells the runner more (several, ``;``-separated):
 

@@ -39,18 +39,28 @@ def _run_block(block: DocBlock, workdir: Path, env: dict[str, str]) -> str:
         proc = subprocess.run(command, cwd=workdir, env=env, capture_output=True, text=True, timeout=600)
     elif block.kind == "python":
         proc = subprocess.run(
-            [sys.executable, "-"], input=text, cwd=workdir, env=env, capture_output=True, text=True,
+            [sys.executable, "-"],
+            input=text,
+            cwd=workdir,
+            env=env,
+            capture_output=True,
+            text=True,
             timeout=COMMAND_TIMEOUT_S,
         )
     else:
         proc = subprocess.run(
-            ["bash", "-o", "pipefail", "-c", text], cwd=workdir, env=env, capture_output=True, text=True,
+            ["bash", "-o", "pipefail", "-c", text],
+            cwd=workdir,
+            env=env,
+            capture_output=True,
+            text=True,
             timeout=COMMAND_TIMEOUT_S,
         )
     output = proc.stdout + proc.stderr
     if block.fails != (proc.returncode != 0):
         expected = "a failure" if block.fails else "exit 0"
-        return f"{where}: {text.strip()[:200]!r} exited {proc.returncode}, the text says {expected}:\n{output[-3000:]}"
+        said = f"exited {proc.returncode}, the text says {expected}"
+        return f"{where}: {text.strip()[:200]!r} {said}:\n{output[-3000:]}"
     mismatch = output_matches(block.expected_output, output)
     if mismatch:
         return f"{where}: {text.strip()[:200]!r}: {mismatch}; it printed:\n{output[-3000:]}"
@@ -79,7 +89,9 @@ def test_every_skipped_block_says_why_and_most_run():
         blocks = document_blocks(document)
         skipped = [b for b in blocks if b.skip]
         assert all(b.skip != "skipped" for b in skipped), f"{document.name}: a doc-run skip without a reason"
-        assert len(skipped) <= max(1, len(blocks) // 4), f"{document.name}: {len(skipped)} of {len(blocks)} skipped"
+        assert len(skipped) <= max(1, len(blocks) // 4), (
+            f"{document.name}: {len(skipped)} of {len(blocks)} skipped"
+        )
 
 
 def test_the_runner_reads_commands_continuations_quoted_output_and_directives(tmp_path):

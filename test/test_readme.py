@@ -29,7 +29,12 @@ def test_monitor_page_rules_table_is_the_rules_in_the_code():
 def test_readme_is_a_front_door_of_at_most_250_lines_linking_every_reference_page():
     readme = (REPO_ROOT / "README.md").read_text()
     assert len(readme.splitlines()) <= 250
-    for heading in ("## Two commands", "## A five-minute tour", "## On a ROS 2 system", "## In a vehicle stack"):
+    for heading in (
+        "## Two commands",
+        "## A five-minute tour",
+        "## On a ROS 2 system",
+        "## In a vehicle stack",
+    ):
         assert heading in readme
     pages = sorted(p.name for p in DOCS.glob("*.md"))
     assert pages, "no reference pages in docs/"
