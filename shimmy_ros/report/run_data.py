@@ -5,24 +5,13 @@ in the MCAP file itself, so nothing here needs ROS. Topics are found by their na
 node namespace (``caster/state`` matches ``/caster/state`` and ``/ns/caster/state``) and their type;
 when several topics match, the one with the most messages is used.
 
-Time axes. Every series has ``t_s`` [s], the one axis all panels share. When the run configuration
-names the sim's ``clock_origin_ns`` (the ROS time of simulated time 0; the sim stamps its messages
-``clock_origin_ns + sim_time``), ``t_s`` is the scenario's clock, that of ``shimmy run``'s summary:
-messages the sim's clock stamps (caster state, tyre wrench, the damper's command, which carries the
-stamp of the state it answers) are at their header stamp; the others (kicks and the monitor's
-estimates have no header, towing speed and diagnostics are stamped on their node's clock, which runs
-apart from simulated time whenever the sim lags) at the stamp of the last caster state received
-before them, the simulated time the run had reached, as the scenario driver times them. A bag without
-that origin has ``t_s`` = receive (log) time since its first message. The caster state also has
-``sim_t_s``: its header stamps (simulated time), on the scenario's clock, or without an origin
-shifted to start at the first state's ``t_s``; spectra and frequencies use it because it is free of
-receive jitter and counts simulated seconds (equal to wall seconds only at a real-time factor of 1).
+Time axes: every series has ``t_s`` [s], the one axis all panels share (:mod:`~shimmy_ros.report.run_clock`).
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +20,7 @@ import numpy as np
 
 from shimmy_ros.bag.metadata import group_run_config
 from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
+from shimmy_ros.report.run_clock import Clock, clock_origin_ns, stamp_ns, usable_stamps
 
 DIAGNOSTIC_LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")
 CASTER_JOINT = "caster"
@@ -258,60 +248,6 @@ def _topic_for(role: str, topics: dict[str, str]) -> list[str]:
     ]
 
 
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
-def clock_origin_ns(run_config: Mapping[str, Any]) -> int | None:
-    """Return the ROS time [ns] of the sim's simulated time 0 named in ``run_config``, or None.
-
-    A bag of several groups has it at the top level, a one-group bag in the sim's entry.
-    """
-    sim = run_config.get("sim")
-    for value in (
-        run_config.get("clock_origin_ns"),
-        sim.get("clock_origin_ns") if isinstance(sim, Mapping) else None,
-    ):
-        if isinstance(value, int) and not isinstance(value, bool) and value > 0:
-            return value
-    return None
-
-
-def _usable_stamps(stamp: np.ndarray) -> bool:
-    return stamp.size >= 2 and stamp[0] > 0 and bool(np.all(np.diff(stamp) >= 0)) and stamp[-1] > stamp[0]
-
-
-@dataclass(frozen=True)
-class _Clock:
-    """Puts receive times and header stamps [ns] on the report's time axis [s]."""
-
-    origin_ns: int
-    scenario: bool
-    # Receive times and simulated times [ns since origin] of the caster states: empty unless
-    # ``scenario`` and the states have usable stamps.
-    state_log_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    state_sim_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-
-    def received(self, log_ns: Any) -> np.ndarray:
-        """Return the time [s] of messages received at ``log_ns``."""
-        log = np.asarray(log_ns, dtype=np.int64)
-        since = log - self.origin_ns
-        if not self.state_log_ns.size:
-            return since * 1e-9
-        i = np.searchsorted(self.state_log_ns, log, side="right") - 1
-        # Before the first state: that state's offset between receive and simulated time.
-        before = since + (self.state_sim_ns[0] - (self.state_log_ns[0] - self.origin_ns))
-        return np.where(i >= 0, self.state_sim_ns[np.maximum(i, 0)], before) * 1e-9
-
-    def stamped(self, stamp_ns: Any, log_ns: Any) -> np.ndarray:
-        """Return the time [s] of messages stamped on the sim's clock (an unset stamp: when received)."""
-        received = self.received(log_ns)
-        if not self.scenario:
-            return received
-        stamp = np.asarray(stamp_ns, dtype=np.int64)
-        return np.where(stamp > 0, (stamp - self.origin_ns) * 1e-9, received)
-
-
 class _StateCollector:
     def __init__(self) -> None:
         self.log, self.stamp, self.angle, self.rate, self.effort = [], [], [], [], []
@@ -331,20 +267,20 @@ class _StateCollector:
             return float(values[i]) if len(values) > i else np.nan
 
         self.log.append(log_ns)
-        self.stamp.append(_stamp_ns(msg.header))
+        self.stamp.append(stamp_ns(msg.header))
         self.angle.append(pick(msg.position))
         self.rate.append(pick(msg.velocity))
         self.effort.append(pick(msg.effort))
 
-    def clock(self, origin_ns: int, scenario: bool) -> _Clock:
+    def clock(self, origin_ns: int, scenario: bool) -> Clock:
         """Return the report's clock: with a clock origin, placed on the simulated time of these states."""
         stamp = np.asarray(self.stamp, dtype=np.int64)
-        if not scenario or not _usable_stamps(stamp):
-            return _Clock(origin_ns, scenario)
+        if not scenario or not usable_stamps(stamp):
+            return Clock(origin_ns, scenario)
         log = np.asarray(self.log, dtype=np.int64)
-        return _Clock(origin_ns, scenario, log, stamp - origin_ns)
+        return Clock(origin_ns, scenario, log, stamp - origin_ns)
 
-    def result(self, clock: _Clock) -> CasterState | None:
+    def result(self, clock: Clock) -> CasterState | None:
         if not self.log:
             return None
         stamp = np.asarray(self.stamp, dtype=np.int64)
@@ -354,7 +290,7 @@ class _StateCollector:
         else:
             t = clock.received(self.log)
             # no usable stamps: fall back to the receive times
-            sim_t = t[0] + (stamp - stamp[0]) * 1e-9 if _usable_stamps(stamp) else t.copy()
+            sim_t = t[0] + (stamp - stamp[0]) * 1e-9 if usable_stamps(stamp) else t.copy()
         return CasterState(t, sim_t, np.asarray(self.angle), np.asarray(self.rate), np.asarray(self.effort))
 
 
@@ -365,11 +301,11 @@ class _WrenchCollector:
     def add(self, log_ns: int, msg: Any) -> None:
         w = msg.wrench
         self.log.append(log_ns)
-        self.stamp.append(_stamp_ns(msg.header))
+        self.stamp.append(stamp_ns(msg.header))
         self.force.append((w.force.x, w.force.y, w.force.z))
         self.torque.append((w.torque.x, w.torque.y, w.torque.z))
 
-    def result(self, clock: _Clock) -> WrenchSeries | None:
+    def result(self, clock: Clock) -> WrenchSeries | None:
         if not self.log:
             return None
         return WrenchSeries(
@@ -387,7 +323,7 @@ class _ScalarCollector:
         self.log.append(log_ns)
         self.value.append(float(self._get(msg)))
 
-    def result(self, clock: _Clock) -> ScalarSeries | None:
+    def result(self, clock: Clock) -> ScalarSeries | None:
         return ScalarSeries(clock.received(self.log), np.asarray(self.value)) if self.log else None
 
 
@@ -404,7 +340,7 @@ class _DiagnosticCollector:
             text.append(str(status.message))
             values.append({str(kv.key): str(kv.value) for kv in status.values})
 
-    def result(self, clock: _Clock) -> dict[str, DiagnosticSeries]:
+    def result(self, clock: Clock) -> dict[str, DiagnosticSeries]:
         return {
             name: DiagnosticSeries(
                 clock.received(log), np.asarray(level, dtype=int), tuple(text), tuple(values)
@@ -427,7 +363,7 @@ class _EstimateCollector:
         self.log.append(log_ns)
         self.rows.append([float(v) for v in msg.data])
 
-    def result(self, clock: _Clock) -> EstimateSeries | None:
+    def result(self, clock: Clock) -> EstimateSeries | None:
         if not self.log:
             return None
         table = np.asarray(self.rows, dtype=float)
@@ -504,7 +440,7 @@ def load_run_data(bag: Bag | str | os.PathLike[str], namespace: str = "") -> Run
         collector.add(msg.log_time_ns, decoded)
 
     states = collectors.get(data.roles.get("state", ""))
-    clock = states.clock(origin, sim_origin is not None) if states else _Clock(origin, sim_origin is not None)
+    clock = states.clock(origin, sim_origin is not None) if states else Clock(origin, sim_origin is not None)
     data.time_origin_ns, data.scenario_clock = origin, clock.scenario
     if bag.start_ns is not None and bag.end_ns is not None:
         data.start_s, data.end_s = (float(t) for t in clock.received([bag.start_ns, bag.end_ns]))
