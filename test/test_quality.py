@@ -117,7 +117,7 @@ LAYERS = (
     ("(top)", "errors", "config_paths", "numerics"),
     ("integrate",),
     ("models",),
-    ("analysis", "maps", "estimation", "control", "bag", "report", "scenario"),
+    ("analysis", "maps", "estimation", "control", "bag", "report", "scenario", "identify"),
     ("nodes", "cli", "testing"),
 )
 

@@ -16,6 +16,7 @@ from shimmy_ros.cli import (
     bag_cmd,
     chart_cmd,
     continue_cmd,
+    identify_cmd,
     maps_cmd,
     models_cmd,
     monitor_cmd,
@@ -44,6 +45,7 @@ SUBCOMMANDS = (
     run_cmd,
     replay_cmd,
     monitor_cmd,
+    identify_cmd,
     bag_cmd,
     report_cmd,
 )
