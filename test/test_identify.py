@@ -30,6 +30,10 @@ TROLLEY = {"caster_length": 0.06, "lateral_damping": 0.05}  # set: 0.05 m, 0 N s
 TROLLEY_SPEEDS = (2.0, 3.0, 4.0, 6.0, 8.0)  # m/s: stable straight rolling, faster modes quick to ring out
 CREEP = {"relaxation_length": 0.045}  # set: 0.04 m
 CREEP_SPEEDS = (1.0, 2.0, 3.0, 4.0)
+BRUSH = {"contact_half_length": 0.042, "yaw_damping": 0.05}  # set: 0.04 m, 0 N m s/rad
+BRUSH_FIXED = {"caster_length": 0.05}  # m: straight rolling stable at these speeds
+# m/s: at 0.05-0.15 m/s the model's stepping (20 patch nodes) decays 8-35 % off its exact roots
+BRUSH_SPEEDS = (0.5, 0.8, 1.2, 2.0)
 
 
 @pytest.fixture(scope="module")
@@ -50,24 +54,41 @@ def creep_record():
     return record(t, angles, std, CREEP_SPEEDS, rng)
 
 
+@pytest.fixture(scope="module")
+def brush_record():
+    # 10 mrad/s: 0.5 mrad, no bristle slides; sampled at the model's 10 ms step
+    truth = BRUSH | BRUSH_FIXED
+    t, clean = kicked_runs("brush_sliding", "beregi_table1", truth, BRUSH_SPEEDS, 0.01, 5.0, 100.0)
+    rng = np.random.default_rng(28)
+    angles, std = noisy(clean, rng)
+    return record(t, angles, std, BRUSH_SPEEDS, rng)
+
+
 def _responses(rec, **kwargs):
     return find_responses(
         rec.stamps_ns, rec.angle_rad, speed=(rec.speed_stamps_ns, rec.speed_m_s), source="test", **kwargs
     )
 
 
-def _fit(rec, model, parameter_set, names, **kwargs):
+def _fit(rec, model, parameter_set, names, overrides=None, **kwargs):
     responses = _responses(rec, **kwargs)
     _, points = measure_responses(responses)
-    return responses, identify(model, parameter_set, {}, points, names)
+    return responses, identify(model, parameter_set, overrides or {}, points, names)
 
 
-def _assert_truth(fit, truth):
+def _assert_truth(fit, truth, undetermined=()):
+    """Assert each truth inside its interval, within 2 % but for ``undetermined`` (intervals wider)."""
     for p in fit.parameters:
         lo, hi = p.ci95
-        print(f"\n{p.name}: truth {truth[p.name]:.6g}, fitted {p.value:.6g} [{lo:.6g}, {hi:.6g}] {p.unit}")
+        print(
+            f"\n{p.name}: truth {truth[p.name]:.6g}, fitted {p.value:.6g} [{lo:.6g}, {hi:.6g}] {p.unit} "
+            f"(+-{(hi - lo) / 2 / p.value:.2%})"
+        )
         assert lo <= truth[p.name] <= hi
-        assert p.value == pytest.approx(truth[p.name], rel=0.02)
+        if p.name in undetermined:
+            assert (hi - lo) / 2 > 0.02 * truth[p.name]
+        else:
+            assert p.value == pytest.approx(truth[p.name], rel=0.02)
     print(fit.verdict())
     assert not fit.poor_fit
 
@@ -98,6 +119,18 @@ def test_rigid_caster_caster_length_and_lateral_damping_come_back(trolley_record
 def test_creep_tyre_relaxation_length_comes_back(creep_record):
     _, fit = _fit(creep_record, "creep_tyre", "creep_brush_table1", ["relaxation_length"])
     _assert_truth(fit, CREEP)
+
+
+def test_brush_sliding_contact_half_length_and_yaw_damping_come_back(brush_record):
+    """The half-length to 2 %, the yaw damping within its interval only.
+
+    At 100 Hz and 20 dB the damping's share of the decay (-b / (2 J_A), -0.14 1/s of -0.8 to -1.3 1/s)
+    is known to about +-30 %.
+    """
+    _, fit = _fit(
+        brush_record, "brush_sliding", "beregi_table1", ["contact_half_length", "yaw_damping"], BRUSH_FIXED
+    )
+    _assert_truth(fit, BRUSH, undetermined=("yaw_damping",))
 
 
 def test_another_models_responses_are_a_poor_fit(creep_record):
