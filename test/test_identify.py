@@ -180,6 +180,34 @@ def test_a_response_that_dies_within_three_periods_is_skipped():
     assert not measured and not points
 
 
+def test_a_response_that_grows_onto_a_cycle_gives_its_growth_and_the_cycle():
+    """The brush tyre at l = 0.05 m, 0.3 m/s: root +0.158 1/s, an 8 mrad sliding cycle.
+
+    The growth is fitted before the cycle bends it much (module docstring of measure.py: +0.135 1/s
+    without noise); the sensor's noise is 20 dB below the kick's first swing.
+    """
+    from shimmy_ros.models import create_model
+
+    params = {"caster_length": 0.05}
+    t, clean = kicked_runs("brush_sliding", "beregi_table1", params, (0.3,), 0.01, 40.0, 100.0)
+    root = create_model(
+        "brush_sliding", "beregi_table1", params | {"towing_speed": 0.3}
+    ).characteristic_roots()[0]
+    rng = np.random.default_rng(8)
+    first = np.abs(clean[:100, 0]).max()
+    angle = clean[:, 0] + rng.normal(0.0, first / math.sqrt(2.0) / 10.0, t.size)
+    m = measure_response(t, angle, root.imag / (2 * math.pi))
+    cycle = 0.5 * np.ptp(clean[-70:, 0])  # the last two periods
+    print(
+        f"\nsigma {m.sigma_1_s:.4f} 1/s (root {root.real:.4f}), "
+        f"cycle {m.cycle_amplitude_rad:.5f} rad ({cycle:.5f})"
+    )
+    assert 0.7 * root.real < m.sigma_1_s < root.real
+    assert m.omega_rad_s == pytest.approx(root.imag, rel=0.01)
+    assert m.cycle_amplitude_rad == pytest.approx(cycle, rel=0.1)
+    assert m.fit_end_s < 0.5 * t[-1]
+
+
 def test_noise_alone_holds_no_response():
     rng = np.random.default_rng(5)
     stamps = 10**18 + np.arange(3000, dtype=np.int64) * 1_000_000

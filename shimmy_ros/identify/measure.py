@@ -16,7 +16,9 @@ still biased sigma by 0.9 % (0.13 % after one period), as large as its std dev a
 longer costs the decay the information in its loudest samples. Responses whose faster modes are
 slow (low speeds: -17 1/s at 1 m/s left 0.7 % after one period) need a larger
 ``skip_periods``. A response that grows and settles on a cycle is fitted up to where its half-period
-RMS first passes half the cycle's: beyond it, the motion is the cycle's, not the linear mode's; the
+RMS first passes a quarter of the cycle's: beyond it the motion bends towards the cycle. Even below, a
+small cycle bends it: the brush tyre's growth towards its 8 mrad sliding cycle (l = 0.05 m, 0.3 m/s,
+root +0.158 1/s) read +0.120 1/s fitted to half the cycle, +0.135 to a quarter, +0.144 to a tenth; the
 cycle's amplitude (half peak-to-peak over its last two periods) is reported beside.
 """
 
@@ -36,6 +38,7 @@ __all__ = ["MeasurementError", "ModeMeasurement", "measure_response"]
 _PENCIL_POINTS_PER_PERIOD = 16  # the estimator's points_per_period: enough for the pole, cheap
 _PENCIL_MAX_POINTS = 600
 _PLATEAU_SPREAD = 0.2  # the last two periods' half-period RMS within 20 %: settled on a cycle
+_LINEAR_FRACTION = 0.25  # of the cycle's half-period RMS: the growth fitted stops there
 
 
 class MeasurementError(ShimmyError, ValueError):
@@ -124,7 +127,7 @@ def _settled_end(tau: np.ndarray, y: np.ndarray, f_hz: float) -> tuple[int, floa
     grew = last.mean() > 2.0 * rms[0]
     if not grew or np.ptp(last) > _PLATEAU_SPREAD * last.mean():
         return y.size, math.nan
-    end = int(np.argmax(rms >= 0.5 * last.mean())) * half + half
+    end = int(np.argmax(rms >= _LINEAR_FRACTION * last.mean())) * half + half
     tail = y[-4 * half :]
     return max(end, 8), 0.5 * float(np.ptp(tail))
 
