@@ -1,7 +1,9 @@
 """``shimmy identify`` on a vehicle's bag written by the rosbags library: truth back inside the intervals.
 
-The trolley's kicked runs (test/identify_data.py) at three speeds, the caster one joint among three
-in /joint_states and the speed on nav_msgs/Odometry, no kick topic (the kicks are detected).
+The trolley's kicked runs (test/identify_data.py) at four speeds, the caster one joint among three
+in /joint_states and the speed on nav_msgs/Odometry, no kick topic (the kicks are detected); and a bag
+as the graph records it (shimmy_ros.bag.BagWriter) with caster/kick messages and no speed topic,
+identified together with it.
 """
 
 from __future__ import annotations
@@ -111,3 +113,57 @@ def test_a_bag_without_any_response_is_a_one_line_error(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "no usable kick response" in lines[0], proc.stderr
+
+
+def _write_our_bag(path, t, angle, kick_index, speed) -> None:
+    """Write a bag as the graph records it, without a speed topic: the speed is the run configuration's."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from shimmy_ros.bag import BagWriter
+
+    config = {
+        "model": "rigid_caster",
+        "parameter_set": "takacs2005_trolley",
+        "parameters": {"towing_speed": speed},
+    }
+    with BagWriter(path, metadata=config) as bag:
+        bag.add_topic("/caster/state", "sensor_msgs/msg/JointState")
+        bag.add_topic("/caster/kick", "std_msgs/msg/Float64")
+        for i, (ti, value) in enumerate(zip(t, angle, strict=True)):
+            stamp = 1_700_000_000_000_000_000 + int(round(ti * 1e9))
+            if i == kick_index:
+                bag.write("/caster/kick", serialize_message(Float64(data=0.1)), stamp)
+            msg = JointState(name=["caster"], position=[float(value)])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            bag.write("/caster/state", serialize_message(msg), stamp)
+
+
+def test_kick_messages_the_run_configurations_speed_and_two_bags_at_once(vehicle_bag, tmp_path):
+    from shimmy_ros.identify import identify_bags
+
+    t, clean = kicked_runs("rigid_caster", "takacs2005_trolley", TRUTH, (3.0,), 0.1, 2.5)
+    rng = np.random.default_rng(226)
+    angles, std = noisy(clean, rng)
+    quiet = rng.normal(0.0, std[0], 500)
+    angle = np.concatenate((quiet, angles[:, 0]))
+    _write_our_bag(tmp_path / "ours", np.arange(angle.size) * 1e-3, angle, 500, 3.0)
+    result = identify_bags(
+        [tmp_path / "ours", vehicle_bag],
+        "rigid_caster",
+        "takacs2005_trolley",
+        ["caster_length", "lateral_damping"],
+    )
+    ours = [r for r in result.responses if r.source == "ours"]
+    assert len(ours) == 1 and ours[0].kick_source == "topic"
+    assert ours[0].speed_note == "the run configuration's towing_speed" and ours[
+        0
+    ].speed_m_s == pytest.approx(3.0)
+    assert ours[0].kick_ns == 1_700_000_000_000_000_000 + 499_000_000  # the last state before the kick
+    assert [r.kick_source for r in result.responses if r.source == "vehicle"] == ["detected"] * len(SPEEDS)
+    fit = result.fit
+    assert len(fit.points) == 1 + len(SPEEDS) and not fit.poor_fit
+    for p in fit.parameters:
+        assert p.ci95[0] <= TRUTH[p.name] <= p.ci95[1]
+    assert [s.state_topic for s in result.series] == ["/caster/state", "/joint_states"]
