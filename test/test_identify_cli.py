@@ -115,7 +115,7 @@ def test_a_bag_without_any_response_is_a_one_line_error(tmp_path):
     assert len(lines) == 1 and "no usable kick response" in lines[0], proc.stderr
 
 
-def _write_our_bag(path, t, angle, kick_index, speed) -> None:
+def _write_our_bag(path, t, angle, kick_index, speed, stamped=True) -> None:
     """Write a bag as the graph records it, without a speed topic: the speed is the run configuration's."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
@@ -136,7 +136,8 @@ def _write_our_bag(path, t, angle, kick_index, speed) -> None:
             if i == kick_index:
                 bag.write("/caster/kick", serialize_message(Float64(data=0.1)), stamp)
             msg = JointState(name=["caster"], position=[float(value)])
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            if stamped:
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
             bag.write("/caster/state", serialize_message(msg), stamp)
 
 
@@ -167,3 +168,14 @@ def test_kick_messages_the_run_configurations_speed_and_two_bags_at_once(vehicle
     for p in fit.parameters:
         assert p.ci95[0] <= TRUTH[p.name] <= p.ci95[1]
     assert [s.state_topic for s in result.series] == ["/caster/state", "/joint_states"]
+
+
+def test_a_driver_that_never_stamps_is_timed_as_received(tmp_path):
+    from shimmy_ros.identify import read_series
+
+    t = np.arange(1000) * 1e-3
+    _write_our_bag(tmp_path / "unstamped", t, 1e-3 * np.sin(40.0 * t), 500, 2.0, stamped=False)
+    series = read_series(tmp_path / "unstamped")
+    assert series.stamp_source.startswith("receive")
+    assert series.stamps_ns.size == 1000 and series.dropped["repeated_or_out_of_order"] == 0
+    assert list(series.kick_stamps_ns) == [1_700_000_000_000_000_000 + 499_000_000]

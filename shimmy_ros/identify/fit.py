@@ -162,6 +162,11 @@ def _matched_roots(
     out = np.empty(len(points), dtype=complex)
     for i, (pt, row) in enumerate(zip(points, roots, strict=True)):
         row = np.asarray(row)
+        row = row[np.isfinite(row)]  # the delay models mark roots that do not exist NaN
+        if not row.size:
+            raise ShimmyError(
+                f"{model} has no characteristic root at {pt.speed_m_s:g} m/s with these parameters"
+            )
         upper = row[row.imag > 0]
         candidates = upper if upper.size else row
         out[i] = candidates[np.argmin(np.abs(candidates - complex(pt.sigma_1_s, pt.omega_rad_s)))]

@@ -45,6 +45,7 @@ class BagIdentification:
                     "speed_topic": s.speed_topic,
                     "kick_topic": s.kick_topic,
                     "samples": int(s.stamps_ns.size),
+                    "stamp_source": s.stamp_source,
                     "dropped": dict(s.dropped),
                 }
                 for s in self.series
@@ -99,7 +100,10 @@ def identify_bags(
     measurable response at all raises :class:`NoResponseError` with what was found.
     """
     series, responses = [], []
-    for path in bags:
+    names = [os.path.basename(os.path.normpath(str(path))) for path in bags]
+    if len(set(names)) < len(names):
+        names = [str(path) for path in bags]  # two bags of one name: the paths tell them apart
+    for path, name in zip(bags, names, strict=True):
         s = read_series(path, joint=joint, state_topic=state_topic, speed_topic=speed_topic)
         series.append(s)
         speed = (s.speed_stamps_ns, s.speed_m_s) if s.speed_m_s.size else None
@@ -111,7 +115,7 @@ def identify_bags(
             constant_speed=s.run_speed_m_s,
             kick_stamps_ns=kicks,
             settings=settings,
-            source=os.path.basename(os.path.normpath(str(path))),
+            source=name,
         )
     measured, points = measure_responses(responses, skip_periods)
     if not points:
