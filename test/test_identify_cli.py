@@ -179,3 +179,14 @@ def test_a_driver_that_never_stamps_is_timed_as_received(tmp_path):
     assert series.stamp_source.startswith("receive")
     assert series.stamps_ns.size == 1000 and series.dropped["repeated_or_out_of_order"] == 0
     assert list(series.kick_stamps_ns) == [1_700_000_000_000_000_000 + 499_000_000]
+
+
+def test_a_speed_change_during_a_response_is_averaged_when_asked_and_said_so(tmp_path):
+    t, clean = kicked_runs("rigid_caster", "takacs2005_trolley", TRUTH, (4.0, 6.0), 0.1, 2.0)
+    rng = np.random.default_rng(326)
+    angles, std = noisy(clean, rng)
+    _write_vehicle_bag(tmp_path / "ramp", record(t, angles, std, (4.0, 6.0), rng, ramp=(1, 0.05)))
+    proc = run_shimmy("identify", str(tmp_path / "ramp"), *FIT, "--speed-policy", "mean")
+    assert proc.returncode == 0, proc.stderr
+    print(proc.stdout)
+    assert re.search(r"ramp#1 .*\(speed: mean of a \d\.\d% change \(> 2%\)\)", proc.stdout)

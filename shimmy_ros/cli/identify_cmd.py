@@ -37,6 +37,7 @@ def _text_report(result) -> None:
         print(
             f"  {label:24s} {response.speed_m_s:9.4g}  {measured.frequency_hz:9.5g}"
             f"  {measured.sigma_1_s:+10.4g}  {res[0]:+14.2f}  {res[1]:+14.2f}"
+            + (f"  (speed: {response.speed_note})" if response.speed_note.startswith("mean") else "")
         )
     names = [p.name for p in fit.parameters]
     for i, a in enumerate(names):
