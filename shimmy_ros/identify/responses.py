@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
+from scipy.ndimage import maximum_filter1d
 
 from shimmy_ros.errors import ParameterError
 from shimmy_ros.estimation.estimator import EstimatorSettings
@@ -138,13 +138,16 @@ def _detect_kicks(x: np.ndarray, half: int, floor_rms: float) -> list[int]:
     the estimator's look back over half a period of ``band_low_hz`` is not needed) and above the
     floor; the onset is the first sample past ``_ONSET_LEVEL`` of the loud block's peak. Sliding,
     not in fixed blocks: a kick late in a block would otherwise raise two blocks by less than four
-    times each.
+    times each. A kick into a response still ringing at more than a quarter of the new one's RMS is
+    not seen (a bag with ``caster/kick`` messages has no such blind spot).
     """
     rms = _block_rms(x, half)  # rms[k]: over x[k : k + half]
     if rms.size <= 2 * half:
         return []
     # the loudest half period of the period before each k: max(rms[k - 2 half .. k - half])
-    prior = np.maximum(sliding_window_view(rms, half + 1).max(axis=1)[: rms.size - 2 * half], floor_rms)
+    # (a running maximum in O(n): a long bag's view of n x half samples would not be)
+    loudest = maximum_filter1d(rms, size=half + 1, origin=-((half + 1) // 2))  # max(rms[j .. j + half])
+    prior = np.maximum(loudest[: rms.size - 2 * half], floor_rms)
     k = np.arange(2 * half, rms.size)
     risen = rms[k] >= _ONSET_RATIO * prior
     kicks: list[int] = []
