@@ -111,7 +111,8 @@ def test_detected_kicks_split_the_record_into_one_response_per_speed(trolley_rec
 def test_rigid_caster_caster_length_and_lateral_damping_come_back(trolley_record):
     _, fit = _fit(trolley_record, "rigid_caster", "takacs2005_trolley", ["caster_length", "lateral_damping"])
     _assert_truth(fit, TROLLEY)
-    assert abs(fit.correlation[0, 1]) < 0.99 and not fit.notes or all("scaled" in n for n in fit.notes)
+    assert abs(fit.correlation[0, 1]) < 0.99
+    assert all("scaled by the reduced chi-square" in n for n in fit.notes)  # no identifiability note
     assert fit.residuals.shape == (len(TROLLEY_SPEEDS), 2)
     assert np.all(np.abs(fit.residuals) < 5.0)  # normalised: a few std devs at most
 
