@@ -15,8 +15,10 @@ from conftest import REPO_ROOT, node_subprocess_env
 from doc_blocks import DocBlock, document_blocks, output_matches
 
 DOCUMENTS = [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs").glob("*.md"))]
-# Documents whose commands start ROS nodes (shimmy run, replay) run with the node tests.
-ROS_DOCUMENTS = {"README.md", "bags.md", "nodes.md", "testing.md", "scenarios.md"}
+# The README's tour quotes the damper's transitions of a real-time run: it runs with the node tests, one
+# after another. The other documents' runs (each in its own process and domain) check exit status and
+# output that a loaded machine does not change, so they balance the other worker.
+ROS_DOCUMENTS = {"README.md"}
 COMMAND_TIMEOUT_S = 300
 
 
