@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from shimmy_ros.errors import ParameterError
 from shimmy_ros.models import create_model, model_class, model_names, parameter_sets
 
 
@@ -29,3 +30,12 @@ def test_roots_take_ensembles_is_true_exactly_where_ensemble_roots_equal_single_
     else:
         with pytest.raises(ValueError):  # ParameterError: a one-point model says so
             create_model(name, pset, {"towing_speed": speed * factors}).characteristic_roots()
+
+
+def test_a_misspelt_model_parameter_is_refused_naming_the_one_meant():
+    with pytest.raises(ParameterError) as error:
+        create_model("rigid_caster", "takacs2005_trolley", {"caster_lenght": 0.03})
+    assert "caster_lenght (did you mean 'caster_length'?)" in str(error.value)
+    with pytest.raises(ParameterError) as error:
+        create_model("rigid_caster", "takacs2005_trolley", {"zzz": 1.0})
+    assert "did you mean" not in str(error.value) and "known: caster_cg_distance" in str(error.value)

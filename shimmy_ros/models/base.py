@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from shimmy_ros.errors import ModelValidityError, ParameterError
+from shimmy_ros.errors import ModelValidityError, ParameterError, did_you_mean
 from shimmy_ros.integrate.compiled import compiled_profile_march, compiled_rk4, compiled_window_march
 from shimmy_ros.integrate.fixed_step import Trajectory, rk4_step, simulate
 
@@ -168,9 +168,9 @@ class Model:
         known = {p.name for p in self.parameters}
         unknown = sorted(set(given) - known)
         if unknown:
+            named = ", ".join(f"{name}{did_you_mean(name, known)}" for name in unknown)
             raise ParameterError(
-                f"unknown parameter(s) {', '.join(unknown)} for model '{self.name}'; "
-                f"known: {', '.join(sorted(known))}"
+                f"unknown parameter(s) {named} for model '{self.name}'; known: {', '.join(sorted(known))}"
             )
         arrays = {}
         for spec in self.parameters:
