@@ -63,13 +63,13 @@ class Case:
 
 CASES = {
     # 2-8 m/s: stable straight rolling whose faster real root rings out within the first period;
-    # 0.04-0.1 rad/s: 1-2 mrad responses, linear to 1e-5 of their frequency (test_identify)
+    # 0.04-0.1 rad/s: 0.3-1.7 mrad responses; 2 mrad is linear to 1e-5 of its frequency (test_identify)
     "rigid_caster": Case(
         "rigid_caster", "takacs2005_trolley", {"caster_length": 0.06, "lateral_damping": 0.05}, {},
         (2.0, 3.0, 4.0, 6.0, 8.0), (0.04, 0.06, 0.08, 0.1), 2.5, 1000.0, 26,
     ),
     # 0.5-2 m/s: the stepping decays as its exact roots (at 0.05-0.15 m/s it does not, docs/identify.md);
-    # up to 10 mrad/s: 0.5 mrad responses, no bristle slides; sampled at the model's 10 ms step
+    # 6-10 mrad/s: 0.3-0.5 mrad responses, no bristle slides; sampled at the model's 10 ms step
     "brush_sliding": Case(
         "brush_sliding", "beregi_table1", {"contact_half_length": 0.042, "yaw_damping": 0.05},
         {"caster_length": 0.05}, (0.5, 0.8, 1.2, 2.0), (0.006, 0.007, 0.008, 0.009, 0.01), 5.0, 100.0, 28,
