@@ -8,7 +8,10 @@ import shlex
 import sys
 from pathlib import Path
 
+from shimmy_ros.cli.maps_cmd import _depth, _positive
 from shimmy_ros.cli.options import name_value
+from shimmy_ros.errors import ParameterError
+from shimmy_ros.maps.refine import DEFAULT_DEPTH, DEFAULT_TOLERANCE
 
 
 def _names(text: str) -> list[str]:
@@ -44,8 +47,77 @@ def _text_report(result) -> None:
         for j in range(i + 1, len(names)):
             print(f"  correlation {a} / {names[j]}: {fit.correlation[i, j]:+.3f}")
     print(f"  {fit.verdict()}")
-    for note in fit.notes:
+    for note in fit.notes + result.notes:
         print(f"  note: {note}")
+
+
+def _command_line() -> str:
+    return shlex.join(["shimmy", "identify", *sys.argv[2:]]) if sys.argv[1:2] == ["identify"] else ""
+
+
+def _map_request(args: argparse.Namespace):
+    """Return (grid axes, map file) of ``--build-map``, or None; checked before the identification."""
+    texts = list(args.build_map or []) + list(args.grid)
+    if args.build_map is None:
+        if args.grid or args.map_out:
+            raise ParameterError("--grid and --map-out go with --build-map")
+        return None
+    from shimmy_ros.analysis.sweep import SweepSpec, parse_axis
+
+    if not texts:
+        raise ParameterError("--build-map needs the map's grid: --grid NAME=LO:HI:N (repeatable)")
+    axes = [parse_axis(text) for text in texts]
+    if not 1 <= len(axes) <= 3:
+        raise ParameterError(f"a map has 1 to 3 grid axes, got {len(axes)}")
+    # the names and the grid's corners, with the set's values for now: a typo fails before the fit
+    SweepSpec(args.model, args.params, dict(args.set), {}, tuple(axes)).check()
+    if args.map_out:
+        out = Path(args.map_out)
+    elif args.out:
+        out = Path(args.out).with_suffix(".nc")
+    else:
+        raise ParameterError("--build-map needs --map-out FILE.nc (or --out FILE.yaml: the map beside it)")
+    return axes, out
+
+
+def _build_fitted_map(args: argparse.Namespace, result, axes, out: Path, command: str):
+    """Build and write the fitted set's map; return (summary dict, exit status or None)."""
+    import shutil
+
+    from shimmy_ros.analysis.sweep_guard import SweepSession
+    from shimmy_ros.identify.fitted_map import build_fitted_map
+    from shimmy_ros.maps.compute import MapSettings
+    from shimmy_ros.maps.risk_map import write_map
+
+    checkpoint = args.checkpoint or str(out) + ".partial"
+    session = SweepSession("identify --build-map", checkpoint, log=_stderr)
+    with session:
+        risk_map = build_fitted_map(
+            result.fit,
+            axes,
+            name=Path(args.out).stem if args.out else out.stem,
+            bags=[(s.directory, s.sha256) for s in result.series],
+            command=command,
+            settings=MapSettings(kick_max=args.kick_max, kick_tolerance=args.kick_tolerance),
+            workers=args.workers,
+            checkpoint_dir=checkpoint,
+            quiet=args.json,
+            log=_stderr,
+            refine_depth=args.refine_depth,
+            refine_tolerance=args.refine_tolerance,
+        )
+        write_map(risk_map, out)
+        shutil.rmtree(checkpoint, ignore_errors=True)  # finished: the map file holds every chunk
+        session.done = True
+    if session.status is not None:  # stopped or lost: the session printed why and what is kept
+        return None, session.status
+    names = risk_map.region_names().ravel()
+    regions = {name: int((names == name).sum()) for name in sorted(set(names))}
+    return {"written": str(out), "grid": list(risk_map.shape), "regions": regions}, None
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -53,6 +125,7 @@ def _run(args: argparse.Namespace) -> int:
     from shimmy_ros.identify.pipeline import identify_bags
     from shimmy_ros.identify.responses import ResponseSettings
 
+    wanted_map = _map_request(args)
     result = identify_bags(
         args.bag,
         args.model,
@@ -65,17 +138,24 @@ def _run(args: argparse.Namespace) -> int:
         settings=ResponseSettings(speed_tolerance=args.speed_tolerance, speed_policy=args.speed_policy),
         skip_periods=args.skip_periods,
     )
+    command = _command_line()
     if args.out:
         out = Path(args.out)
-        command = shlex.join(["shimmy", "identify", *sys.argv[2:]]) if sys.argv[1:2] == ["identify"] else ""
         bags = [(s.directory, s.sha256) for s in result.series]
         out.write_text(parameter_set_yaml(result.fit, out.stem, bags=bags, command=command))
-    if args.json:
-        print(json.dumps(result.as_dict()))
-    else:
+    if not args.json:
         _text_report(result)
         if args.out:
-            print(f"parameter set: {args.out}")
+            print(f"parameter set: {args.out}", flush=True)
+    summary = None
+    if wanted_map is not None:
+        summary, status = _build_fitted_map(args, result, *wanted_map, command)
+        if status is not None:
+            return status
+    if args.json:
+        print(json.dumps(result.as_dict() | ({"risk_map": summary} if summary else {})))
+    elif summary:
+        print(f"risk map: {summary['written']} (regions {summary['regions']} of the grid points)")
     return 0
 
 
@@ -127,5 +207,44 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--json", action="store_true", help="bags, responses and the fit as JSON")
     parser.add_argument(
         "--out", metavar="FILE.yaml", help="write the fitted parameter set (config/models format)"
+    )
+    mapping = parser.add_argument_group(
+        "risk map of the fitted set (as `shimmy maps build`; its provenance names the identification)"
+    )
+    mapping.add_argument(
+        "--build-map",
+        nargs="*",
+        metavar="NAME=LO:HI:N",
+        help="build the fitted set's risk map over the grid given here or by --grid",
+    )
+    mapping.add_argument(
+        "--grid", action="append", default=[], metavar="NAME=LO:HI:N", help="grid axis; repeatable"
+    )
+    mapping.add_argument(
+        "--map-out", metavar="FILE.nc", help="map file (default: --out's name with .nc, beside it)"
+    )
+    mapping.add_argument(
+        "--kick-max", type=_positive, default=1.0, help="largest caster-rate kick [rad/s] (1.0)"
+    )
+    mapping.add_argument(
+        "--kick-tolerance", type=_positive, default=0.05, help="relative threshold width (0.05)"
+    )
+    mapping.add_argument("--workers", type=int, help="local processes for the map (1)")
+    mapping.add_argument(
+        "--checkpoint", help="directory of the map's finished chunks (default MAP.partial); rerun resumes"
+    )
+    mapping.add_argument(
+        "--refine-depth",
+        type=_depth,
+        default=DEFAULT_DEPTH,
+        metavar="D",
+        help=f"split cells that hold a change up to D times (0: the grid only; default {DEFAULT_DEPTH})",
+    )
+    mapping.add_argument(
+        "--refine-tolerance",
+        type=_positive,
+        default=DEFAULT_TOLERANCE,
+        metavar="REL",
+        help=f"relative change across a cell that splits it (default {DEFAULT_TOLERANCE})",
     )
     parser.set_defaults(func=_run)

@@ -205,6 +205,8 @@ def _info(args: argparse.Namespace) -> int:
         "command": risk_map.command,
         "created": risk_map.created,
     }
+    if risk_map.provenance:
+        info["provenance"] = risk_map.provenance
     print(json.dumps(info, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in info.items()))
     return 0
 

@@ -9,20 +9,18 @@ import yaml
 from shimmy_ros.identify.fit import Identification
 from shimmy_ros.models import model_class
 
-__all__ = ["parameter_set_yaml"]
+__all__ = ["fitted_values", "identification_source", "parameter_set_yaml"]
 
 
-def parameter_set_yaml(
-    fit: Identification, name: str, *, bags: Sequence[tuple[str, str]] = (), command: str = ""
-) -> str:
-    """Return ``fit`` as a parameter set file named ``name`` (its file stem), every parameter of the model.
+def identification_source(
+    fit: Identification, bags: Sequence[tuple[str, str]] = (), command: str = ""
+) -> dict:
+    """Return the identification's provenance: the command, each bag's path and SHA-256, the fit.
 
-    ``bags``: (path, SHA-256) of each bag identified from; ``command``: the command line. ``source``
-    holds them with the fit's values, intervals, reduced chi-square and verdict; each fitted
-    parameter's line carries its interval as a comment, the others their unit.
+    The fit: each fitted parameter's value, unit, std dev and 95 % interval, the number of responses,
+    the reduced chi-square and the verdict (a parameter set's ``source``, a risk map's ``provenance``).
     """
-    fitted = {p.name: p for p in fit.parameters}
-    source = {
+    return {
         "identified": "shimmy identify: the matched characteristic roots fitted to kick responses",
         "fixed_parameters_from": fit.parameter_set or "the model's defaults",
         "command": command,
@@ -38,6 +36,24 @@ def parameter_set_yaml(
             "verdict": fit.verdict(),
         },
     }
+
+
+def fitted_values(fit: Identification) -> dict[str, float]:
+    """Return every parameter of the fitted set: the fixed ones and the fitted values [SI]."""
+    return dict(fit.fixed) | fit.values()
+
+
+def parameter_set_yaml(
+    fit: Identification, name: str, *, bags: Sequence[tuple[str, str]] = (), command: str = ""
+) -> str:
+    """Return ``fit`` as a parameter set file named ``name`` (its file stem), every parameter of the model.
+
+    ``bags``: (path, SHA-256) of each bag identified from; ``command``: the command line. ``source``
+    holds them with the fit's values, intervals, reduced chi-square and verdict; each fitted
+    parameter's line carries its interval as a comment, the others their unit.
+    """
+    fitted = {p.name: p for p in fit.parameters}
+    source = identification_source(fit, bags, command)
     notes = (
         f"{', '.join(fitted)} identified from {len(fit.points)} kick responses at towing speeds "
         f"{', '.join(f'{pt.speed_m_s:.3g}' for pt in fit.points)} m/s (95 % intervals in the comments and "
@@ -50,7 +66,7 @@ def parameter_set_yaml(
         yaml.safe_dump({"notes": notes}, sort_keys=False, width=110).rstrip(),
         "parameters:",
     ]
-    values = dict(fit.fixed) | {n: p.value for n, p in fitted.items()}
+    values = fitted_values(fit)
     specs = [spec for spec in model_class(fit.model).parameters if spec.name in values]
     width = max(len(spec.name) for spec in specs) + 2
     for spec in specs:

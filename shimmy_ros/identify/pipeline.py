@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.identify.bag_input import BagSeries, read_series
@@ -12,7 +13,22 @@ from shimmy_ros.identify.fit import Identification, ModePoint, identify
 from shimmy_ros.identify.measure import MeasurementError, ModeMeasurement, measure_response
 from shimmy_ros.identify.responses import Response, ResponseSettings, find_responses
 
-__all__ = ["BagIdentification", "NoResponseError", "identify_bags", "measure_responses"]
+__all__ = [
+    "ANGLE_RESOLUTION_RAD",
+    "BagIdentification",
+    "NoResponseError",
+    "identify_bags",
+    "measure_responses",
+]
+
+# No recording resolves the caster angle finer than about a microradian (a 22-bit encoder's step is
+# 1.5 urad), but a simulation's is exact to roundoff: on the treadmill_test run's bag the responses'
+# residuals were 1e-11 to 1e-6 rad and their std devs 1e-8 to 1e-4 1/s, far below what the measurement
+# is biased by (the faster modes' remnant after one period, the sim's stepping), so a fit within 1e-7
+# of the truth read as poor (reduced chi-square 1400) and its 95 % intervals, 1e-7 wide, missed it. A
+# residual below this resolution scales its std devs as if it were this large; a recording's noise
+# (20 dB below mrad responses: 1e-4 rad) is never below it.
+ANGLE_RESOLUTION_RAD = 1e-6
 
 
 class NoResponseError(ShimmyError):
@@ -27,6 +43,7 @@ class BagIdentification:
     responses: list[Response]
     measurements: dict[int, ModeMeasurement]  # by position in ``responses``
     fit: Identification
+    notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         """Return a JSON-friendly description: bags, responses with their measurement, the fit."""
@@ -35,6 +52,8 @@ class BagIdentification:
             row = response.as_dict()
             measured = self.measurements.get(i)
             row["measurement"] = measured.as_dict() if measured else None
+            if measured and measured.residual_rms_rad < ANGLE_RESOLUTION_RAD:
+                row["measurement"]["std_at_resolution_rad"] = ANGLE_RESOLUTION_RAD
             rows.append(row)
         return {
             "bags": [
@@ -52,6 +71,7 @@ class BagIdentification:
             ],
             "responses": rows,
             "identification": self.fit.as_dict(),
+            "notes": list(self.notes),
         }
 
 
@@ -71,6 +91,11 @@ def measure_responses(
         except MeasurementError as exc:
             response.skipped = str(exc)
             continue
+        if 0 < m.residual_rms_rad < ANGLE_RESOLUTION_RAD:
+            k = ANGLE_RESOLUTION_RAD / m.residual_rms_rad
+            m = dataclasses.replace(
+                m, sigma_std_1_s=k * m.sigma_std_1_s, omega_std_rad_s=k * m.omega_std_rad_s
+            )
         measured[i] = m
         label = f"{response.source}#{response.index}" if response.source else str(response.index)
         points.append(
@@ -122,6 +147,21 @@ def identify_bags(
         reasons = sorted({r.skipped for r in responses if r.skipped})
         found = f"{len(responses)} found, all skipped: {'; '.join(reasons)}" if responses else "no kick found"
         raise NoResponseError(f"no usable kick response in {', '.join(map(str, bags))} ({found})")
-    return BagIdentification(
-        series, responses, measured, identify(model, parameter_set, overrides, points, fit_names)
-    )
+    notes = []
+    exact = [i for i, m in measured.items() if m.residual_rms_rad < ANGLE_RESOLUTION_RAD]
+    if exact:
+        notes.append(
+            f"{len(exact)} of {len(measured)} responses fit to below {ANGLE_RESOLUTION_RAD:g} rad "
+            "(noise-free: a simulation's record); their std devs are taken at that angle resolution"
+        )
+    skipped = [r for r in responses if r.skipped.startswith("towing speed changed")]
+    if skipped:
+        notes.append(
+            f"{len(skipped)} responses skipped: the towing speed changed during them "
+            "(--speed-policy mean takes their mean speed)"
+        )
+    averaged = [r for r in responses if not r.skipped and r.speed_note.startswith("mean")]
+    if averaged:
+        notes.append(f"{len(averaged)} responses at their mean towing speed: it changed during them")
+    fit = identify(model, parameter_set, overrides, points, fit_names)
+    return BagIdentification(series, responses, measured, fit, notes)

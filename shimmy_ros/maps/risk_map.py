@@ -7,7 +7,8 @@ ncdump and MATLAB read it without this package. One dimension and coordinate var
 ``model``, ``parameter_set``, ``parameters`` (JSON: every parameter value off the axes), ``options``
 (JSON), ``parameter_hash`` (SHA-256 of model, options and parameters), ``settings`` (JSON of
 :class:`~shimmy_ros.maps.compute.MapSettings`), ``package_version``, ``command``, ``created`` (UTC,
-ISO 8601), ``format`` = ``shimmy_ros risk map 3``.
+ISO 8601), ``format`` = ``shimmy_ros risk map 3``; a map of an identified parameter set also has
+``provenance`` (JSON: the identification, its bags with their SHA-256, fitted values and intervals).
 
 The points a refinement added (:mod:`shimmy_ros.maps.refine`) form a second table along the dimension
 ``refined_point``: ``refined_<axis>`` (the axis parameter, ``units``) and ``refined_<axis>_lattice``
@@ -90,6 +91,7 @@ class RiskMap:
     command: str = ""
     created: str = ""
     refinement: Refinement = field(default_factory=Refinement)
+    provenance: dict = field(default_factory=dict)  # where the parameters came from (an identification)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -137,6 +139,8 @@ def write_map(risk_map: RiskMap, path: str | os.PathLike[str]) -> Path:
         nc.package_version = risk_map.package_version
         nc.command = risk_map.command
         nc.created = risk_map.created
+        if risk_map.provenance:
+            nc.provenance = json.dumps(risk_map.provenance, sort_keys=True)
         dims = []
         for axis in risk_map.axes:
             nc.createDimension(axis.name, axis.n)
@@ -197,6 +201,7 @@ def read_map(path: str | os.PathLike[str]) -> RiskMap:
                 command=attrs.get("command", ""),
                 created=attrs.get("created", ""),
                 refinement=_read_refinement(nc, attrs, axis_names),
+                provenance=json.loads(attrs["provenance"]) if "provenance" in attrs else {},
             )
     except MapFileError:
         raise
