@@ -155,6 +155,7 @@ ROS_MODULES = {
     "test_docs_parameters",
     "test_graph_checks",
     "test_groups",
+    "test_identify_treadmill",
     "test_lifecycle",
     "test_main_job",
     "test_monitor_input",
