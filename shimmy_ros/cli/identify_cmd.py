@@ -169,7 +169,7 @@ def add_parser(subparsers) -> None:
             "rule), measure each one's frequency and decay or growth rate at its towing speed, and fit the "
             "named parameters so that the model's matching characteristic root equals them (weighted least "
             "squares); print each value with its 95 % interval, the residual per response, the correlations "
-            "and the goodness of fit."
+            "and the goodness of fit; --build-map builds the fitted set's risk map."
         ),
     )
     parser.add_argument("bag", nargs="+", help="bag directories (rosbag2, MCAP storage)")
