@@ -7,7 +7,7 @@ description: >
   off, held at 3, 5 and 7 m/s with 0.1 s ramps between; three kicks of rising size (0.05, 0.1,
   0.2 rad/s) at each speed, 1.8 s apart. Straight rolling is linearly stable there (rightmost root
   -1.14 +- 43.8j 1/s at 3 m/s, -0.89 +- 43.4j at 7 m/s) and the kicks keep the angle below
-  5 mrad, where the response is linear: each decays at 7 Hz, to about 14 % by the next kick, which is
+  3 mrad, where the response is linear: each decays at 7 Hz, to 14-20 % by the next kick, which is
   twice as large. The last kick at 3 and 5 m/s rings on through the ramp to the next speed, so
   identify skips its response (the speed changed during it) and says so.
 duration: 17.5                # s
