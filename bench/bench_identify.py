@@ -16,7 +16,7 @@
   ``--brush-max-nfev`` caps the delay model's peer. The peer is told each kick's size (ours is not).
 - Models: rigid_caster / takacs2005_trolley (caster_length 0.06 m, lateral_damping 0.05 N s/m) and
   brush_sliding / beregi_table1 (contact_half_length 0.042 m, yaw_damping 0.05 N m s/rad, caster_length
-  0.05 m given). Targets (issue 26): ours under 30 s (ODE) and 3 min (delay model) on one core.
+  0.05 m given). Targets: ours under 30 s (ODE) and 3 min (delay model) on one core.
 
 Run from the project venv, one thread per process: ``OPENBLAS_NUM_THREADS=1 python bench/bench_identify.py
 [--quick] [--models NAME ...]``; writes bench/results/bench_identify.json.
