@@ -4,7 +4,12 @@ At each response's towing speed the model's characteristic roots of straight rol
 (:meth:`~shimmy_ros.models.base.Model.characteristic_roots`) hold one root per mode; the one nearest
 the measured (sigma, omega) must equal it. The named parameters are found by weighted least squares
 (:func:`scipy.optimize.least_squares`, trust-region reflective within the model's parameter ranges)
-on the residuals ``(Re root - sigma) / std(sigma)`` and ``(Im root - omega) / std(omega)``.
+on the residuals ``(Re root - sigma) / std(sigma)`` and ``(Im root - omega) / std(omega)``. A response
+that settled on a cycle adds ``(model amplitude - measured) / std`` and the same for the frequency, of
+the model's stable cycle at its speed (issue 26 item 1; :mod:`~shimmy_ros.identify.fit_cycles`, by
+shooting on the model's stepping, warm-started between evaluations); their Jacobian by the same
+finite differences. The cycles see what the roots cannot: a parameter of the nonlinear terms only
+(the trolley's wheel spin inertia, takacs2005thesis eq. (127)) is singular from roots alone.
 
 Intervals: ``cov = inv(J^T J)`` of the weighted residuals' Jacobian J at the solution. When the
 reduced chi-square exceeds 1 (the scatter is larger than the measurements' std devs say) ``cov`` is
@@ -26,9 +31,18 @@ from scipy.stats import norm
 from scipy.stats import t as student_t
 
 from shimmy_ros.errors import ParameterError, ShimmyError
+from shimmy_ros.identify.fit_cycles import CycleResiduals
 from shimmy_ros.models import create_model, model_class
 
-__all__ = ["FittedParameter", "Identification", "ModePoint", "identify", "POOR_FIT_CHI2", "CORRELATION_LIMIT"]
+__all__ = [
+    "FittedParameter",
+    "Identification",
+    "ModePoint",
+    "identify",
+    "mode_point",
+    "POOR_FIT_CHI2",
+    "CORRELATION_LIMIT",
+]
 
 POOR_FIT_CHI2 = 10.0  # reduced chi-square above which the model does not explain the data
 CORRELATION_LIMIT = 0.99  # |correlation| above which two parameters are not separately identifiable
@@ -45,6 +59,43 @@ class ModePoint:
     omega_rad_s: float
     omega_std_rad_s: float
     label: str = ""
+    # the cycle the response settled on (NaN: none): half peak-to-peak [rad], frequency [Hz], std devs
+    cycle_amplitude_rad: float = math.nan
+    cycle_amplitude_std_rad: float = math.nan
+    cycle_frequency_hz: float = math.nan
+    cycle_frequency_std_hz: float = math.nan
+
+    @property
+    def has_mode(self) -> bool:
+        """Return True when the response's linear mode was measured (not only its cycle)."""
+        return math.isfinite(self.sigma_1_s) and math.isfinite(self.omega_rad_s)
+
+    @property
+    def has_cycle(self) -> bool:
+        """Return True when the response settled on a measured cycle."""
+        return bool(self.cycle_amplitude_std_rad > 0 and self.cycle_frequency_std_hz > 0)
+
+
+def mode_point(measurement, speed_m_s: float, label: str = "") -> ModePoint:
+    """Return the :class:`ModePoint` of a measurement (:class:`~shimmy_ros.identify.measure.ModeMeasurement`).
+
+    Its cycle, where the response settled on one, comes along; a response that sat on its cycle from
+    the start has no mode (NaN sigma and omega) and fits its cycle only.
+    """
+    cycle = measurement.cycle
+    return ModePoint(
+        speed_m_s,
+        measurement.sigma_1_s,
+        measurement.sigma_std_1_s,
+        measurement.omega_rad_s,
+        measurement.omega_std_rad_s,
+        label,
+        *(
+            (cycle.amplitude_rad, cycle.amplitude_std_rad, cycle.frequency_hz, cycle.frequency_std_hz)
+            if cycle is not None
+            else ()
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -81,13 +132,16 @@ class Identification:
     parameters: list[FittedParameter]
     points: list[ModePoint]
     roots: list[complex]  # the matched model root per point at the solution [1/s]
-    residuals: np.ndarray  # (points, 2): normalised sigma and omega residuals
+    residuals: np.ndarray  # (points, 2): normalised sigma and omega residuals (NaN: no mode measured)
     correlation: np.ndarray
     chi2_reduced: float
     dof: int
     intervals_scaled: bool
     poor_fit: bool
     notes: list[str] = field(default_factory=list)
+    # (points, 2): normalised cycle amplitude and frequency residuals, NaN where no cycle was fitted
+    cycle_residuals: np.ndarray | None = None
+    model_cycles: list = field(default_factory=list)  # ModelCycle or None per point
 
     def values(self) -> dict[str, float]:
         """Return the fitted values by name."""
@@ -105,6 +159,47 @@ class Identification:
             )
         return f"consistent: reduced chi-square {chi2:.3g} over {self.dof} degrees of freedom"
 
+    def _row(self, i: int) -> dict:
+        pt, root, res = self.points[i], self.roots[i], self.residuals[i]
+        row = {
+            "label": pt.label,
+            "speed_m_s": pt.speed_m_s,
+            "sigma_1_s": _json(pt.sigma_1_s),
+            "omega_rad_s": _json(pt.omega_rad_s),
+            "model_sigma_1_s": _json(root.real),
+            "model_omega_rad_s": _json(root.imag),
+            "residual_sigma": _json(res[0]),
+            "residual_omega": _json(res[1]),
+        }
+        cycle = self.model_cycles[i] if i < len(self.model_cycles) else None
+        if cycle is not None:
+            cres = self.cycle_residuals[i]
+            row |= {
+                "cycle_amplitude_rad": pt.cycle_amplitude_rad,
+                "cycle_frequency_hz": pt.cycle_frequency_hz,
+                "model_cycle_amplitude_rad": _json(cycle.amplitude_rad),
+                "model_cycle_frequency_hz": _json(cycle.frequency_hz),
+                "model_cycle_source": cycle.source,
+                "residual_cycle_amplitude": _json(cres[0]),
+                "residual_cycle_frequency": _json(cres[1]),
+            }
+        return row
+
+    def cycle_lines(self) -> list[str]:
+        """Return one text line per response whose cycle was fitted: measured, model, residuals."""
+        lines = []
+        for i, pt in enumerate(self.points):
+            cycle = self.model_cycles[i] if i < len(self.model_cycles) else None
+            if cycle is None:
+                continue
+            res = self.cycle_residuals[i]
+            lines.append(
+                f"cycle {pt.label} at {pt.speed_m_s:g} m/s: {pt.cycle_amplitude_rad:.5g} rad, "
+                f"{pt.cycle_frequency_hz:.6g} Hz measured; model {cycle.amplitude_rad:.5g} rad, "
+                f"{cycle.frequency_hz:.6g} Hz ({cycle.source}); residuals {res[0]:+.2f} {res[1]:+.2f}"
+            )
+        return lines
+
     def as_dict(self) -> dict:
         """Return a JSON-friendly description."""
         names = [p.name for p in self.parameters]
@@ -113,19 +208,7 @@ class Identification:
             "parameter_set": self.parameter_set,
             "fixed": dict(self.fixed),
             "parameters": {p.name: p.as_dict() for p in self.parameters},
-            "responses": [
-                {
-                    "label": pt.label,
-                    "speed_m_s": pt.speed_m_s,
-                    "sigma_1_s": pt.sigma_1_s,
-                    "omega_rad_s": pt.omega_rad_s,
-                    "model_sigma_1_s": float(root.real),
-                    "model_omega_rad_s": float(root.imag),
-                    "residual_sigma": float(res[0]),
-                    "residual_omega": float(res[1]),
-                }
-                for pt, root, res in zip(self.points, self.roots, self.residuals, strict=True)
-            ],
+            "responses": [self._row(i) for i in range(len(self.points))],
             "correlation": {
                 a: {b: float(self.correlation[i, j]) for j, b in enumerate(names)}
                 for i, a in enumerate(names)
@@ -137,6 +220,10 @@ class Identification:
             "verdict": self.verdict(),
             "notes": list(self.notes),
         }
+
+
+def _json(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def _matched_roots(
@@ -190,11 +277,15 @@ def identify(
     overrides: Mapping[str, float] | None,
     responses: Sequence[ModePoint],
     fit_names: Sequence[str],
+    *,
+    use_cycles: bool = True,
 ) -> Identification:
     """Fit ``fit_names`` of ``model`` so its matched roots equal the measured modes (module docstring).
 
     The other parameters are the set's with ``overrides``; the fit starts from their values of the
-    fitted names too. ``responses`` need a finite speed and positive std devs.
+    fitted names too. ``responses`` need a finite speed and positive std devs; those that settled on
+    a cycle (:attr:`ModePoint.has_cycle`) also fit the model's stable cycle to it unless
+    ``use_cycles`` is False, and one with only a cycle (no linear mode measured) fits only that.
     """
     names = list(dict.fromkeys(fit_names))
     if not names:
@@ -204,22 +295,25 @@ def identify(
         cls.parameter(name)  # an unknown name is a ParameterError naming the known ones
         if name == "towing_speed":
             raise ParameterError("towing_speed is each response's own, not a parameter to fit")
-    points = [p for p in responses if math.isfinite(p.speed_m_s)]
+    points = [p for p in responses if math.isfinite(p.speed_m_s) and (p.has_mode or p.has_cycle)]
     if not points:
         raise ShimmyError("no usable response to fit")
     for p in points:
-        if not (p.sigma_std_1_s > 0 and p.omega_std_rad_s > 0):
+        if p.has_mode and not (p.sigma_std_1_s > 0 and p.omega_std_rad_s > 0):
             raise ParameterError(f"response {p.label or p.speed_m_s}: std devs must be > 0")
     base = create_model(model, parameter_set, overrides).params
     start = np.array([base[n] for n in names], dtype=float)
     lo, hi = _bounds(model, names, start)
     start = np.clip(start, lo, hi)
-    sigma = np.array([(p.sigma_1_s, p.omega_rad_s) for p in points])
-    std = np.array([(p.sigma_std_1_s, p.omega_std_rad_s) for p in points])
+    modes = [p for p in points if p.has_mode]
+    sigma = np.array([(p.sigma_1_s, p.omega_rad_s) for p in modes]).reshape(-1, 2)
+    std = np.array([(p.sigma_std_1_s, p.omega_std_rad_s) for p in modes]).reshape(-1, 2)
+    cycles = CycleResiduals(model, parameter_set, base, names, points) if use_cycles else None
 
     def residual(x: np.ndarray) -> np.ndarray:
-        roots = _matched_roots(model, parameter_set, base, names, x, points)
-        return ((np.column_stack((roots.real, roots.imag)) - sigma) / std).ravel()
+        roots = _matched_roots(model, parameter_set, base, names, x, modes) if modes else np.empty(0, complex)
+        out = ((np.column_stack((roots.real, roots.imag)) - sigma) / std).ravel()
+        return out if cycles is None or not cycles.points else np.concatenate((out, cycles(x)))
 
     scale = np.where(np.abs(start) > 0, np.abs(start), 1.0)
     fit = least_squares(residual, start, bounds=(lo, hi), jac="3-point", x_scale=scale, method="trf")
@@ -278,21 +372,34 @@ def identify(
                 at_bound,
             )
         )
-    roots = _matched_roots(model, parameter_set, base, names, x, points)
     fixed = {k: float(v) for k, v in base.items() if k not in names}  # towing_speed: the set's
     poor = bool(math.isfinite(chi2_red) and chi2_red > POOR_FIT_CHI2)
+    matched = iter(_matched_roots(model, parameter_set, base, names, x, modes) if modes else ())
+    roots = [next(matched) if p.has_mode else complex(math.nan, math.nan) for p in points]
+    mode_res = iter(fit.fun[: 2 * len(modes)].reshape(-1, 2))
+    residuals = np.array([next(mode_res) if p.has_mode else (math.nan, math.nan) for p in points])
+    cycle_res = np.full((len(points), 2), math.nan)
+    model_cycles: list = [None] * len(points)
+    if cycles is not None and cycles.points:
+        final = cycles(x)  # at the solution, after the last finite difference
+        for j, i in enumerate(cycles.indices):
+            cycle_res[i] = final[2 * j : 2 * j + 2]
+            model_cycles[i] = cycles.last[j]
+        notes += cycles.notes()
     return Identification(
         model,
         parameter_set,
         fixed,
         fitted,
         points,
-        list(roots),
-        fit.fun.reshape(-1, 2),
+        roots,
+        residuals.reshape(-1, 2),
         corr,
         chi2_red,
         dof,
         scaled_up,
         poor,
         notes,
+        cycle_res,
+        model_cycles,
     )

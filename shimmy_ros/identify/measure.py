@@ -18,8 +18,13 @@ slow (low speeds: -17 1/s at 1 m/s left 0.7 % after one period) need a larger
 ``skip_periods``. A response that grows and settles on a cycle is fitted up to where its half-period
 RMS first passes a quarter of the cycle's: beyond it the motion bends towards the cycle. Even below, a
 small cycle bends it: the brush tyre's growth towards its 8 mrad sliding cycle (l = 0.05 m, 0.3 m/s,
-root +0.158 1/s) read +0.120 1/s fitted to half the cycle, +0.135 to a quarter, +0.144 to a tenth; the
-cycle's amplitude (half peak-to-peak over its last two periods) is reported beside.
+root +0.158 1/s) read +0.120 1/s fitted to half the cycle, +0.135 to a quarter, +0.144 to a tenth.
+
+A response that settled on a cycle at its end has it measured (:mod:`~shimmy_ros.identify.cycle_measure`:
+half peak-to-peak and frequency with std devs, ``cycle``; ``cycle_amplitude_rad`` is that amplitude,
+or the rough half peak-to-peak of the last two periods where the settling is not steady enough to
+measure). One that sat on its cycle from the start (a hard hit of a bistable wheel lands near it) holds
+no linear mode: its sigma and omega are NaN (``mode_measured`` False) and only its cycle is fitted.
 """
 
 from __future__ import annotations
@@ -32,6 +37,8 @@ from scipy.optimize import least_squares
 
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.estimation.pencil import MatrixPencil, least_squares_amplitudes
+from shimmy_ros.identify.cycle_measure import CycleMeasurement, measure_cycle
+from shimmy_ros.identify.responses import noise_std
 
 __all__ = ["MeasurementError", "ModeMeasurement", "measure_response"]
 
@@ -59,6 +66,12 @@ class ModeMeasurement:
     samples: int
     residual_rms_rad: float
     cycle_amplitude_rad: float = math.nan  # half peak-to-peak of a cycle the response settled on
+    cycle: CycleMeasurement | None = None  # that cycle measured, std devs included
+
+    @property
+    def mode_measured(self) -> bool:
+        """Return False for a response that sat on its cycle from the start: no linear mode in it."""
+        return math.isfinite(self.sigma_1_s)
 
     @property
     def frequency_hz(self) -> float:
@@ -72,19 +85,24 @@ class ModeMeasurement:
 
     def as_dict(self) -> dict:
         """Return a JSON-friendly description."""
+
+        def finite(value: float) -> float | None:
+            return float(value) if math.isfinite(value) else None
+
         return {
-            "frequency_hz": self.frequency_hz,
-            "frequency_std_hz": self.frequency_std_hz,
-            "omega_rad_s": self.omega_rad_s,
-            "omega_std_rad_s": self.omega_std_rad_s,
-            "sigma_1_s": self.sigma_1_s,
-            "sigma_std_1_s": self.sigma_std_1_s,
-            "amplitude_rad": self.amplitude_rad,
+            "frequency_hz": finite(self.frequency_hz),
+            "frequency_std_hz": finite(self.frequency_std_hz),
+            "omega_rad_s": finite(self.omega_rad_s),
+            "omega_std_rad_s": finite(self.omega_std_rad_s),
+            "sigma_1_s": finite(self.sigma_1_s),
+            "sigma_std_1_s": finite(self.sigma_std_1_s),
+            "amplitude_rad": finite(self.amplitude_rad),
             "fit_start_s": self.fit_start_s,
             "fit_end_s": self.fit_end_s,
             "samples": self.samples,
             "residual_rms_rad": self.residual_rms_rad,
             "cycle_amplitude_rad": None if math.isnan(self.cycle_amplitude_rad) else self.cycle_amplitude_rad,
+            "cycle": None if self.cycle is None else self.cycle.as_dict(),
         }
 
 
@@ -132,6 +150,14 @@ def _settled_end(tau: np.ndarray, y: np.ndarray, f_hz: float) -> tuple[int, floa
     return max(end, 8), 0.5 * float(np.ptp(tail))
 
 
+def _cycle_only(t: np.ndarray, y: np.ndarray, cycle: CycleMeasurement) -> ModeMeasurement:
+    """Return the measurement of a response with its cycle but no linear mode (NaN sigma, omega)."""
+    nan = math.nan
+    return ModeMeasurement(
+        nan, nan, nan, nan, nan, float(t[0]), float(t[-1]), int(y.size), nan, cycle.amplitude_rad, cycle
+    )
+
+
 def measure_response(
     t_s: np.ndarray, angle_rad: np.ndarray, frequency_hz: float, *, skip_periods: float = 1.0
 ) -> ModeMeasurement:
@@ -148,8 +174,13 @@ def measure_response(
     t, y = t[keep], y[keep]
     if y.size < 16:
         raise MeasurementError(f"{y.size} samples after the first {skip_periods:g} period(s) are too few")
+    settled = measure_cycle(t, y, frequency_hz, noise_std(y))
     tau = t - t[0]
     n_fit, cycle = _settled_end(tau, y, frequency_hz)
+    if settled is not None:
+        if math.isnan(cycle):  # no growth from small towards it: the kick landed near the cycle
+            return _cycle_only(t, y, settled)
+        cycle = settled.amplitude_rad
     tau, y = tau[:n_fit], y[:n_fit]
     sigma0, omega0 = _pencil_start(tau, y, frequency_hz)
     offset0 = float(np.mean(y))
@@ -198,4 +229,5 @@ def measure_response(
         samples=int(y.size),
         residual_rms_rad=math.sqrt(variance),
         cycle_amplitude_rad=cycle,
+        cycle=settled,
     )

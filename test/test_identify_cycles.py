@@ -1,0 +1,147 @@
+"""Identification with settled cycles: the trolley's isola, its cycles fitted beside its decaying roots.
+
+The trolley of takacs2005_trolley_isola (takacs2005thesis ch. 4, Figs 40-47) is bistable at 3-4 m/s:
+straight rolling is linearly stable (small kicks decay at -3.3 1/s) and a hard hit lands on a stable
+cycle of 1.2-1.3 rad (69-75 degrees, inside the model's validity up to 88.7 degrees; the rolling
+constraint there needs more lateral force than friction gives, so a real wheel would slide: the
+model's dynamics do not depend on that). The takacs2005_trolley set's own cycles at l = 0.05 m sit at
+1.5 rad, where shooting's trial orbits leave the model's domain, so this set is used. Data: the
+model's own stepping with white noise 20 dB below each response (test/identify_data.py), small kicks
+at three speeds and, at two of them, a start near the cycle's amplitude run for 20 s (the cycle's
+multiplier is 0.89-0.91 a period: the last 12 periods are settled to 1e-5 a period).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from identify_data import kicked_runs, noisy
+
+from shimmy_ros.identify import identify, measure_response
+from shimmy_ros.identify.fit import mode_point
+from shimmy_ros.models import create_model
+
+SET = "takacs2005_trolley_isola"
+TRUTH = {"caster_length": 0.061, "lateral_damping": 0.29}  # set: 0.06 m, 0.28 N s/m
+KICK_SPEEDS = (3.0, 4.0, 5.0)
+CYCLE_STARTS = {3.0: 1.3, 4.0: 1.22}  # m/s: initial caster angle [rad], near the stable cycle
+CYCLE_RUN_S = 20.0
+FS_HZ = 1000.0
+
+
+def _cycle_run(speed: float, truth: dict) -> tuple[np.ndarray, np.ndarray]:
+    m = create_model("rigid_caster", SET, truth | {"towing_speed": speed})
+    dt = m.default_time_step
+    per_sample = int(round(1.0 / (FS_HZ * dt)))
+    x = m.initial_state(caster_angle=CYCLE_STARTS[speed])
+    n = int(CYCLE_RUN_S * FS_HZ)
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = x[0]
+        x = m.advance(x, dt, per_sample)
+    return np.arange(n) / FS_HZ, out
+
+
+@pytest.fixture(scope="module")
+def points():
+    rng = np.random.default_rng(2026)
+    t, clean = kicked_runs("rigid_caster", SET, TRUTH, KICK_SPEEDS, 0.1, 2.0)
+    angles, _ = noisy(clean, rng)
+    out = [
+        mode_point(measure_response(t, angles[:, j], 7.0), v, f"kick {v:g} m/s")
+        for j, v in enumerate(KICK_SPEEDS)
+    ]
+    for v in CYCLE_STARTS:
+        tc, y = _cycle_run(v, TRUTH)
+        noisy_y, _ = noisy(y[:, None], rng)
+        out.append(mode_point(measure_response(tc, noisy_y[:, 0], 3.0), v, f"cycle {v:g} m/s"))
+    return out
+
+
+def _true_cycle(speed: float, frequency_hz: float):
+    from shimmy_ros.analysis.shooting import periodic_orbit_by_shooting
+
+    m = create_model("rigid_caster", SET, TRUTH | {"towing_speed": speed})
+    x = m.initial_state(caster_angle=CYCLE_STARTS[speed])
+    x = m.advance(x, m.default_time_step, int(CYCLE_RUN_S / m.default_time_step))
+    return periodic_orbit_by_shooting(m, x, 1.0 / frequency_hz, tol=1e-10)
+
+
+def test_a_settled_cycle_is_measured_with_its_std_devs(points):
+    for p in points[len(KICK_SPEEDS) :]:
+        orbit = _true_cycle(p.speed_m_s, p.cycle_frequency_hz)
+        amp, freq = orbit.amplitudes["caster_angle"], 1.0 / orbit.period
+        print(
+            f"\n{p.label}: {p.cycle_amplitude_rad:.5f} +- {p.cycle_amplitude_std_rad:.5f} rad "
+            f"(orbit {amp:.5f}), "
+            f"{p.cycle_frequency_hz:.6f} +- {p.cycle_frequency_std_hz:.6f} Hz (orbit {freq:.6f})"
+        )
+        assert not p.has_mode  # the start sat near the cycle: no linear growth to fit
+        assert p.has_cycle
+        assert abs(p.cycle_amplitude_rad - amp) < 3.0 * p.cycle_amplitude_std_rad
+        assert abs(p.cycle_frequency_hz - freq) < 3.0 * p.cycle_frequency_std_hz
+        assert p.cycle_amplitude_std_rad < 0.01 * amp
+        assert p.cycle_frequency_std_hz < 1e-3 * freq
+    for p in points[: len(KICK_SPEEDS)]:
+        assert p.has_mode and not p.has_cycle  # a decay is no cycle
+
+
+def _interval(fit, name):
+    p = next(q for q in fit.parameters if q.name == name)
+    return p, 0.5 * (p.ci95[1] - p.ci95[0]) / p.value
+
+
+def test_with_cycles_the_fit_recovers_the_truth(points):
+    names = ["caster_length", "lateral_damping"]
+    t0 = time.perf_counter()
+    roots_only = identify("rigid_caster", SET, {}, points, names, use_cycles=False)
+    t1 = time.perf_counter()
+    both = identify("rigid_caster", SET, {}, points, names)
+    t2 = time.perf_counter()
+    print(f"\nroots only {t1 - t0:.2f} s, with cycles {t2 - t1:.2f} s")
+    for name in names:
+        for label, fit in (("roots", roots_only), ("roots+cycles", both)):
+            p, half = _interval(fit, name)
+            print(f"{label:13s} {name} = {p.value:.6g} +-{100 * half:.3g} % (truth {TRUTH[name]:g})")
+        p, _ = _interval(both, name)
+        assert p.ci95[0] < TRUTH[name] < p.ci95[1]
+        assert p.value == pytest.approx(TRUTH[name], rel=0.02)
+    print(both.verdict(), *both.notes, *both.cycle_lines(), sep="\n")
+    assert not both.poor_fit
+    cycles = [c for c in both.model_cycles if c is not None]
+    assert len(cycles) == len(CYCLE_STARTS) and all(c.source == "shooting" for c in cycles)
+    assert np.all(np.abs(both.cycle_residuals[len(KICK_SPEEDS) :]) < 5.0)
+    assert both.as_dict()["responses"][-1]["model_cycle_amplitude_rad"] > 1.0
+
+
+def test_the_cycles_determine_a_parameter_the_roots_do_not_see(points):
+    """The wheel's spin inertia enters only the nonlinear terms (sin^2 psi): no root depends on it."""
+    names = ["caster_length", "lateral_damping", "wheel_spin_inertia"]
+    start = {"wheel_spin_inertia": 6e-5}  # truth: the set's 4.63e-5 kg m^2
+    roots_only = identify("rigid_caster", SET, start, points, names, use_cycles=False)
+    assert any("near singular" in note for note in roots_only.notes)
+    both = identify("rigid_caster", SET, start, points, names)
+    p, half = _interval(both, "wheel_spin_inertia")
+    print(f"\nwheel_spin_inertia {p.value:.4g} +-{100 * half:.3g} % (truth 4.63e-5)", *both.notes, sep="\n")
+    assert not any("near singular" in note for note in both.notes)
+    assert p.ci95[0] < 4.63e-5 < p.ci95[1]
+    assert half < 0.5
+
+
+def test_a_wrong_cycle_amplitude_in_the_data_raises_the_chi_square(points):
+    from dataclasses import replace
+
+    names = ["caster_length", "lateral_damping"]
+    good = identify("rigid_caster", SET, {}, points, names)
+    wrong = [
+        replace(p, cycle_amplitude_rad=1.05 * p.cycle_amplitude_rad) if p.has_cycle else p for p in points
+    ]
+    bad = identify("rigid_caster", SET, {}, wrong, names)
+    print(f"\nchi-square {good.chi2_reduced:.3g} -> {bad.chi2_reduced:.3g}")
+    assert bad.chi2_reduced > 5.0 * max(good.chi2_reduced, 1.0)
+    moved = abs(bad.values()["lateral_damping"] - good.values()["lateral_damping"])
+    assert moved > 0.0 or bad.poor_fit
+    assert math.isfinite(bad.chi2_reduced)
