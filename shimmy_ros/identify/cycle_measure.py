@@ -12,12 +12,20 @@ scatter (below three of its std devs) or below :data:`STEADY_CHANGE` (0.1 %) per
 damped mode losing 0.7 % a period over many periods is a decay, not a cycle, and a cycle still
 approached at 0.5 % a period would read off its final amplitude by several times that.
 
-The amplitude is the mean over the periods, its std dev the periods' scatter over the square root of
-their number (the noise's share and any cycle-to-cycle wander alike). The frequency is that of one
-Fourier series (constant, the fundamental and its harmonics up to :data:`MAX_HARMONICS`, at most a
-sixth of the samples per period) fitted to the whole tail by nonlinear least squares in the
-frequency, from the tail's spectral peak; its std dev from the fit's Jacobian and residual
-variance (Gauss-Newton ``s^2 inv(J^T J)``), right for white noise on the samples.
+The frequency and the amplitude come from one Fourier series (constant, the fundamental and its
+harmonics up to :data:`MAX_HARMONICS`, at most a sixth of the samples per period) fitted to the whole
+tail by nonlinear least squares in the frequency, from the tail's spectral peak; the frequency's std
+dev from the fit's Jacobian and residual variance (Gauss-Newton ``s^2 inv(J^T J)``, right for white
+noise: over 24 noise draws of the trolley's cycles at 20 dB its scatter was 0.85-1.0 times it). The
+amplitude is the half peak-to-peak of the series, harmonics that do not stand out of their noise
+(:data:`~shimmy_ros.estimation.cycle_shape.SIGNIFICANCE` std devs) left out, less its bias: a
+nearly flat-topped cycle's extremes rise with the noise left in the coefficients (+0.010 to +0.014
+rad, two std devs, on the trolley's 1.2-1.3 rad cycles), estimated from draws of the coefficients
+from their covariance (a parametric bootstrap); its std dev is the scatter of that corrected value
+over the draws (a double bootstrap, as the correction's own noise is most of it) or, where larger,
+the periods' scatter over the square root of their number (cycle-to-cycle wander). Over the same
+draws the amplitude's error was +0.4 and +0.7 std devs on average, scattering 1.0-1.3 times its
+std dev. A trend the scatter does not explain adds itself times the periods measured.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from shimmy_ros.estimation.cycle_shape import band_limited_half_range
+from shimmy_ros.estimation.cycle_shape import SIGNIFICANCE, band_limited_half_range
 from shimmy_ros.identify.responses import dominant_frequency_hz
 
 __all__ = ["CycleMeasurement", "measure_cycle", "MIN_PERIODS", "TAIL_PERIODS"]
@@ -40,6 +48,7 @@ SETTLED_CHANGE = 0.01  # relative change per period: above it the response still
 STEADY_CHANGE = 1e-3  # relative change per period accepted even where the scatter is smaller
 _TREND_STDS = 3.0
 _DRAWS = 64
+_OUTER = 32  # draws whose corrected amplitude gives the std dev
 _SEED = 26  # the bootstrap's draws: the same data measure the same
 _GRID = 1024  # points of one period the fitted series' extremes are found on
 _NOISE_MARGIN = 5.0  # the cycle's amplitude over the noise's std dev: a smaller one is not measured
@@ -107,16 +116,31 @@ def _fourier_fit(t: np.ndarray, y: np.ndarray, f0: float, harmonics: int, rng: n
     except np.linalg.LinAlgError:
         return math.nan, math.nan, math.nan, math.nan
     omega = float(fit.x[0])
-    grid = basis(np.linspace(0.0, 2.0 * math.pi / omega, _GRID, endpoint=False), omega)
-    amplitude = 0.5 * float(np.ptp(grid @ fit.x[1:]))
-    draws = rng.multivariate_normal(fit.x[1:], cov[1:, 1:], size=_DRAWS, method="cholesky")
-    drawn = 0.5 * np.ptp(draws @ grid.T, axis=1)
-    return (
-        omega / (2.0 * math.pi),
-        math.sqrt(max(float(cov[0, 0]), 0.0)) / (2.0 * math.pi),
-        2.0 * amplitude - float(drawn.mean()),
-        float(drawn.std(ddof=1)),
-    )
+    coef, cov_c = fit.x[1:], cov[1:, 1:]
+    # harmonics that do not stand out of their noise only add ripple to the extremes
+    sd = np.sqrt(np.maximum(np.diag(cov_c), 0.0))
+    magnitude = np.hypot(coef[1 : harmonics + 1], coef[harmonics + 1 :])
+    noise = np.hypot(sd[1 : harmonics + 1], sd[harmonics + 1 :]) / math.sqrt(2.0)
+    kept = magnitude > SIGNIFICANCE * noise
+    kept[0] = True
+    columns = np.concatenate(([True], kept, kept))
+    grid = basis(np.linspace(0.0, 2.0 * math.pi / omega, _GRID, endpoint=False), omega)[:, columns]
+    mean, cov_kept = coef[columns], cov_c[np.ix_(columns, columns)]
+    lower = np.linalg.cholesky(cov_kept + 1e-300 * np.eye(mean.size))
+    shifts = rng.standard_normal((_DRAWS, mean.size)) @ lower.T  # one set for both levels
+
+    def corrected(centres: np.ndarray) -> np.ndarray:
+        # The extremes' bias grows with the noise: draws about a noisy fit, noisy twice over, are
+        # biased sqrt(2) times as much as the fit, so their excess is (sqrt(2) - 1) times its bias.
+        own = 0.5 * np.ptp(centres @ grid.T, axis=-1)
+        drawn = 0.5 * np.ptp((centres[:, None, :] + shifts[None, :, :]) @ grid.T, axis=-1)
+        return own - (drawn.mean(axis=1) - own) / (math.sqrt(2.0) - 1.0)
+
+    # The correction's own scatter is most of the estimate's: its std dev from the corrected values
+    # of the draws themselves (a double bootstrap), not from the draws' spread alone.
+    estimate = float(corrected(mean[None, :])[0])
+    spread = float(np.std(corrected(mean[None, :] + shifts[:_OUTER]), ddof=1))
+    return omega / (2.0 * math.pi), math.sqrt(max(float(cov[0, 0]), 0.0)) / (2.0 * math.pi), estimate, spread
 
 
 def measure_cycle(
