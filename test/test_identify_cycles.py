@@ -145,3 +145,43 @@ def test_a_wrong_cycle_amplitude_in_the_data_raises_the_chi_square(points):
     moved = abs(bad.values()["lateral_damping"] - good.values()["lateral_damping"])
     assert moved > 0.0 or bad.poor_fit
     assert math.isfinite(bad.chi2_reduced)
+
+
+def test_a_brush_response_that_grows_onto_its_sliding_cycle_fits_that_cycle_by_shooting():
+    """The brush tyre at l = 0.05 m, 0.3 m/s (beregi2019brush): root +0.158 1/s, its 8 mrad sliding cycle.
+
+    A non-smooth delay model: its cycle comes from shooting on its own stepping, as the maps'. The
+    growth and the cycle are both measured; the growth rate reads low as the cycle bends it (measure.py),
+    so the fit here takes the cycle alone and gives the contact half-length back from it.
+    """
+    from dataclasses import replace
+
+    params = {"caster_length": 0.05}
+    t, clean = kicked_runs("brush_sliding", "beregi_table1", params, (0.3,), 0.01, 60.0, 100.0)
+    rng = np.random.default_rng(8)
+    first = np.abs(clean[:100, 0]).max()
+    angle = clean[:, 0] + rng.normal(0.0, first / math.sqrt(2.0) / 10.0, t.size)
+    root = create_model(
+        "brush_sliding", "beregi_table1", params | {"towing_speed": 0.3}
+    ).characteristic_roots()[0]
+    m = measure_response(t, angle, root.imag / (2 * math.pi))
+    assert m.mode_measured and m.sigma_1_s > 0 and m.cycle is not None
+    point = mode_point(m, 0.3, "brush")
+    start = {"caster_length": 0.05, "contact_half_length": 0.041}  # truth: the set's 0.04 m
+    fit = identify(
+        "brush_sliding", "beregi_table1", start, [replace(point, sigma_1_s=math.nan)], ["contact_half_length"]
+    )
+    p = fit.parameters[0]
+    cycle = fit.model_cycles[0]
+    print(
+        f"\ncycle {m.cycle.amplitude_rad:.6f} +- {m.cycle.amplitude_std_rad:.1e} rad, "
+        f"{m.cycle.frequency_hz:.5f} +- {m.cycle.frequency_std_hz:.1e} Hz; "
+        f"model {cycle.amplitude_rad:.6f} rad, {cycle.frequency_hz:.5f} Hz; "
+        f"contact_half_length {p.value:.6g} [{p.ci95[0]:.6g}, {p.ci95[1]:.6g}] m"
+    )
+    assert cycle.source == "shooting"
+    assert np.all(np.abs(fit.cycle_residuals[0]) < 3.0)
+    # Not inside its interval (+-5e-5 relative): the noise-free run's cycle is 3.6e-5 faster than the
+    # shot one (2.4 of the frequency's std devs here), likely the stepping's bias at 10 ms, which
+    # shooting takes as T/N; the truth is well within 2 % even so.
+    assert p.value == pytest.approx(0.04, rel=1e-3)
