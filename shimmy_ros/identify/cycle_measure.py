@@ -25,7 +25,10 @@ from their covariance (a parametric bootstrap); its std dev is the scatter of th
 over the draws (a double bootstrap, as the correction's own noise is most of it) or, where larger,
 the periods' scatter over the square root of their number (cycle-to-cycle wander). Over the same
 draws the amplitude's error was +0.4 and +0.7 std devs on average, scattering 1.0-1.3 times its
-std dev. A trend the scatter does not explain adds itself times the periods measured.
+std dev. A trend the scatter does not explain adds itself times the periods measured. The frequency
+has no such check: the trolley's cycle at 5 m/s (multiplier 0.93 a period) 16 s after a start at
+1.1 rad still ran 0.02 % fast, four of its std devs at 20 dB, while its amplitude changed by 2e-5 a
+period; a recording should hold the cycle for tens of periods.
 """
 
 from __future__ import annotations
