@@ -185,3 +185,39 @@ def test_a_brush_response_that_grows_onto_its_sliding_cycle_fits_that_cycle_by_s
     # shot one (2.4 of the frequency's std devs here), likely the stepping's bias at 10 ms, which
     # shooting takes as T/N; the truth is well within 2 % even so.
     assert p.value == pytest.approx(0.04, rel=1e-3)
+
+
+def test_a_bag_with_kicks_that_grow_onto_the_cycle_is_fitted_with_its_cycles(tmp_path):
+    # Two bags as the graph records them: at 4 m/s a 120 rad/s hit (the isola scenario's) grows onto
+    # the 1.2 rad cycle, at 3 m/s a small kick decays; the pipeline must carry the cycle into the fit.
+    from test_identify_cli import _write_our_bag
+
+    from shimmy_ros.identify.pipeline import identify_bags
+
+    rng = np.random.default_rng(7)
+    bags = []
+    for speed, kick, duration in ((4.0, 120.0, 24.0), (3.0, 0.1, 3.0)):
+        m = create_model("rigid_caster", SET, TRUTH | {"towing_speed": speed})
+        dt = m.default_time_step
+        per_sample = int(round(1.0 / (FS_HZ * dt)))
+        n = int(duration * FS_HZ)
+        kick_index = int(0.5 * FS_HZ)
+        x = m.initial_state()
+        angle = np.empty(n)
+        for k in range(n):
+            if k == kick_index:
+                x = m.apply_yaw_rate_kick(x, kick)
+            angle[k] = x[0]
+            x = m.advance(x, dt, per_sample)
+        noisy_angle, _ = noisy(angle[:, None], rng)
+        path = tmp_path / f"bag_{speed:g}"
+        _write_our_bag(path, np.arange(n) / FS_HZ, noisy_angle[:, 0], kick_index, speed)
+        bags.append(path)
+    result = identify_bags(
+        bags, "rigid_caster", SET, ["lateral_damping"], {"caster_length": TRUTH["caster_length"]}
+    )
+    fit = result.fit
+    assert len(fit.cycle_lines()) == 1, fit.cycle_lines()
+    damping, _ = _interval(fit, "lateral_damping")
+    assert damping.ci95[0] <= TRUTH["lateral_damping"] <= damping.ci95[1]
+    assert damping.value == pytest.approx(TRUTH["lateral_damping"], rel=0.02)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -37,11 +38,16 @@ def _text_report(result) -> None:
             print(f"  {label:24s} {response.speed_m_s:9.4g}  skipped: {response.skipped}")
             continue
         res = residuals[label]
+        if not math.isfinite(measured.sigma_1_s):  # it sat on its cycle: the cycle line below has it
+            print(f"  {label:24s} {response.speed_m_s:9.4g}  cycle only")
+            continue
         print(
             f"  {label:24s} {response.speed_m_s:9.4g}  {measured.frequency_hz:9.5g}"
             f"  {measured.sigma_1_s:+10.4g}  {res[0]:+14.2f}  {res[1]:+14.2f}"
             + (f"  (speed: {response.speed_note})" if response.speed_note.startswith("mean") else "")
         )
+    for line in fit.cycle_lines():
+        print(f"  {line}")
     names = [p.name for p in fit.parameters]
     for i, a in enumerate(names):
         for j in range(i + 1, len(names)):

@@ -26,9 +26,11 @@ over the draws (a double bootstrap, as the correction's own noise is most of it)
 the periods' scatter over the square root of their number (cycle-to-cycle wander). Over the same
 draws the amplitude's error was +0.4 and +0.7 std devs on average, scattering 1.0-1.3 times its
 std dev. A trend the scatter does not explain adds itself times the periods measured. The frequency
-has no such check: the trolley's cycle at 5 m/s (multiplier 0.93 a period) 16 s after a start at
+needs the same care: the trolley's cycle at 5 m/s (multiplier 0.93 a period) 16 s after a start at
 1.1 rad still ran 0.02 % fast, four of its std devs at 20 dB, while its amplitude changed by 2e-5 a
-period; a recording should hold the cycle for tens of periods.
+period; so the frequency's std dev takes in the change between the tail's halves where it is
+larger than their noise can explain, and is never below :data:`FREQUENCY_FLOOR` of it (a recording
+should hold the cycle for tens of periods).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from scipy.optimize import least_squares
 from shimmy_ros.estimation.cycle_shape import SIGNIFICANCE, band_limited_half_range
 from shimmy_ros.identify.responses import dominant_frequency_hz
 
-__all__ = ["CycleMeasurement", "measure_cycle", "MIN_PERIODS", "TAIL_PERIODS"]
+__all__ = ["FREQUENCY_FLOOR", "CycleMeasurement", "measure_cycle", "MIN_PERIODS", "TAIL_PERIODS"]
 
 TAIL_PERIODS = 12
 MIN_PERIODS = 4  # fewer whole periods hold no trend to judge the settling by
@@ -54,6 +56,10 @@ _DRAWS = 64
 _OUTER = 32  # draws whose corrected amplitude gives the std dev
 _SEED = 26  # the bootstrap's draws: the same data measure the same
 _GRID = 1024  # points of one period the fitted series' extremes are found on
+# Relative std dev below which a cycle's frequency is not trusted: a cycle still approached runs off
+# its final frequency with no trend the tail shows (the trolley's isola cycle at 4 m/s, 24 s after a
+# 120 rad/s hit: 0.026 % fast while its amplitude was within 0.7 % and steady to 0.1 % a period).
+FREQUENCY_FLOOR = 5e-4
 _NOISE_MARGIN = 5.0  # the cycle's amplitude over the noise's std dev: a smaller one is not measured
 
 
@@ -146,6 +152,23 @@ def _fourier_fit(t: np.ndarray, y: np.ndarray, f0: float, harmonics: int, rng: n
     return omega / (2.0 * math.pi), math.sqrt(max(float(cov[0, 0]), 0.0)) / (2.0 * math.pi), estimate, spread
 
 
+def _frequency_drift(t: np.ndarray, y: np.ndarray, edges: np.ndarray, f0: float, harmonics: int) -> float:
+    """Return the change of frequency [Hz] between the tail's halves where it exceeds their noise, else 0.
+
+    A cycle still approached runs off its final frequency by about that change (the trolley's at 5 m/s
+    16 s after its start: 0.02 %, four std devs of the whole tail's fit); added to the std dev, it
+    widens the fit's interval instead of letting an unsettled frequency pin a parameter.
+    """
+    middle = edges[(edges.size - 1) // 2]
+    halves = [(t > edges[0]) & (t <= middle), t > middle]
+    fits = [_fourier_fit(t[h], y[h], f0, harmonics, np.random.default_rng(_SEED))[:2] for h in halves]
+    (f1, s1), (f2, s2) = fits
+    change = abs(f2 - f1)
+    if not math.isfinite(change):
+        return 0.0
+    return change if change > _TREND_STDS * math.hypot(s1, s2) else 0.0
+
+
 def measure_cycle(
     t_s: np.ndarray, angle_rad: np.ndarray, frequency_hz: float, noise_std_rad: float = 0.0
 ) -> CycleMeasurement | None:
@@ -204,7 +227,9 @@ def measure_cycle(
         amplitude_rad=amplitude,
         amplitude_std_rad=math.sqrt(max(amplitude_std, scatter) ** 2 + drift**2),
         frequency_hz=f,
-        frequency_std_hz=f_std,
+        frequency_std_hz=max(
+            math.hypot(f_std, _frequency_drift(t, y, edges, f0, harmonics)), FREQUENCY_FLOOR * f
+        ),
         periods=int(a.size),
         start_s=float(edges[0]),
         change_per_period=change,

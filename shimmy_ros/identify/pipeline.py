@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 from shimmy_ros.errors import ShimmyError
 from shimmy_ros.identify.bag_input import BagSeries, read_series
-from shimmy_ros.identify.fit import Identification, ModePoint, identify
+from shimmy_ros.identify.fit import Identification, ModePoint, identify, mode_point
 from shimmy_ros.identify.measure import MeasurementError, ModeMeasurement, measure_response
 from shimmy_ros.identify.responses import Response, ResponseSettings, find_responses
 
@@ -93,16 +93,19 @@ def measure_responses(
             continue
         if 0 < m.residual_rms_rad < ANGLE_RESOLUTION_RAD:
             k = ANGLE_RESOLUTION_RAD / m.residual_rms_rad
+            cycle = m.cycle
+            if cycle is not None:
+                cycle = dataclasses.replace(
+                    cycle,
+                    amplitude_std_rad=k * cycle.amplitude_std_rad,
+                    frequency_std_hz=k * cycle.frequency_std_hz,
+                )
             m = dataclasses.replace(
-                m, sigma_std_1_s=k * m.sigma_std_1_s, omega_std_rad_s=k * m.omega_std_rad_s
+                m, sigma_std_1_s=k * m.sigma_std_1_s, omega_std_rad_s=k * m.omega_std_rad_s, cycle=cycle
             )
         measured[i] = m
         label = f"{response.source}#{response.index}" if response.source else str(response.index)
-        points.append(
-            ModePoint(
-                response.speed_m_s, m.sigma_1_s, m.sigma_std_1_s, m.omega_rad_s, m.omega_std_rad_s, label
-            )
-        )
+        points.append(mode_point(m, response.speed_m_s, label))
     return measured, points
 
 
