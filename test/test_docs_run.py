@@ -15,10 +15,10 @@ from conftest import REPO_ROOT, node_subprocess_env
 from doc_blocks import DocBlock, document_blocks, output_matches
 
 DOCUMENTS = [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs").glob("*.md"))]
-# The README's tour quotes the damper's transitions of a real-time run: it runs with the node tests, one
-# after another. The other documents' runs (each in its own process and domain) check exit status and
-# output that a loaded machine does not change, so they balance the other worker.
-ROS_DOCUMENTS = {"README.md"}
+# Documents whose commands start ROS nodes (shimmy run, replay, a harness test) run with the node tests:
+# every worker of a run inherits the one ROS domain the controller claimed, so two graphs in two workers
+# would hear each other (a main-job bag recorded another run's kicks and clocks).
+ROS_DOCUMENTS = {"README.md", "bags.md", "identify.md", "nodes.md", "scenarios.md", "testing.md"}
 COMMAND_TIMEOUT_S = 300
 
 
