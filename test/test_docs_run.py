@@ -140,3 +140,12 @@ def test_a_block_that_does_not_do_what_its_document_says_is_reported(tmp_path):
     assert "exited 2" in _run_block(wrong_exit, tmp_path, env)
     wrong_output = DocBlock("command", "shimmy models", 2, expected_output=["no such model line"])
     assert "not found" in _run_block(wrong_output, tmp_path, env)
+
+
+def test_every_document_that_starts_ros_nodes_runs_with_the_node_tests():
+    starts_nodes = ("shimmy run", "shimmy replay")
+    for document in DOCUMENTS:
+        blocks = document_blocks(document)
+        ros = [b for b in blocks if b.pytest or any(b.text.startswith(c) for c in starts_nodes)]
+        if ros:
+            assert document.name in ROS_DOCUMENTS, f"{document.name} line {ros[0].line} starts ROS nodes"
