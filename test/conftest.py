@@ -150,7 +150,6 @@ ROS_MODULES = {
     "test_bag_cli",
     "test_bag_recover",
     "test_bag_writer",
-    "test_cli",
     "test_damper_auto",
     "test_docs_parameters",
     "test_graph_checks",
@@ -165,7 +164,6 @@ ROS_MODULES = {
     "test_processes",
     "test_recorder",
     "test_replay",
-    "test_report",
     "test_report_clock",
     "test_ros2_run",
     "test_sim_node",
@@ -183,6 +181,46 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.slow)
         if item.module.__name__.rpartition(".")[2] in ROS_MODULES:
             item.add_marker(pytest.mark.xdist_group("ros"))
+
+
+class SharedRuns:
+    """``shimmy run`` runs made once per test process and read by every test that needs the same one.
+
+    The main job's 24 s and the treadmill test's 17.5 s of real time are checked by their own tests and
+    by the documentation's commands alike (test_docs_run.py, ``<!-- doc-run: shared -->``): one run
+    each. ``run(*args, output=NAME)`` runs ``shimmy run ARGS --output NAME`` in a directory of its own,
+    so the paths it prints are the ones a user typing the command sees.
+    """
+
+    def __init__(self, root: Path):
+        self.root = root
+        self._runs: dict[tuple, tuple[Path, subprocess.CompletedProcess, float]] = {}
+
+    def run(
+        self, *args: str, output: str, timeout: float = 180
+    ) -> tuple[Path, subprocess.CompletedProcess, float]:
+        """Return (output directory, the finished process, its wall time [s]) of the run, made once."""
+        key = (*args, output)
+        if key not in self._runs:
+            cwd = self.root / f"run{len(self._runs)}"
+            cwd.mkdir()
+            wall = time.monotonic()
+            proc = subprocess.run(
+                [sys.executable, "-m", "shimmy_ros.cli.main", "run", *args, "--output", output],
+                env=node_subprocess_env(),
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+                cwd=cwd,
+            )
+            self._runs[key] = (cwd / output, proc, time.monotonic() - wall)
+        return self._runs[key]
+
+
+@pytest.fixture(scope="session")
+def shared_runs(tmp_path_factory) -> SharedRuns:
+    """Return the test process's shared ``shimmy run`` runs (:class:`SharedRuns`)."""
+    return SharedRuns(tmp_path_factory.mktemp("shared_runs"))
 
 
 def run_shimmy(*args: str, cwd=None, timeout: float = 300) -> subprocess.CompletedProcess:

@@ -10,7 +10,9 @@ code. An HTML comment on the line before a fence tells the runner more (several,
   shorter duration; OLD must occur in one of them);
 - ``doc-run: file NAME``: a Python block is written to NAME in the document's working directory;
 - ``doc-run: pytest NAME``: a Python block is written to NAME and run by pytest there;
-- ``doc-run: fails``: the command is expected to exit with a non-zero status (an error the text shows).
+- ``doc-run: fails``: the command is expected to exit with a non-zero status (an error the text shows);
+- ``doc-run: shared``: a ``shimmy run ... --output NAME`` that tests of its own check too: the suite
+  makes it once (test/conftest.py ``SharedRuns``) and the document reads a copy of its output.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ class DocBlock:
     file: str = ""
     pytest: bool = False
     fails: bool = False
+    shared: bool = False
 
     def runnable_text(self) -> str:
         """Return the text with the document's replacements applied."""
@@ -64,6 +67,8 @@ def _parse_directives(comment_line: str) -> dict:
             options["pytest"] = word == "pytest"
         elif word == "fails":
             options["fails"] = True
+        elif word == "shared":
+            options["shared"] = True
         else:
             raise ValueError(f"unknown doc-run directive {part!r}")
     return options

@@ -6,6 +6,8 @@ exit 0 (or fail where the text says it does) and print every output line the tex
 """
 
 import os
+import shlex
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -29,11 +31,27 @@ def _environment() -> dict[str, str]:
     return env
 
 
-def _run_block(block: DocBlock, workdir: Path, env: dict[str, str]) -> str:
+def _shared_run(block: DocBlock, workdir: Path, shared_runs) -> subprocess.CompletedProcess:
+    """Copy the suite's one run of ``shimmy run ARGS --output NAME`` into ``workdir``; return its process."""
+    words = shlex.split(block.runnable_text())
+    assert words[:2] == ["shimmy", "run"] and "--output" in words, (
+        f"line {block.line}: not a shimmy run --output"
+    )
+    at = words.index("--output")
+    output, args = words[at + 1], words[2:at] + words[at + 2 :]
+    directory, proc, _ = shared_runs.run(*args, output=output)
+    if proc.returncode == 0:
+        shutil.copytree(directory, workdir / output)
+    return proc
+
+
+def _run_block(block: DocBlock, workdir: Path, env: dict[str, str], shared_runs=None) -> str:
     """Run one block; return "" when it did what the document says, else why not."""
     where = f"line {block.line}"
     text = block.runnable_text()
-    if block.kind == "python" and block.file:
+    if block.shared:
+        proc = _shared_run(block, workdir, shared_runs)
+    elif block.kind == "python" and block.file:
         (workdir / block.file).write_text(text)
         if not block.pytest:
             return ""
@@ -75,14 +93,14 @@ def _document_param(path: Path):
 
 
 @pytest.mark.parametrize("document", [_document_param(p) for p in DOCUMENTS])
-def test_every_command_and_python_block_of_the_document_runs_as_written(document, tmp_path):
+def test_every_command_and_python_block_of_the_document_runs_as_written(document, tmp_path, shared_runs):
     blocks = document_blocks(document)
     (tmp_path / "config").symlink_to(REPO_ROOT / "config")
     env = _environment()
     for block in blocks:
         if block.skip:
             continue
-        problem = _run_block(block, tmp_path, env)
+        problem = _run_block(block, tmp_path, env, shared_runs)
         assert not problem, f"{document.name} {problem}"
 
 

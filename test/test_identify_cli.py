@@ -190,3 +190,31 @@ def test_a_speed_change_during_a_response_is_averaged_when_asked_and_said_so(tmp
     assert proc.returncode == 0, proc.stderr
     print(proc.stdout)
     assert re.search(r"ramp#1 .*\(speed: mean of a \d\.\d% change \(> 2%\)\)", proc.stdout)
+
+
+def test_lost_samples_a_gap_and_non_finite_angles_are_dropped_and_the_truth_still_comes_back(tmp_path):
+    """A lossy link: 10 % of the states lost at random, a 50 ms dropout and a few NaN angles."""
+    from shimmy_ros.identify import identify_bags
+
+    rng = np.random.default_rng(426)
+    bags = []
+    for speed in (3.0, 6.0):
+        t, clean = kicked_runs("rigid_caster", "takacs2005_trolley", TRUTH, (speed,), 0.1, 2.5)
+        angles, std = noisy(clean, rng)
+        angle = np.concatenate((rng.normal(0.0, std[0], 500), angles[:, 0]))
+        times = np.arange(angle.size) * 1e-3
+        angle[rng.choice(np.arange(600, angle.size), 5, replace=False)] = np.nan
+        keep = rng.random(angle.size) > 0.1
+        keep[500] = True  # the kick's own state
+        keep[1200:1250] = False
+        kick_index = int(np.count_nonzero(keep[:500]))
+        path = tmp_path / f"lossy_{speed:g}"
+        _write_our_bag(path, times[keep], angle[keep], kick_index, speed)
+        bags.append(path)
+    result = identify_bags(bags, "rigid_caster", "takacs2005_trolley", ["caster_length", "lateral_damping"])
+    assert all(s.dropped["nonfinite"] > 0 for s in result.series)
+    fit = result.fit
+    assert len(fit.points) == 2 and not fit.poor_fit
+    for p in fit.parameters:
+        assert p.ci95[0] <= TRUTH[p.name] <= p.ci95[1]
+        assert p.value == pytest.approx(TRUTH[p.name], rel=0.02)

@@ -10,12 +10,10 @@ inside its 95 % interval and within 2 %, the two responses that ring on through 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 
 import pytest
-from conftest import node_subprocess_env, run_shimmy
+from conftest import run_shimmy
 
 from shimmy_ros.scenario import load_scenario
 
@@ -25,27 +23,11 @@ LINEAR_RAD = 0.02  # peak angle below which the trolley's response is linear
 
 
 @pytest.fixture(scope="module")
-def treadmill_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("treadmill") / "run"
-    wall = time.monotonic()
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "shimmy_ros.cli.main",
-            "run",
-            "--scenario",
-            "treadmill_test",
-            "--output",
-            str(out),
-        ],
-        env=node_subprocess_env(),
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
+def treadmill_run(shared_runs):
+    # the run docs/identify.md's commands identify too
+    out, proc, wall = shared_runs.run("--scenario", "treadmill_test", output="treadmill_run")
     assert proc.returncode == 0, proc.stderr
-    print(f"\nTIMING treadmill_test run: {time.monotonic() - wall:.1f} s wall")
+    print(f"\nTIMING treadmill_test run: {wall:.1f} s wall")
     return out, json.loads(proc.stdout)
 
 

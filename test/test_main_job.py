@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-import time
 from collections import Counter
 
 import numpy as np
@@ -15,17 +14,12 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 
-def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_suppression_margin_warn(tmp_path):
-    wall = time.monotonic()
-    proc = subprocess.run(
-        # the scenario's own 24 s: the monitor needs a few periods after each event to say what it is
-        [sys.executable, "-m", "shimmy_ros.cli.main", "run", "--output", str(tmp_path)],
-        env=node_subprocess_env(),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    wall = time.monotonic() - wall
+def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_suppression_margin_warn(
+    shared_runs,
+):
+    # the scenario's own 24 s (the monitor needs a few periods after each event to say what it is), the
+    # run of the README's tour
+    tmp_path, proc, wall = shared_runs.run(output="tour", timeout=120)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     published = {t: n for t, n in summary["published"].items() if t != "/parameter_events"}
@@ -42,7 +36,7 @@ def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_supp
     assert published["/caster/state"] == summary["nodes"]["/shimmy_sim"]["published"] >= 5000
     assert summary["recorded"] == published and summary["recorder_error"] is None
     bag = tmp_path / "bag"
-    assert summary["bag"] == str(bag)
+    assert tmp_path.parent / summary["bag"] == bag  # the path as given, relative to the run's directory
     typestore = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
         by_rosbags = Counter()
@@ -70,7 +64,7 @@ def test_default_scenario_tells_the_story_bistable_warn_shimmy_error_active_supp
         "stability_chart",
     }
     for path in report["figures"].values():
-        image = imread(path)
+        image = imread(tmp_path.parent / path)  # paths as the run printed them, relative to its directory
         assert image.shape[0] > 100 and image.shape[1] > 100 and np.ptp(image) > 0, path
     numbers = json.loads((tmp_path / "report" / "summary.json").read_text())
     assert {t: v["count"] for t, v in numbers["topics"].items()} == published
