@@ -248,3 +248,25 @@ def test_the_fitted_set_is_a_loadable_parameter_set_file(trolley_record, tmp_pat
     assert "# m  fitted, 95 % interval" in text
     assert yaml.safe_load(text)["name"] == "my_trolley"
     assert math.isfinite(loaded.source["fit"]["chi2_reduced"])
+
+
+def test_responses_and_the_fit_stay_put_when_the_samples_move_by_1e_12(trolley_record):
+    """Responses, their ends and skips, the fitted values and their intervals: the same under +-1e-12 rad."""
+    import dataclasses
+
+    names = ["caster_length", "lateral_damping"]
+    responses, fit = _fit(trolley_record, "rigid_caster", "takacs2005_trolley", names)
+    rng = np.random.default_rng(1012)
+    for _ in range(3):
+        moved = dataclasses.replace(
+            trolley_record,
+            angle_rad=trolley_record.angle_rad + rng.choice([-1e-12, 1e-12], trolley_record.angle_rad.size),
+        )
+        moved_responses, moved_fit = _fit(moved, "rigid_caster", "takacs2005_trolley", names)
+        assert [(r.kick_ns, r.end_ns, r.end_reason, r.skipped) for r in moved_responses] == [
+            (r.kick_ns, r.end_ns, r.end_reason, r.skipped) for r in responses
+        ]
+        assert moved_fit.poor_fit == fit.poor_fit and len(moved_fit.notes) == len(fit.notes)
+        for p, q in zip(fit.parameters, moved_fit.parameters, strict=True):
+            assert q.value == pytest.approx(p.value, rel=1e-6)
+            assert q.ci95 == pytest.approx(p.ci95, rel=1e-6)

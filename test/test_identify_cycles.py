@@ -221,3 +221,17 @@ def test_a_bag_with_kicks_that_grow_onto_the_cycle_is_fitted_with_its_cycles(tmp
     damping, _ = _interval(fit, "lateral_damping")
     assert damping.ci95[0] <= TRUTH["lateral_damping"] <= damping.ci95[1]
     assert damping.value == pytest.approx(TRUTH["lateral_damping"], rel=0.02)
+
+
+def test_a_settled_cycle_is_still_settled_and_measured_alike_when_the_samples_move_by_1e_12():
+    tc, y = _cycle_run(4.0, TRUTH)
+    noisy_y, _ = noisy(y[:, None], np.random.default_rng(99))
+    base = measure_response(tc, noisy_y[:, 0], 3.0).cycle
+    assert base is not None
+    rng = np.random.default_rng(1012)
+    for _ in range(3):
+        moved = measure_response(tc, noisy_y[:, 0] + rng.choice([-1e-12, 1e-12], tc.size), 3.0).cycle
+        assert moved is not None
+        assert moved.amplitude_rad == pytest.approx(base.amplitude_rad, rel=1e-8)
+        assert moved.frequency_hz == pytest.approx(base.frequency_hz, rel=1e-10)
+        assert moved.frequency_std_hz == pytest.approx(base.frequency_std_hz, rel=1e-6)
