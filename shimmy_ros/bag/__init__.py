@@ -6,7 +6,7 @@ writer died with :func:`recover_bag`. Errors are :class:`~shimmy_ros.errors.BagE
 
 from shimmy_ros.bag.layout import DEFAULT_CHUNK_SIZE, mcap_file_name
 from shimmy_ros.bag.metadata import RUN_CONFIG_RECORD, TopicRecord
-from shimmy_ros.bag.reader import Bag, BagMessage, read_bag
+from shimmy_ros.bag.reader import Bag, BagMessage, header_stamp_ns, read_bag
 from shimmy_ros.bag.recover import RecoveryReport, recover_bag
 from shimmy_ros.bag.writer import BagWriter
 from shimmy_ros.errors import BagError, BagWriteError
@@ -21,6 +21,7 @@ __all__ = [
     "BagWriter",
     "RecoveryReport",
     "TopicRecord",
+    "header_stamp_ns",
     "mcap_file_name",
     "read_bag",
     "recover_bag",

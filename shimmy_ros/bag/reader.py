@@ -30,6 +30,11 @@ from .metadata import (
 from .recover import find_mcap_file
 
 
+def header_stamp_ns(header: Any) -> int:
+    """Return a std_msgs/Header's stamp in integer nanoseconds (a decoded or an rclpy message's alike)."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
 class BagMessage(NamedTuple):
     """One recorded message: topic, type (``pkg/msg/Type``), receive time [ns], CDR bytes."""
 

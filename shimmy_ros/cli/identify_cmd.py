@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from shimmy_ros.cli.maps_cmd import _depth, _positive
-from shimmy_ros.cli.options import name_value
+from shimmy_ros.cli.options import add_bag_topic_arguments, name_value
 from shimmy_ros.errors import ParameterError
 from shimmy_ros.maps.refine import DEFAULT_DEPTH, DEFAULT_TOLERANCE
 
@@ -193,8 +193,7 @@ def add_parser(subparsers) -> None:
         help="a parameter [SI] not fitted, or a fitted one's start; repeatable",
     )
     parser.add_argument("--joint", default="caster", help="JointState joint of the caster (default caster)")
-    parser.add_argument("--topic", help="JointState topic (default: the one with most messages)")
-    parser.add_argument("--speed-topic", help="TwistStamped, Twist or Odometry topic of the towing speed")
+    add_bag_topic_arguments(parser)
     parser.add_argument(
         "--speed-tolerance",
         type=float,

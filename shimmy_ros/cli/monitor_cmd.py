@@ -12,7 +12,7 @@ import json
 import math
 import sys
 
-from shimmy_ros.cli.options import name_value
+from shimmy_ros.cli.options import add_bag_topic_arguments, name_value
 
 
 def _number(value: float):
@@ -142,8 +142,7 @@ def add_parser(subparsers) -> None:
         "--joint",
         help="JointState joint to monitor (default caster; with --harmonics the bag model's first joint)",
     )
-    parser.add_argument("--topic", help="JointState topic (default: the one with most messages)")
-    parser.add_argument("--speed-topic", help="TwistStamped, Twist or Odometry topic of the towing speed")
+    add_bag_topic_arguments(parser)
     parser.add_argument("--map", help="risk map file (default: the shipped map of the bag's model and set)")
     parser.add_argument(
         "--set",

@@ -26,6 +26,12 @@ def name_word(text: str) -> tuple[str, str]:
     return name.strip(), value.strip()
 
 
+def add_bag_topic_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --topic and --speed-topic: where a bag's caster states and towing speed are."""
+    parser.add_argument("--topic", help="JointState topic (default: the one with most messages)")
+    parser.add_argument("--speed-topic", help="TwistStamped, Twist or Odometry topic of the towing speed")
+
+
 def add_model_arguments(parser: argparse.ArgumentParser, speed_required: bool) -> None:
     """Add MODEL, --params, --set and --speed to ``parser``."""
     parser.add_argument("model", help="model name (see `shimmy models`)")

@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from shimmy_ros.bag.metadata import group_run_config
-from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
+from shimmy_ros.bag.reader import Bag, header_stamp_ns, read_bag, schema_decoders
 from shimmy_ros.errors import ParameterError, ShimmyError
 from shimmy_ros.estimation.estimator import EstimatorSettings, EstimatorStats
 from shimmy_ros.estimation.joint_input import OTHER_JOINT, BackwardDifference, input_counts, read_joint
@@ -168,7 +168,7 @@ def monitor_bag(
             other_joint += problem == OTHER_JOINT
             malformed += problem != OTHER_JOINT
             continue
-        stamp = int(decoded.header.stamp.sec) * 1_000_000_000 + int(decoded.header.stamp.nanosec)
+        stamp = header_stamp_ns(decoded.header)
         if origin is None:
             origin, block_end = stamp, stamp + block_ns
         while stamp >= block_end:  # the node judges at its estimate rate: once per block of stamps

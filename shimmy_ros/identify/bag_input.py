@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shimmy_ros.bag.metadata import group_run_config
-from shimmy_ros.bag.reader import read_bag, schema_decoders
+from shimmy_ros.bag.reader import header_stamp_ns, read_bag, schema_decoders
 from shimmy_ros.config_paths import file_sha256
 from shimmy_ros.errors import BagError
 from shimmy_ros.estimation.joint_input import OTHER_JOINT, read_joint
@@ -56,7 +56,7 @@ def _stamp(decoded) -> int | None:
     header = getattr(decoded, "header", None)
     if header is None:
         return None
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+    return header_stamp_ns(header)
 
 
 def _kick_topic(topics: dict) -> str | None:

@@ -74,7 +74,7 @@ class ScenarioDriver(Node):
         i = vehicle_io.joint_index(msg.name, self._joint)
         if i is None:
             return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp_ns = vehicle_io.state_stamp_ns(self, msg, "header")
         self.samples.append(((stamp_ns - self.sim.clock_origin_ns) * 1e-9, msg.position[i]))
 
     def _on_estimate(self, msg: Float64MultiArray) -> None:

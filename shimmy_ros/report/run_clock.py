@@ -22,12 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Clock", "clock_origin_ns", "stamp_ns", "usable_stamps"]
-
-
-def stamp_ns(header: Any) -> int:
-    """Return a message header's stamp in integer nanoseconds."""
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+__all__ = ["Clock", "clock_origin_ns", "usable_stamps"]
 
 
 def clock_origin_ns(run_config: Mapping[str, Any]) -> int | None:

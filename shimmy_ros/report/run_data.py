@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from shimmy_ros.bag.metadata import group_run_config
-from shimmy_ros.bag.reader import Bag, read_bag, schema_decoders
-from shimmy_ros.report.run_clock import Clock, clock_origin_ns, stamp_ns, usable_stamps
+from shimmy_ros.bag.reader import Bag, header_stamp_ns, read_bag, schema_decoders
+from shimmy_ros.report.run_clock import Clock, clock_origin_ns, usable_stamps
 
 DIAGNOSTIC_LEVEL_NAMES = ("OK", "WARN", "ERROR", "STALE")
 CASTER_JOINT = "caster"
@@ -267,7 +267,7 @@ class _StateCollector:
             return float(values[i]) if len(values) > i else np.nan
 
         self.log.append(log_ns)
-        self.stamp.append(stamp_ns(msg.header))
+        self.stamp.append(header_stamp_ns(msg.header))
         self.angle.append(pick(msg.position))
         self.rate.append(pick(msg.velocity))
         self.effort.append(pick(msg.effort))
@@ -301,7 +301,7 @@ class _WrenchCollector:
     def add(self, log_ns: int, msg: Any) -> None:
         w = msg.wrench
         self.log.append(log_ns)
-        self.stamp.append(stamp_ns(msg.header))
+        self.stamp.append(header_stamp_ns(msg.header))
         self.force.append((w.force.x, w.force.y, w.force.z))
         self.torque.append((w.torque.x, w.torque.y, w.torque.z))
 
