@@ -119,11 +119,11 @@ def _same_fields(a: RiskMap, b: RiskMap) -> bool:
     )
 
 
-def bench_build(model_name: str, workers_list, quick: bool, repeats: int = 3) -> dict:
+def bench_build(model_name: str, workers_list, quick: bool, repeats: int = 5) -> dict:
     """Points per second of one build, against the same build per point and one system at a time.
 
     The three are timed alternately, best of ``repeats`` each (a shared machine's load moves single
-    runs by 20-30 %); every build's fields are checked equal bit for bit to ours.
+    runs by 20-50 %); every build's fields are checked equal bit for bit to ours.
     """
     parameter_set, axis, kick = CASES[model_name]
     settings = MapSettings(kick_max=kick)
@@ -176,6 +176,11 @@ def bench_build(model_name: str, workers_list, quick: bool, repeats: int = 3) ->
     out["peer_one_system"] = "the same build with every run marched one system at a time, 1 worker"
     out["peer_one_system_points_per_s"] = points / best["one_system"]
     out["ratio_ours_w1_over_peer_one_system"] = best["one_system"] / best["ours"]
+    medians = {k: float(np.median(v)) for k, v in walls.items()}
+    out["ratio_medians_over_peer_one_system"] = medians["one_system"] / medians["ours"]
+    # the builds' target: at least 1.5x the points per second of the same kicks run one system at a time
+    out["target_ratio_over_peer_one_system"] = 1.5
+    out["target_met"] = bool(out["ratio_ours_w1_over_peer_one_system"] >= 1.5)
     return out
 
 

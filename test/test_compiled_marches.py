@@ -76,3 +76,104 @@ def test_kernel_shooting_period_map_agrees_with_the_numpy_stepping(monkeypatch):
     assert fast.period == pytest.approx(slow.period, rel=1e-9)
     np.testing.assert_allclose(fast.state, slow.state, rtol=1e-7, atol=1e-9)
     assert fast.amplitudes["caster_angle"] == pytest.approx(slow.amplitudes["caster_angle"], rel=1e-9)
+
+
+def _kernel_ensemble(name, parameter_set, axis, values, **fixed):
+    model = create_model(name, parameter_set, fixed)
+    ens = model.with_params(**{axis: values})
+    x = ens.apply_yaw_rate_kick(ens.initial_state(), np.linspace(0.05, 4.0, values.size))
+    return ens, x
+
+
+# 7 members: one full set of lanes and a part-filled one; the friction case takes the kernel's tanh branch
+KERNEL_ENSEMBLES = [
+    ("rigid_caster", "takacs2005_trolley", "caster_length", {}),
+    ("rigid_caster", "takacs2005_trolley", "caster_length", {"kingpin_friction_torque": 0.01}),
+    ("creep_tyre", "creep_brush_table1", "caster_length", {}),
+]
+
+
+@pytest.mark.parametrize(("name", "parameter_set", "axis", "fixed"), KERNEL_ENSEMBLES)
+def test_a_member_of_a_kernel_march_is_the_same_alone_and_among_others(name, parameter_set, axis, fixed):
+    """Members stepped side by side: each gives its bits alone, in another order and with other neighbours."""
+    ens, x = _kernel_ensemble(name, parameter_set, axis, np.linspace(0.03, 0.12, 7), **fixed)
+    dt = float(ens.default_time_step)
+    together = runs.march(ens, x, 7, 8, 200, dt, 0, 1, True)
+    order = np.array([6, 2, 5, 0, 3, 1, 4])
+    shuffled = runs.march(runs.subset(ens, order), x[order], 7, 8, 200, dt, 0, 1, True)
+    verdicts = set(together["verdict"].tolist())
+    assert len(verdicts) >= 1 and np.ptp(together["amp"][:, -1]) > 0  # the members differ
+    for i in range(7):
+        alone = runs.march(runs.subset(ens, np.array([i])), x[i : i + 1], 1, 8, 200, dt, 0, 1, True)
+        where = int(np.flatnonzero(order == i)[0])
+        for key in ("verdict", "amp", "rate_amp", "frequency_hz", "x", "states"):
+            assert np.array_equal(together[key][i], alone[key][0], equal_nan=True), (i, key)
+            assert np.array_equal(shuffled[key][where], alone[key][0], equal_nan=True), (i, key)
+
+
+@pytest.mark.parametrize(("name", "parameter_set", "axis", "fixed"), KERNEL_ENSEMBLES)
+def test_the_kernel_period_march_steps_each_member_as_alone(name, parameter_set, axis, fixed):
+    """Shooting's period map (a state and its difference columns): every column as if stepped alone."""
+    ens, x = _kernel_ensemble(name, parameter_set, axis, np.linspace(0.03, 0.12, 6), **fixed)
+    march, members = ens.compiled_march(profile=True)
+    dt = float(ens.default_time_step)
+    final, profile = march(np.ascontiguousarray(x), members, dt, 700, 2)
+    for i in range(6):
+        alone, alone_profile = march(np.ascontiguousarray(x[i : i + 1]), members[i : i + 1], dt, 700, 2)
+        assert np.array_equal(final[i], alone[0])
+        if i == 0:
+            assert np.array_equal(profile, alone_profile)
+    # and one system's compiled stepping (the sim's) is the same arithmetic
+    one = create_model(name, parameter_set, {**fixed, axis: float(ens.p[axis][0])})
+    assert np.array_equal(one.advance(x[0], dt, 700), final[0])
+
+
+def _trolley_rates_with_the_friction_term(x, p, u):
+    """Eq. (127) as the kernel writes it, with the king-pin friction term always evaluated."""
+    psi, w, q = x
+    c, sn = np.cos(psi), np.sin(psi)
+    c2 = c * c
+    sn2 = 1.0 - c2
+    torque = u - p[8] * w - p[9] * np.tanh(w / p[10])
+    num = (
+        c2 * torque
+        - (p[1] - p[2] * c2 + p[3] * sn2) * w / c
+        - p[4] * w
+        - p[5] * w * w * (sn / c)
+        - p[6] * q * c
+        - p[7] * sn
+    )
+    return w, num / (p[0] * c2 + p[5] * sn2), (p[11] * sn + p[12] * w) / c
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.01])
+def test_the_trolley_kernel_skips_a_zero_friction_term_without_changing_a_bit(friction):
+    """Rates at random states (signed zeros included) equal those with the term evaluated, exactly."""
+    model = create_model("rigid_caster", "takacs2005_trolley", {"kingpin_friction_torque": friction})
+    rng = np.random.default_rng(7)
+    x = rng.normal(scale=[0.5, 5.0, 0.01], size=(2000, 3))
+    x[:10, 1] = 0.0
+    x[10:20, 1] = -0.0
+    p = model._kernel_rows()
+    for u in (0.0, -0.0, 0.3):
+        ours = model.kernel(x.T, p, u)
+        reference = _trolley_rates_with_the_friction_term(x.T, p, u)
+        for a, b in zip(ours, reference, strict=True):
+            assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("count_from", [None, 2])
+@pytest.mark.parametrize(("name", "parameter_set", "axis", "fixed"), KERNEL_ENSEMBLES)
+def test_the_kernel_window_march_keeps_the_step_loop_statistics(name, parameter_set, axis, fixed, count_from):
+    """Verdicts, crossings and the window of divergence as the loop over step(); amplitudes to round-off."""
+    ens, x = _kernel_ensemble(name, parameter_set, axis, np.linspace(0.03, 0.12, 7), **fixed)
+    x[-1, :2] = 1.56, 30.0  # the last member starts past the angles of validity
+    args = (ens, x, 7, 8, 200, float(ens.default_time_step), 0, 1, True, count_from)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        fast = runs.march(*args)
+        slow = runs.march(*args, compiled=False)
+    assert runs.DIVERGENT in fast["verdict"] or runs.INVALID in fast["verdict"]
+    assert np.array_equal(fast["verdict"], slow["verdict"])
+    assert np.array_equal(np.isnan(fast["frequency_hz"]), np.isnan(slow["frequency_hz"]))
+    for key in ("amp", "rate_amp", "frequency_hz", "x", "states"):
+        np.testing.assert_allclose(fast[key], slow[key], rtol=1e-9, atol=1e-12, err_msg=key)

@@ -4,8 +4,9 @@ Step a model with :func:`simulate` (headless run) or :class:`RealTimeStepper` (p
 :func:`rk4_step` is the one RK4 (its stage and combination are compiled with numba where available).
 """
 
-from shimmy_ros.integrate.compiled import HAVE_NUMBA, compiled_rk4, linear_steps, rk4_combine, rk4_stage
+from shimmy_ros.integrate.compiled import HAVE_NUMBA, linear_steps, rk4_combine, rk4_stage
 from shimmy_ros.integrate.fixed_step import SteppedModel, Trajectory, rk4_step, simulate
+from shimmy_ros.integrate.kernel_marches import compiled_rk4
 from shimmy_ros.integrate.realtime import MAX_PERIODS_PER_CALL, PacingHealth, RealTimeModel, RealTimeStepper
 from shimmy_ros.integrate.settings import RUN_TIME_SETTINGS, SimSettings
 

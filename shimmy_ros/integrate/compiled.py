@@ -1,10 +1,11 @@
-"""Compiled fixed-step RK4 for one system, from the same elementwise kernel the numpy path uses.
+"""The arithmetic the numpy and the compiled stepping share, and the helpers of compiled code.
 
 A model's kernel is a plain function ``kernel(x, p, u) -> tuple`` of elementwise arithmetic on
 ``x[i]`` (states) and ``p[j]`` (kernel parameters): called with numpy rows it advances whole
-ensembles, compiled by numba it steps a single system without numpy's per-call overhead. The RK4
-arithmetic itself (:func:`rk4_stage`, :func:`rk4_combine`) is written once here and shared by both
-paths. Without numba everything runs through numpy, only slower.
+ensembles, compiled by numba (:mod:`shimmy_ros.integrate.kernel_marches`) it steps one system or an
+ensemble without numpy's per-call overhead. The RK4 arithmetic itself (:func:`rk4_stage`,
+:func:`rk4_combine`), the per-window statistics of a map's runs and the linear models' exact step are
+written once here. Without numba everything runs through numpy, only slower.
 """
 
 from __future__ import annotations
@@ -94,32 +95,6 @@ def rk4_combine(x, dt, k1, k2, k3, k4):
         The state after the step.
     """
     return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-@jitable(inline=True)
-def rk4_row_step(f, row, p, u, dt, k, tmp):
-    """Advance the state ``row`` in place by one classical RK4 step of ``dt`` of the kernel ``f``.
-
-    Compiled code only (inlined into each caller, so the kernel passed is compiled as if written
-    there): ``p`` the system's kernel parameters, ``u`` its input, ``k`` (3, n) and ``tmp`` (n)
-    scratch. The stages and sums of :func:`rk4_stage` and :func:`rk4_combine`, in their order.
-    """
-    n_states = row.size
-    r = f(row, p, u)
-    for i in range(n_states):
-        k[0, i] = r[i]
-        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
-    r = f(tmp, p, u)
-    for i in range(n_states):
-        k[1, i] = r[i]
-        tmp[i] = rk4_stage(row[i], 0.5 * dt, r[i])
-    r = f(tmp, p, u)
-    for i in range(n_states):
-        k[2, i] = r[i]
-        tmp[i] = rk4_stage(row[i], dt, r[i])
-    r = f(tmp, p, u)
-    for i in range(n_states):
-        row[i] = rk4_combine(row[i], dt, k[0, i], k[1, i], k[2, i], r[i])
 
 
 def select(cond, a, b):
@@ -229,42 +204,6 @@ def njit_with_source_cache(plain: Callable, keyed: Callable[[str], Callable], ke
     return numba.njit(plain, **options)
 
 
-@cache
-def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
-    """Return ``steps(x, p, u, dt, n) -> x_new``: n RK4 steps of ``kernel``, compiled; None without numba.
-
-    Compiled once per kernel and kept for the process (about a second of numba work); not cached on
-    disk, so an edit to a kernel anywhere takes effect in the next process.
-
-    Parameters
-    ----------
-    kernel : callable
-        Elementwise ``kernel(x, p, u) -> tuple`` of the ``n_states`` derivatives.
-    n_states : int
-        Length of the state vector.
-
-    Returns
-    -------
-    callable or None
-        ``steps(x, p, u, dt, n)`` returning a new state array after ``n`` steps of ``dt`` [s] at the
-        constant input ``u``; None without numba.
-    """
-    if numba is None:
-        return None
-    f = numba.njit(kernel)
-
-    @numba.njit
-    def steps(x, p, u, dt, n):  # pragma: no cover - runs as machine code
-        y = x.copy()
-        k = np.empty((3, n_states))
-        tmp = np.empty(n_states)
-        for _ in range(n):
-            rk4_row_step(f, y, p, u, dt, k, tmp)
-        return y
-
-    return steps
-
-
 @jitable
 def window_outputs(n, windows, keep, n_states):
     """Return the per-window statistics a window march fills, for ``n`` members (see :func:`record_step`).
@@ -314,97 +253,6 @@ def record_step(out, row, m, w, s, previous, per_window, windows, dt, i_a, i_b, 
         last_up[m] = t
         ups[m] += 1.0
     return a
-
-
-@cache
-def compiled_window_march(kernel: Callable, n_states: int) -> Callable | None:
-    """Return a compiled march of an ensemble through windows of RK4 steps, with per-window statistics.
-
-    ``march(x, p_members, dt, per_window, windows, i_a, i_b, bound, count_from, keep)`` steps each
-    member (row of ``x``, parameters ``p_members[m]``, no input) ``windows * per_window`` times and
-    returns ``(lo_a, hi_a, lo_b, hi_b, ups, first_up, last_up, bad_window, x, states)``: per window the
-    minimum and maximum of state ``i_a`` (shape (n, windows)); of state ``i_b`` over the last window;
-    the number of upward zero crossings of state ``i_a`` from window ``count_from`` on with the first
-    and last crossing's step time [s]; the window in which the member first left ``|x[i_a]| <= bound``
-    or became non-finite (-1: never; it is then frozen at the zero state, a fixed point); the final
-    states, and (``keep``) the state at the end of every window. The same arithmetic as a numpy loop
-    over :func:`rk4_stage`/:func:`rk4_combine`, without numpy's per-call cost on small ensembles. None
-    without numba.
-    """
-    if numba is None:
-        return None
-    f = numba.njit(kernel)
-
-    @numba.njit
-    def march(x, pm, dt, per_window, windows, i_a, i_b, bound, count_from, keep):  # pragma: no cover
-        n = x.shape[0]
-        y = x.copy()
-        out = window_outputs(n, windows, keep, n_states)
-        states = out[8]
-        k = np.empty((3, n_states))
-        tmp = np.empty(n_states)
-        row = np.empty(n_states)
-        for m in range(n):
-            p = pm[m]
-            for i in range(n_states):
-                row[i] = y[m, i]
-            for w in range(windows):
-                previous = row[i_a]
-                for s in range(per_window):
-                    rk4_row_step(f, row, p, 0.0, dt, k, tmp)
-                    previous = record_step(
-                        out, row, m, w, s, previous, per_window, windows, dt, i_a, i_b, bound, count_from
-                    )
-                if keep:
-                    for i in range(n_states):
-                        states[m, w, i] = row[i]
-            for i in range(n_states):
-                y[m, i] = row[i]
-        return out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], y, states
-
-    return march
-
-
-@cache
-def compiled_profile_march(kernel: Callable, n_states: int) -> Callable | None:
-    """Return a compiled march of an ensemble through ``steps`` RK4 steps, recording member 0's profile.
-
-    ``march(x, p_members, dt, steps, n_public) -> (x, profile)`` steps every member (row of ``x``,
-    parameters ``p_members[m]``, no input) ``steps`` times and returns the final states and member 0's
-    first ``n_public`` states at every step, shape (steps + 1, n_public): the period map of shooting
-    (a state and its finite-difference columns). The same arithmetic as the numpy loop over
-    :func:`rk4_stage`/:func:`rk4_combine`, with numpy's error model (a division by zero gives inf, as
-    on arrays). None without numba.
-    """
-    if numba is None:
-        return None
-    f = numba.njit(kernel, error_model="numpy")
-
-    @numba.njit(error_model="numpy")
-    def march(x, pm, dt, steps, n_public):  # pragma: no cover - runs as machine code
-        n = x.shape[0]
-        y = x.copy()
-        profile = np.empty((steps + 1, n_public))
-        k = np.empty((3, n_states))
-        tmp = np.empty(n_states)
-        row = np.empty(n_states)
-        for m in range(n):
-            p = pm[m]
-            for i in range(n_states):
-                row[i] = y[m, i]
-            if m == 0:
-                for i in range(n_public):
-                    profile[0, i] = row[i]
-            for s in range(steps):
-                rk4_row_step(f, row, p, 0.0, dt, k, tmp)
-                if m == 0:
-                    for i in range(n_public):
-                        profile[s + 1, i] = row[i]
-            for i in range(n_states):
-                y[m, i] = row[i]
-        return y, profile
-
-    return march
 
 
 def _linear_steps_py(P, G, x, u, n):

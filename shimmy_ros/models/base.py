@@ -23,8 +23,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from shimmy_ros.errors import ModelValidityError, ParameterError, did_you_mean
-from shimmy_ros.integrate.compiled import compiled_profile_march, compiled_rk4, compiled_window_march
 from shimmy_ros.integrate.fixed_step import Trajectory, rk4_step, simulate
+from shimmy_ros.integrate.kernel_marches import compiled_profile_march, compiled_rk4, compiled_window_march
 
 
 def _first(value: np.ndarray, bad: np.ndarray, unit: str = "") -> str:
@@ -317,8 +317,8 @@ class Model:
     def compiled_march(self, profile: bool = False):
         """Return (march, parameters per member) for compiled ensemble runs, or None.
 
-        ``march`` is :func:`~shimmy_ros.integrate.compiled.compiled_window_march` of the model's
-        kernel (``profile``: :func:`~shimmy_ros.integrate.compiled.compiled_profile_march`, shooting's
+        ``march`` is :func:`~shimmy_ros.integrate.kernel_marches.compiled_window_march` of the model's
+        kernel (``profile``: :func:`~shimmy_ros.integrate.kernel_marches.compiled_profile_march`, shooting's
         period map), for a flat ensemble of a model that steps by the default RK4 of its kernel; None
         for any other model (own stepping, no kernel) or without numba.
         """

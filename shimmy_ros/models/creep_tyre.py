@@ -80,7 +80,7 @@ _KERNEL_ROWS = (
 )
 
 
-@jitable
+@jitable(inline=True)
 def magic_formula(alpha, D, B, C, E, t0, Ct, Bt):
     """Return (F_y, M_z) of slip ``alpha`` = q0/sigma: Magic Formula force, decaying trail (docstring)."""
     bx = B * alpha

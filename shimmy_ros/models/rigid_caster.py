@@ -71,7 +71,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from shimmy_ros.integrate.compiled import jitable
+from shimmy_ros.integrate.compiled import anywhere, jitable
 from shimmy_ros.models.base import Model, Parameter, ParameterError, Signal, sort_rightmost
 
 _INF = math.inf
@@ -107,7 +107,11 @@ def rigid_caster_kernel(x, p, u):
     c, sn = np.cos(psi), np.sin(psi)
     c2 = c * c
     sn2 = 1.0 - c2
-    torque = u - p[8] * w - p[9] * np.tanh(w / p[10])
+    torque = u - p[8] * w
+    # Without king-pin friction the term is a zero: skipping it gives the same torque (up to the sign of
+    # a zero torque) for a quarter less of the step's cost; the papers' trolley sets have no friction.
+    if anywhere(p[9] != 0.0):
+        torque = torque - p[9] * np.tanh(w / p[10])
     num = (
         c2 * torque
         - (p[1] - p[2] * c2 + p[3] * sn2) * w / c

@@ -260,7 +260,7 @@ def _window_march(
 ):
     """March every member (no input) through windows of steps, with the statistics of a kernel model's march.
 
-    Returns what :func:`~shimmy_ros.integrate.compiled.compiled_window_march`'s march does, from the
+    Returns what :func:`~shimmy_ros.integrate.kernel_marches.compiled_window_march`'s march does, from the
     member stepping of :func:`_advance_members` (one step at a time, as the numpy loop over ``step``).
     """
     m, size = x.shape
@@ -398,9 +398,9 @@ def compiled_march(model, ops: tuple[np.ndarray, ...], profile: bool):
 
     ``profile`` false: ``march(x, ops, dt, per_window, windows, i_a, i_b, bound, count_from, keep)``,
     a map build's window march with the signature and results of
-    :func:`~shimmy_ros.integrate.compiled.compiled_window_march`'s; true: ``march(x, ops, dt, steps,
+    :func:`~shimmy_ros.integrate.kernel_marches.compiled_window_march`'s; true: ``march(x, ops, dt, steps,
     n_public)``, shooting's period map as
-    :func:`~shimmy_ros.integrate.compiled.compiled_profile_march`'s. Both with the model's sub-step
+    :func:`~shimmy_ros.integrate.kernel_marches.compiled_profile_march`'s. Both with the model's sub-step
     count for ``dt``.
     """
     run = _compiled_march(profile)
