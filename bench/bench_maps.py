@@ -232,6 +232,7 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="fewer samples and models")
     parser.add_argument("--map40", action="store_true", help="also time the 40 x 40 brush_sliding build")
     parser.add_argument("--models", nargs="+", choices=list(CASES), help="build benches of these models only")
+    parser.add_argument("--no-speedup", action="store_true", help="skip the 16 x 8 speed-up builds")
     args = parser.parse_args()
     result = {"cpu_count": os.cpu_count(), "load_average_start": list(os.getloadavg())}
     shipped = read_map(config_dir() / "maps" / "brush_sliding_beregi_table1.nc")
@@ -248,7 +249,7 @@ def main() -> int:
         r = bench_build(name, (1,) if args.quick else (1, 2), args.quick)
         result["build"][name] = r
         print(name, {k: v for k, v in r.items() if k.startswith("workers") or k.startswith("ratio")})
-    if not args.quick:
+    if not (args.quick or args.no_speedup):
         result["speedup"] = bench_speedup()
         print("speed-up", result["speedup"])
     if args.map40:
