@@ -1,11 +1,11 @@
 """Compiled RK4 of a model's elementwise kernel: one system, and ensembles with members side by side.
 
-The kernel (see :mod:`shimmy_ros.integrate.compiled`) is inlined into each march, so one system
-(the sim's :meth:`~shimmy_ros.models.base.Model.advance`), a map's windows of kicked runs and
-shooting's period map all form the numpy path's sums in its order. An ensemble steps ``LANES``
-members together, one RK4 stage of all of them before the next: their independent arithmetic
-overlaps in the processor, and each member still comes out the same to the last bit, alone or among
-any others. Without numba every factory returns None and the numpy path runs.
+One system (the sim's :meth:`~shimmy_ros.models.base.Model.advance`), a map's windows of kicked runs
+and shooting's period map all form the numpy path's sums in its order (the kernel: see
+:mod:`shimmy_ros.integrate.compiled`). The ensemble marches step ``LANES`` members together, one RK4
+stage of all of them before the next, with the kernel inlined: their independent arithmetic overlaps
+in the processor, and each member still comes out the same to the last bit, alone or among any
+others. Without numba every factory returns None and the numpy path runs.
 """
 
 from __future__ import annotations
@@ -89,19 +89,32 @@ def compiled_rk4(kernel: Callable, n_states: int) -> Callable | None:
     """
     if numba is None:
         return None
-    lanes_step = _lanes_stepper(kernel, n_states)
+    # One system has no lanes to overlap: the kernel is called, not inlined, which compiles in a
+    # third of the time (about 1 s against 3 s for the trolley) at half the speed (about 2000x real time).
+    f = numba.njit(kernel)
 
     @numba.njit
     def steps(x, p, u, dt, n):  # pragma: no cover - runs as machine code
-        rows = np.empty((1, n_states))
-        rows[0] = x
-        pm = np.empty((1, p.size))
-        pm[0] = p
-        k = np.empty((1, 3, n_states))
-        tmp = np.empty((1, n_states))
+        y = x.copy()
+        k = np.empty((3, n_states))
+        tmp = np.empty(n_states)
         for _ in range(n):
-            lanes_step(rows, pm, 0, 1, u, dt, k, tmp)
-        return rows[0].copy()
+            r = f(y, p, u)
+            for i in range(n_states):
+                k[0, i] = r[i]
+                tmp[i] = rk4_stage(y[i], 0.5 * dt, r[i])
+            r = f(tmp, p, u)
+            for i in range(n_states):
+                k[1, i] = r[i]
+                tmp[i] = rk4_stage(y[i], 0.5 * dt, r[i])
+            r = f(tmp, p, u)
+            for i in range(n_states):
+                k[2, i] = r[i]
+                tmp[i] = rk4_stage(y[i], dt, r[i])
+            r = f(tmp, p, u)
+            for i in range(n_states):
+                y[i] = rk4_combine(y[i], dt, k[0, i], k[1, i], k[2, i], r[i])
+        return y
 
     return steps
 
