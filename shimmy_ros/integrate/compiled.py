@@ -4,8 +4,9 @@ A model's kernel is a plain function ``kernel(x, p, u) -> tuple`` of elementwise
 ``x[i]`` (states) and ``p[j]`` (kernel parameters): called with numpy rows it advances whole
 ensembles, compiled by numba (:mod:`shimmy_ros.integrate.kernel_marches`) it steps one system or an
 ensemble without numpy's per-call overhead. The RK4 arithmetic itself (:func:`rk4_stage`,
-:func:`rk4_combine`), the per-window statistics of a map's runs and the linear models' exact step are
-written once here. Without numba everything runs through numpy, only slower.
+:func:`rk4_combine`), the per-window statistics of a map's runs (:func:`record_step`, called by the
+brush tyre's march; the kernel marches write the same lines into their loop) and the linear models'
+exact step are here. Without numba everything runs through numpy, only slower.
 """
 
 from __future__ import annotations
